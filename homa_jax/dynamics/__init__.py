@@ -1,0 +1,5 @@
+"""Dynamics: analytic two-body motion, force models and numerical propagation."""
+from .kepler import kepler as kepler, stumpff as stumpff
+from .forces import ForceModel as ForceModel
+from .propagate import propagate as propagate
+from .solvers import MATLAB_ALIASES as MATLAB_ALIASES, SOLVERS as SOLVERS, solver_names as solver_names

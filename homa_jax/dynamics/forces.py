@@ -1,0 +1,133 @@
+"""Force models: pure acceleration terms `a(t, state) -> (..., 3)` composed by `ForceModel`.
+
+Every term works on states of any leading shape, so one call serves a whole population. Terms built in
+so far: the central body's point mass, its zonal harmonics J2..J6 (about the inertial z axis, see
+`zonal_acceleration`), and the Schwarzschild relativistic correction. A user's own term is any
+function `term(t, state) -> acceleration (km/s^2)` passed in `extra`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+
+from .._array import f64, norm
+from ..constants import EARTH, Body, body as lookup_body
+
+C_KM_S = 299792.458  # speed of light (SI definition)
+
+
+def point_mass_acceleration(state, mu):
+    r = state[..., :3]
+    rn = norm(r, keepdims=True)
+    return -mu * r / rn**3
+
+
+def _legendre(n_max, x):
+    """Legendre polynomials P_0..P_n_max at x by Bonnet's recursion."""
+    p = [jnp.ones_like(x), x]
+    for n in range(1, n_max):
+        p.append(((2 * n + 1) * x * p[n] - n * p[n - 1]) / (n + 1))
+    return p
+
+
+def zonal_potential(r, mu, radius, zonal):
+    """Non-spherical part of the potential, -mu/r * sum_n J_n (R/r)^n P_n(z/r), n = 2.. (km^2/s^2)."""
+    rn = norm(r)
+    p = _legendre(len(zonal) + 1, r[..., 2] / rn)
+    total = 0.0
+    for n, jn in enumerate(zonal, start=2):
+        total = total + jn * (radius / rn) ** n * p[n]
+    return -mu / rn * total
+
+
+def zonal_acceleration(state, mu, radius, zonal):
+    """Acceleration of the zonal terms J2.. as the exact gradient of `zonal_potential`.
+
+    The body's pole is taken along the inertial z axis: for the Earth in GCRF that ignores precession of
+    the pole (about 0.14 deg in 2025), a 1e-3 relative effect on the J2 acceleration; the precise
+    Earth-fixed field comes with the full geopotential."""
+    r = state[..., :3]
+    grad = jax.grad(lambda x: jnp.sum(zonal_potential(x, mu, radius, zonal)))
+    # U = mu/r + zonal_potential; acceleration = grad U, and grad of a sum over lanes is per lane
+    return grad(r)
+
+
+def relativity_acceleration(state, mu):
+    """Schwarzschild correction (IERS Conventions 2010, eq. 10.12, beta = gamma = 1)."""
+    r, v = state[..., :3], state[..., 3:]
+    rn = norm(r, keepdims=True)
+    v2 = jnp.sum(v * v, -1, keepdims=True)
+    rv = jnp.sum(r * v, -1, keepdims=True)
+    return mu / (C_KM_S**2 * rn**3) * ((4.0 * mu / rn - v2) * r + 4.0 * rv * v)
+
+
+_ZONAL_NAMES = {f"J{n}": n for n in range(2, 7)}
+
+
+@dataclass(frozen=True)
+class ForceModel:
+    """The accelerations acting on a spacecraft, as a sum of pure terms.
+
+    central: the central body (a `Body` or its name); epoch: UTC epoch of t = 0 (ISO string);
+    gravity: None (point mass) or "J2".."J6" (zonal terms up to that degree, from `central.zonal`);
+    relativity: add the Schwarzschild term; extra: user terms `f(t, state) -> (..., 3)` km/s^2.
+    third_bodies, drag and srp are part of the high-precision model and are refused with a clear
+    error until they are available. Frozen and hashable, so that a model is a static jit argument.
+    """
+
+    central: Body | str = EARTH
+    epoch: str = "2000-01-01T12:00:00Z"
+    gravity: str | tuple | None = None
+    third_bodies: tuple = ()
+    drag: object = None
+    srp: object = None
+    relativity: bool = False
+    extra: tuple[Callable, ...] = field(default=())
+
+    def __post_init__(self):
+        object.__setattr__(self, "central", lookup_body(self.central))
+        object.__setattr__(self, "extra", tuple(self.extra))
+        object.__setattr__(self, "third_bodies", tuple(self.third_bodies))
+        if self.gravity is not None:
+            if isinstance(self.gravity, str) and self.gravity.upper() in _ZONAL_NAMES:
+                degree = _ZONAL_NAMES[self.gravity.upper()]
+                if len(self.central.zonal) < degree - 1:
+                    raise ValueError(f"gravity={self.gravity!r}: {self.central.name} has zonal terms only up to "
+                                     f"J{len(self.central.zonal) + 1}")
+            elif isinstance(self.gravity, tuple):
+                raise NotImplementedError("gravity=(degree, order): full spherical harmonics are not available yet; "
+                                          "use 'J2'..'J6' (zonal) or None")
+            else:
+                raise ValueError(f"gravity must be None, 'J2'..'J6' or (degree, order), got {self.gravity!r}")
+        for name in ("drag", "srp"):
+            if getattr(self, name) is not None:
+                raise NotImplementedError(f"{name}: this force model is not available yet (set {name}=None)")
+        if self.third_bodies:
+            raise NotImplementedError("third_bodies: Sun/Moon/planet perturbations are not available yet (use ())")
+        for term in self.extra:
+            if not callable(term):
+                raise TypeError(f"extra terms must be callables f(t, state) -> acceleration, got {term!r}")
+
+    @property
+    def zonal_degree(self) -> int:
+        return 0 if self.gravity is None else _ZONAL_NAMES[self.gravity.upper()]
+
+    def acceleration(self, t, state):
+        """Total acceleration (..., 3) in km/s^2 at time t (s from the epoch)."""
+        state = f64(state)
+        mu = self.central.mu
+        acc = point_mass_acceleration(state, mu)
+        if self.zonal_degree:
+            acc = acc + zonal_acceleration(state, mu, self.central.radius, self.central.zonal[: self.zonal_degree - 1])
+        if self.relativity:
+            acc = acc + relativity_acceleration(state, mu)
+        for term in self.extra:
+            acc = acc + term(t, state)
+        return acc
+
+    def vector_field(self, t, y, args=None):
+        """diffrax-style vector field dy/dt = [v, a] for states (..., 6)."""
+        return jnp.concatenate([y[..., 3:], self.acceleration(t, y)], axis=-1)

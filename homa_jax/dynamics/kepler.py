@@ -1,0 +1,115 @@
+"""Analytic two-body propagation with universal variables, for any conic and any sign of dt.
+
+The universal Kepler equation is solved with the Laguerre-Conway iteration (Conway 1986, Celest. Mech.
+39), which converges from crude starting points for ellipses, parabolas and hyperbolas alike. Elliptic
+flights are first reduced modulo the period, so that many revolutions cost no more than one. The
+universal anomaly is differentiated through the implicit function theorem, so `jax.grad` and `jax.jacfwd`
+of `kepler` give the exact state transition matrix, not the derivative of an iteration.
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+from jax import lax
+
+from .._array import f64, implicit_root, norm
+
+_SERIES_LIMIT = 0.1  # |z| below which the Stumpff functions use their series (no cancellation)
+_MAX_LAGUERRE = 60
+_LAGUERRE_N = 5.0
+
+
+def stumpff(z):
+    """Stumpff functions C(z) = (1 - cos sqrt z)/z and S(z) = (sqrt z - sin sqrt z)/sqrt(z)^3, any real z."""
+    z = f64(z)
+    small = jnp.abs(z) < _SERIES_LIMIT
+    zs = jnp.where(small, 1.0, z)  # keeps the closed forms (and their gradients) finite where unused
+    s = jnp.sqrt(jnp.abs(zs))
+    c_closed = jnp.where(zs > 0, (1.0 - jnp.cos(s)) / zs, (jnp.cosh(s) - 1.0) / -zs)
+    s_closed = jnp.where(zs > 0, (s - jnp.sin(s)) / s**3, (jnp.sinh(s) - s) / s**3)
+    # series: C = sum (-z)^k / (2k+2)!, S = sum (-z)^k / (2k+3)!; 8 terms reach 1e-17 at |z| = 0.1
+    c_series, s_series, term_c, term_s = 0.0, 0.0, 0.5, 1.0 / 6.0
+    for k in range(8):
+        c_series = c_series + term_c
+        s_series = s_series + term_s
+        term_c = term_c * -z / ((2 * k + 3) * (2 * k + 4))
+        term_s = term_s * -z / ((2 * k + 4) * (2 * k + 5))
+    return jnp.where(small, c_series, c_closed), jnp.where(small, s_series, s_closed)
+
+
+def _universal_residual(chi, dt, r0, sigma0, alpha, sqrt_mu):
+    """F(chi) = sigma0 chi^2 C + (1 - alpha r0) chi^3 S + r0 chi - sqrt(mu) dt, sigma0 = r0.v0/sqrt(mu)."""
+    z = alpha * chi * chi
+    c, s = stumpff(z)
+    return sigma0 * chi * chi * c + (1.0 - alpha * r0) * chi**3 * s + r0 * chi - sqrt_mu * dt
+
+
+def _solve_universal(dt, r0, sigma0, alpha, sqrt_mu):
+    # Starting point: the circular-orbit guess for ellipses, Vallado's (Algorithm 8) for hyperbolas,
+    # guarded so that its logarithm stays defined; Laguerre-Conway is insensitive to the rest.
+    chi_ell = sqrt_mu * dt * alpha
+    a_hyp = 1.0 / jnp.where(alpha < 0, alpha, -1.0)
+    arg = (-2.0 * sqrt_mu**2 * alpha * dt) / (
+        sigma0 * sqrt_mu + jnp.sign(dt) * jnp.sqrt(-sqrt_mu**2 * a_hyp) * (1.0 - r0 * alpha))
+    chi_hyp = jnp.sign(dt) * jnp.sqrt(-a_hyp) * jnp.log(jnp.where(arg > 0, arg, 1.0))
+    chi_hyp = jnp.where(arg > 0, chi_hyp, sqrt_mu * dt / r0)
+    chi0 = jnp.where(alpha > 0, chi_ell, jnp.where(alpha < 0, chi_hyp, sqrt_mu * dt / r0))
+
+    n = _LAGUERRE_N
+
+    def step(chi):
+        z = alpha * chi * chi
+        c, s = stumpff(z)
+        F = sigma0 * chi * chi * c + (1.0 - alpha * r0) * chi**3 * s + r0 * chi - sqrt_mu * dt
+        dF = sigma0 * chi * (1.0 - z * s) + (1.0 - alpha * r0) * chi * chi * c + r0  # = |r|
+        d2F = sigma0 * (1.0 - z * c) + (1.0 - alpha * r0) * chi * (1.0 - z * s)
+        root = jnp.sqrt(jnp.abs((n - 1.0) ** 2 * dF * dF - n * (n - 1.0) * F * d2F))
+        return n * F / (dF + jnp.where(dF >= 0, root, -root))
+
+    def cond(carry):
+        i, chi, delta = carry
+        return (i < _MAX_LAGUERRE) & jnp.any(jnp.abs(delta) > 1e-14 * (1.0 + jnp.abs(chi)))
+
+    def body(carry):
+        i, chi, _ = carry
+        delta = step(chi)
+        delta = jnp.where(jnp.isfinite(delta), delta, 0.0)
+        return i + 1, chi - delta, delta
+
+    _, chi, _ = lax.while_loop(cond, body, (0, chi0, jnp.full_like(chi0, jnp.inf)))
+    return chi
+
+
+_universal_anomaly = implicit_root(_universal_residual, _solve_universal)
+
+
+def kepler(state, dt, mu):
+    """Two-body state after `dt` seconds (negative allowed) from `state` `[r, v]` (km, km/s).
+
+    Shapes broadcast: state (..., 6) with dt (...) -> (..., 6). Any conic. Jit, vmap and grad compose;
+    derivatives are those of the exact solution. A zero position gives NaN."""
+    state, dt = f64(state), f64(dt)
+    state, dt = jnp.broadcast_arrays(state, dt[..., None])
+    dt = dt[..., 0]
+    r0v, v0v = state[..., :3], state[..., 3:]
+    r0 = norm(r0v)
+    r0 = jnp.where(r0 > 0, r0, jnp.nan)
+    sqrt_mu = jnp.sqrt(jnp.asarray(mu, jnp.float64))
+    sigma0 = jnp.sum(r0v * v0v, -1) / sqrt_mu
+    alpha = 2.0 / r0 - jnp.sum(v0v * v0v, -1) / mu  # 1/a
+
+    # Ellipses: remove whole periods (exact for two-body motion), so the iteration sees |dt| <= T/2.
+    alpha_pos = jnp.where(alpha > 0, alpha, 1.0)
+    T = 2.0 * jnp.pi / (sqrt_mu * alpha_pos**1.5)
+    dt_red = jnp.where(alpha > 0, dt - T * lax.stop_gradient(jnp.round(dt / T)), dt)
+
+    chi = _universal_anomaly(dt_red, r0, sigma0, alpha, sqrt_mu * jnp.ones_like(dt))
+    z = alpha * chi * chi
+    c, s = stumpff(z)
+    f = 1.0 - chi * chi / r0 * c
+    g = dt_red - chi**3 * s / sqrt_mu
+    r = f[..., None] * r0v + g[..., None] * v0v
+    rn = norm(r)
+    fdot = sqrt_mu / (rn * r0) * chi * (z * s - 1.0)
+    gdot = 1.0 - chi * chi / rn * c
+    v = fdot[..., None] * r0v + gdot[..., None] * v0v
+    return jnp.concatenate([r, v], axis=-1)

@@ -1,0 +1,77 @@
+"""Numerical propagation with diffrax: `propagate(state0, ts, model, solver=...)`.
+
+States at t = 0 (the model's epoch) are integrated to the requested output times. A batch of initial
+states (..., 6) is solved lane by lane under `jax.vmap`, each lane with its own step control.
+"""
+from __future__ import annotations
+
+from functools import partial
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._array import check_finite, check_last_axis, f64, is_concrete
+from .forces import ForceModel
+from .solvers import get_solver
+
+DEFAULT_MODEL = ForceModel()
+
+
+@partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
+def _propagate(state0, ts, model, solver_name, rtol, atol, max_steps, step_s, throw):
+    solver = get_solver(solver_name)
+    term = diffrax.ODETerm(model.vector_field)
+    t1 = ts[-1]
+    if step_s is None:
+        controller = diffrax.PIDController(rtol=rtol, atol=atol)
+        dt0 = None
+    else:
+        controller = diffrax.ConstantStepSize()
+        dt0 = jnp.sign(t1) * step_s
+
+    def one(y0):
+        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=t1, dt0=dt0, y0=y0,
+                                  saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
+                                  max_steps=max_steps, throw=throw)
+        return sol.ys
+
+    flat = state0.reshape(-1, 6)
+    ys = jax.vmap(one)(flat)
+    return ys.reshape(state0.shape[:-1] + ts.shape + (6,))
+
+
+def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dopri8", rtol: float = 1e-12,
+              atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True):
+    """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t = 0.
+
+    model: a `ForceModel` (default: two-body about the Earth). solver: a name from `solver_names()`
+    (diffrax or MATLAB names). rtol/atol: adaptive step tolerances; step_s: a fixed step instead.
+    ts must be monotonic and on one side of 0 (backward propagation: ts <= 0, decreasing).
+    throw=True raises if a lane fails (max_steps, a NaN); throw=False fills that lane with inf instead,
+    the right choice for large batches where one bad lane must not stop the others.
+    """
+    model = DEFAULT_MODEL if model is None else model
+    if not isinstance(model, ForceModel):
+        raise TypeError(f"model must be a ForceModel, got {type(model).__name__}")
+    get_solver(solver)  # clear error on an unknown name, before tracing
+    check_last_axis("state0", state0, 6)
+    check_finite("state0", state0)
+    ts = f64(jnp.atleast_1d(f64(ts)))
+    if ts.ndim != 1:
+        raise ValueError(f"ts must be one-dimensional, got shape {ts.shape}")
+    if is_concrete(ts):
+        t = np.asarray(ts)
+        d = np.diff(t)
+        forward, backward = np.all(d >= 0) and t[0] >= 0, np.all(d <= 0) and t[0] <= 0
+        if not np.all(np.isfinite(t)) or not (forward or backward):
+            raise ValueError("ts must be finite, monotonic and on one side of the epoch (t = 0)")
+        if t[-1] == 0.0:
+            raise ValueError("ts must reach away from t = 0")
+    if step_s is not None and not step_s > 0:
+        raise ValueError(f"step_s must be positive, got {step_s}")
+    if not (rtol > 0 and atol > 0):
+        raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
+    return _propagate(f64(state0), ts, model, solver.strip().lower(), float(rtol), float(atol), int(max_steps),
+                      None if step_s is None else float(step_s), bool(throw))

@@ -1,0 +1,117 @@
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import homa_jax as hj
+from conftest import ONE_MM
+
+MU = hj.EARTH.mu
+deg = np.radians
+X0 = np.asarray(hj.coe_to_rv(np.array([14000.0, 0.5, deg(60), deg(80), deg(10), deg(170)]), MU))
+
+
+def test_two_body_propagation_matches_kepler():
+    ts = np.linspace(0, 2 * 16486.0, 9)
+    traj = hj.propagate(X0, ts)
+    ref = hj.kepler(X0, ts, MU)
+    assert traj.shape == (9, 6)
+    assert float(jnp.max(jnp.linalg.norm(traj[:, :3] - ref[:, :3], axis=-1))) < 10 * ONE_MM
+
+
+def test_backward_propagation():
+    ts = -np.linspace(0, 5000.0, 3)
+    traj = hj.propagate(X0, ts)
+    np.testing.assert_allclose(traj[-1], hj.kepler(X0, ts[-1], MU), atol=1e-8)
+
+
+@pytest.mark.parametrize("solver", ["ode45", "ode23", "ode113", "tsit5", "ode15s", "ode23s", "ode23t"])
+def test_solver_catalogue_reaches_kepler(solver):
+    ts = np.array([0.0, 3000.0])
+    traj = hj.propagate(X0, ts, solver=solver, rtol=1e-9, atol=1e-9)
+    err = float(jnp.linalg.norm(traj[-1, :3] - hj.kepler(X0, 3000.0, MU)[:3]))
+    assert err < 1e-2  # 10 m at rtol 1e-9 over 3000 s, every method
+
+
+def test_unknown_solver_lists_valid_names():
+    with pytest.raises(ValueError, match="ode45.*"):
+        hj.propagate(X0, [0.0, 10.0], solver="rk4000")
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(ValueError, match="shape"):
+        hj.propagate(X0[:5], [0.0, 1.0])
+    with pytest.raises(ValueError, match="NaN"):
+        hj.propagate(X0 * np.nan, [0.0, 1.0])
+    with pytest.raises(ValueError, match="monotonic"):
+        hj.propagate(X0, [0.0, 10.0, 5.0])
+    with pytest.raises(ValueError, match="monotonic"):
+        hj.propagate(X0, [-10.0, 10.0])
+
+
+def test_batched_propagation_shapes():
+    xs = np.stack([X0, X0 * 1.01, X0 * 0.99]).reshape(3, 1, 6)
+    traj = hj.propagate(xs, np.linspace(0, 100.0, 4))
+    assert traj.shape == (3, 1, 4, 6)
+
+
+def test_j2_nodal_regression_matches_secular_theory():
+    # secular rate of the node: dRAAN/dt = -3/2 n J2 (R/p)^2 cos i (Vallado eq. 9-41)
+    a, e, i = 7000.0, 0.01, deg(50)
+    x0 = hj.coe_to_rv(np.array([a, e, i, deg(30), deg(40), 0.0]), MU)
+    T = float(hj.period(a, MU))
+    n_orbits = 10
+    model = hj.ForceModel(gravity="J2")
+    traj = hj.propagate(x0, np.array([0.0, n_orbits * T]), model, rtol=1e-11, atol=1e-11)
+    raan = np.asarray(hj.rv_to_coe(traj, MU))[:, 3]
+    j2, R = hj.EARTH.zonal[0], hj.EARTH.radius
+    rate = -1.5 * np.sqrt(MU / a**3) * j2 * (R / (a * (1 - e * e))) ** 2 * np.cos(i)
+    # osculating vs mean elements differ by short-period terms of order J2 (~1e-3 of the drift here)
+    np.testing.assert_allclose(raan[-1] - raan[0], rate * n_orbits * T, rtol=2e-2)
+
+
+def test_zonal_acceleration_is_gradient_of_potential():
+    from homa_jax.dynamics.forces import zonal_acceleration, zonal_potential
+    r = np.array([5000.0, 3000.0, 4000.0])
+    z = hj.EARTH.zonal
+    acc = np.asarray(zonal_acceleration(np.concatenate([r, np.zeros(3)]), MU, hj.EARTH.radius, z))
+    fd = np.zeros(3)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = 1e-3
+        fd[j] = (zonal_potential(r + e, MU, hj.EARTH.radius, z) - zonal_potential(r - e, MU, hj.EARTH.radius, z)) / 2e-3
+    np.testing.assert_allclose(acc, fd, rtol=1e-7)
+    # J2 alone against the textbook closed form (Vallado eq. 8-30)
+    j2, R = z[0], hj.EARTH.radius
+    rn = np.linalg.norm(r)
+    k = -1.5 * j2 * MU * R**2 / rn**5
+    closed = k * np.array([r[0] * (1 - 5 * r[2] ** 2 / rn**2), r[1] * (1 - 5 * r[2] ** 2 / rn**2),
+                           r[2] * (3 - 5 * r[2] ** 2 / rn**2)])
+    acc_j2 = np.asarray(zonal_acceleration(np.concatenate([r, np.zeros(3)]), MU, R, z[:1]))
+    np.testing.assert_allclose(acc_j2, closed, rtol=1e-12)
+
+
+def test_user_term_composes():
+    push = lambda t, y: jnp.broadcast_to(jnp.array([0.0, 0.0, 1e-6]), y[..., :3].shape)
+    model = hj.ForceModel(extra=(push,))
+    traj = hj.propagate(X0, np.array([0.0, 100.0]), model)
+    ref = hj.kepler(X0, 100.0, MU)
+    # a constant 1e-6 km/s^2 along z adds about a t^2 / 2 = 5 m
+    assert abs(float(traj[-1, 2] - ref[2]) - 0.5e-6 * 100.0**2) < 1e-4
+
+
+def test_force_model_refuses_what_it_does_not_have():
+    with pytest.raises(ValueError, match="J2"):
+        hj.ForceModel(gravity="J9")
+    with pytest.raises(ValueError, match="zonal terms only up to"):
+        hj.ForceModel(central="mars", gravity="J4")
+    with pytest.raises(NotImplementedError, match="drag"):
+        hj.ForceModel(drag={"cd": 2.2})
+    with pytest.raises(ValueError, match="unknown body"):
+        hj.ForceModel(central="pluto")
+
+
+def test_any_body_can_be_central():
+    x0 = hj.coe_to_rv(np.array([3000.0, 0.1, 0.3, 0.0, 0.0, 0.0]), hj.MOON.mu)
+    model = hj.ForceModel(central=hj.MOON)
+    traj = hj.propagate(x0, np.array([0.0, 3600.0]), model)
+    np.testing.assert_allclose(traj[-1, :3], hj.kepler(x0, 3600.0, hj.MOON.mu)[:3], atol=1e-5)

@@ -1,0 +1,79 @@
+import erfa
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+import homa_jax as hj
+from homa_jax.frames import gcrf_to_itrf_matrix, geodetic_to_itrf, itrf_to_geodetic
+from homa_jax.time import epoch_times, gmst, parse_epoch, tai_minus_utc
+from conftest import ARCSEC, ONE_MM
+
+EPOCHS = ["1985-03-17T04:00:00Z", "2000-01-01T12:00:00Z", "2016-12-31T23:59:59Z", "2024-01-01T00:00:00Z",
+          "2031-06-15T18:30:12.25Z"]
+
+
+@pytest.mark.parametrize("epoch", EPOCHS)
+def test_epoch_parsing_matches_erfa(epoch):
+    # compared in TT: ERFA's UTC quasi-Julian date stretches leap-second days to 86401 s, ours does not
+    jd1, jd2 = parse_epoch(epoch)
+    y, mo, d = int(epoch[:4]), int(epoch[5:7]), int(epoch[8:10])
+    hh, mm, ss = int(epoch[11:13]), int(epoch[14:16]), float(epoch[17:-1])
+    tt_ref = erfa.taitt(*erfa.utctai(*erfa.dtf2d("UTC", y, mo, d, hh, mm, ss)))
+    _, tt = epoch_times((jd1, jd2), 0.0)
+    assert abs((tt[0] - tt_ref[0]) + (float(tt[1]) - tt_ref[1])) * 86400 < 1e-6
+    assert float(tai_minus_utc(jd1 + jd2)) == erfa.dat(y, mo, d, (jd2 + 0.5) % 1.0)
+
+
+@pytest.mark.parametrize("epoch", EPOCHS)
+def test_gmst_matches_erfa_gmst06(epoch):
+    ut1, tt = epoch_times(parse_epoch(epoch), np.array([0.0, 43210.0]))
+    ours = np.asarray(gmst(ut1, tt))
+    ref = erfa.gmst06(ut1[0], np.asarray(ut1[1]), tt[0], np.asarray(tt[1]))
+    assert np.max(np.abs(np.angle(np.exp(1j * (ours - ref))))) < 1e-3 * ARCSEC
+
+
+@pytest.mark.parametrize("epoch", EPOCHS)
+def test_earth_rotation_within_25_arcsec_of_iau2006(epoch):
+    # the simplified chain (precession + GMST) against ERFA's full IAU 2006/2000A, UT1 = UTC, no polar motion
+    ut1, tt = epoch_times(parse_epoch(epoch), 0.0)
+    R = np.asarray(gcrf_to_itrf_matrix(epoch, 0.0))
+    ref = erfa.c2t06a(tt[0], float(tt[1]), ut1[0], float(ut1[1]), 0.0, 0.0)
+    angle = np.arccos(np.clip((np.trace(R @ ref.T) - 1) / 2, -1, 1))
+    assert angle < 25 * ARCSEC
+
+
+@settings(max_examples=100, deadline=None)
+@given(lat=st.floats(-np.pi / 2, np.pi / 2), lon=st.floats(-np.pi, np.pi), alt=st.floats(-100.0, 100000.0))
+def test_geodetic_roundtrip_and_erfa(lat, lon, alt):
+    r = np.asarray(geodetic_to_itrf(lat, lon, alt))
+    la, lo, al = (float(v) for v in itrf_to_geodetic(r))
+    assert abs(al - alt) < ONE_MM
+    assert abs(la - lat) < 1e-12
+    if abs(abs(lat) - np.pi / 2) > 1e-9:
+        assert abs(np.angle(np.exp(1j * (lo - lon)))) < 1e-12
+    e_lon, e_lat, e_alt = erfa.gc2gd(1, r * 1000.0)  # WGS-84
+    # compared on the ground in metres: ERFA's closed form itself drifts by ~1e-11 rad at 1e5 km altitude
+    assert abs(e_lat - la) * np.linalg.norm(r) < ONE_MM and abs(e_alt / 1000.0 - al) < ONE_MM
+
+
+def test_ground_track_shape_and_earth_rotation_rate():
+    # a geostationary satellite stays over one longitude; the Earth turns 15.04 deg/h under inertial space
+    a = (hj.EARTH.mu / hj.EARTH.rotation_rate**2) ** (1 / 3)
+    x0 = hj.coe_to_rv(np.array([a, 0.0, 0.0, 0.0, 0.0, 0.0]), hj.EARTH.mu)
+    ts = np.linspace(0.0, 86164.0, 25)
+    traj = hj.kepler(x0, ts, hj.EARTH.mu)
+    lat, lon, alt = hj.geodetic(traj, "2024-01-01T00:00:00Z", ts)
+    assert lat.shape == lon.shape == alt.shape == (25,)
+    assert np.max(np.abs(np.angle(np.exp(1j * np.radians(lon - lon[0]))))) < np.radians(0.01)
+    # the GCRF equator is tilted from the equator of 2024 by 24 years of precession, ~0.134 deg
+    assert 0.12 < np.max(np.abs(lat)) < 0.15
+    inertial = np.tile(np.array([7000.0, 0, 0, 0, 0, 0]), (2, 1))
+    _, lon2, _ = hj.geodetic(inertial, "2024-01-01T00:00:00Z", np.array([0.0, 3600.0]))
+    assert abs(float((lon2[0] - lon2[1]) % 360) - 15.041) < 1e-3
+
+
+@pytest.mark.parametrize("bad, match", [("2024-13-01T00:00:00Z", "month"), ("yesterday", "ISO"),
+                                        ("1960-01-01T00:00:00Z", "1972"), ("2024-01-01T25:00:00Z", "range")])
+def test_bad_epochs_are_refused(bad, match):
+    with pytest.raises(ValueError, match=match):
+        parse_epoch(bad)
