@@ -1,0 +1,134 @@
+"""The `homa` command line: `homa orbit` (orbit analysis and figures); see `homa --help`."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_CASE = "homa-sec5.1"
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="homa", description="homa_jax: orbit propagation, analysis and rendezvous "
+                                "design (a JAX rebuild of the HOMA toolbox).")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    o = sub.add_parser("orbit", help="convert and propagate one orbit, print every representation, write figures",
+                       description="Give the orbit as a named case, classical elements or a state vector "
+                                   f"(default: the case {DEFAULT_CASE!r}, the HOMA paper's Sec. 5.1).")
+    g = o.add_mutually_exclusive_group()
+    g.add_argument("--case", help="a named orbit (see --list-cases)")
+    g.add_argument("--coe", nargs=6, type=float, metavar=("A_KM", "E", "I_DEG", "RAAN_DEG", "ARGP_DEG", "NU_DEG"),
+                   help="classical elements, km and degrees")
+    g.add_argument("--state", nargs=6, type=float, metavar=("X", "Y", "Z", "VX", "VY", "VZ"),
+                   help="inertial state, km and km/s")
+    o.add_argument("--list-cases", action="store_true", help="list the named orbits and exit")
+    o.add_argument("--central", default=None, help="central body (default: earth, or the case's)")
+    o.add_argument("--epoch", default=None, help="UTC epoch, ISO 8601 (default 2024-01-01T00:00:00Z or the case's)")
+    o.add_argument("--revs", type=float, default=1.0, help="revolutions to propagate (ellipses; default 1)")
+    o.add_argument("--duration", type=float, default=None, help="propagation span in seconds (overrides --revs)")
+    o.add_argument("--points", type=int, default=721, help="output samples (default 721)")
+    o.add_argument("--out", default="out/orbit", help="folder for the figures and report (default out/orbit)")
+    o.add_argument("--no-figures", action="store_true", help="print the report only")
+    return p
+
+
+def _fail(msg: str) -> int:
+    print(f"homa: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def cmd_orbit(args) -> int:
+    import homa_jax as hj
+    from homa_jax.analysis import describe, format_report, two_body_history
+    from homa_jax.cases import CASES, get_case
+
+    if args.list_cases:
+        for c in CASES.values():
+            print(f"{c.name:24s} {c.description}")
+        return 0
+    epoch, central_name = "2024-01-01T00:00:00Z", "earth"
+    if args.coe is not None:
+        coe = np.array(args.coe, float)
+        coe[2:] = np.radians(coe[2:])
+        central = hj.constants.body(args.central or central_name)
+        state0 = np.asarray(hj.coe_to_rv(hj.validate_coe(coe, "--coe"), central.mu))
+        label = "user elements"
+    elif args.state is not None:
+        state0 = np.array(args.state, float)
+        if not np.all(np.isfinite(state0)) or np.linalg.norm(state0[:3]) == 0:
+            return _fail("--state must be finite with a non-zero position")
+        central = hj.constants.body(args.central or central_name)
+        label = "user state"
+    else:
+        case = get_case(args.case or DEFAULT_CASE)
+        central = hj.constants.body(args.central or case.central)
+        epoch = case.epoch
+        state0 = np.asarray(hj.coe_to_rv(hj.validate_coe(case.coe(), case.name), central.mu))
+        label = f"{case.name}: {case.description}"
+    epoch = args.epoch or epoch
+    hj.time.parse_epoch(epoch)  # clear error on a bad epoch before any work
+
+    info = describe(state0, central)
+    print(f"# {label}  (epoch {epoch})")
+    print(format_report(info))
+    if args.duration is not None:
+        duration = args.duration
+    elif "period_s" in info:
+        duration = args.revs * info["period_s"]
+    else:
+        duration = 4.0 * info["r_km"] / info["v_km_s"]  # open orbit: a few r/v time constants
+    if not duration > 0:
+        return _fail("the propagation span must be positive (--duration or --revs)")
+    if args.points < 2:
+        return _fail("--points must be at least 2")
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "orbit.json").write_text(json.dumps({"label": label, "epoch": epoch, **info}, indent=2))
+    if args.no_figures:
+        return 0
+    import matplotlib.pyplot as plt
+
+    from homa_jax import plot
+
+    ts, traj = two_body_history(state0, duration, args.points, central)
+    coe_hist = np.asarray(hj.rv_to_coe(traj, central.mu))
+    written = [plot.plot_orbit_3d(traj, central, labels=[label], points=traj[:1], point_labels=["t0"],
+                                  path=out / "orbit_3d.png"),
+               plot.plot_state_history(ts, traj, path=out / "state_history.png"),
+               plot.plot_element_history(ts, coe_hist, path=out / "element_history.png")]
+    if central.name == "earth":
+        lat, lon, _ = hj.geodetic(traj, epoch, ts)
+        written.append(plot.plot_ground_track(np.asarray(lat), np.asarray(lon), title=f"Ground track: {label}",
+                                              path=out / "ground_track.png"))
+    if info["coe"]["e"] < 1:
+        e = info["coe"]["e"]
+        nu = coe_hist[:, 5]
+        written.append(plot.plot_anomalies(ts, hj.true_to_mean(nu, e), hj.true_to_eccentric(nu, e), nu,
+                                           hj.flight_path_angle(nu, e), path=out / "anomalies.png"))
+    for fig in written:
+        plt.close(fig)
+    print(f"wrote {out}/orbit.json and {len(written)} figures to {out}/")
+    return 0
+
+
+def main(argv=None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 0
+    try:
+        if args.command == "orbit":
+            return cmd_orbit(args)
+    except (ValueError, TypeError, NotImplementedError) as exc:
+        return _fail(str(exc))
+    parser.error(f"unknown command {args.command!r}")
+    return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,167 @@
+"""Matplotlib figures of the HOMA paper: orbit views, ground tracks, histories and anomalies."""
+from __future__ import annotations
+
+from functools import lru_cache
+from importlib import resources
+from pathlib import Path
+
+import matplotlib.pyplot as plt  # without a display matplotlib falls back to Agg by itself
+import numpy as np
+
+from ..constants import EARTH, Body
+
+
+def save(fig, path) -> Path:
+    """Save a figure (PNG unless the suffix says otherwise), creating the folder; returns the path."""
+    path = Path(path)
+    if not path.suffix:
+        path = path.with_suffix(".png")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120, bbox_inches="tight")
+    return path
+
+
+def _finish(fig, path):
+    if path is not None:
+        save(fig, path)
+    return fig
+
+
+@lru_cache(maxsize=1)
+def coastlines():
+    """Natural Earth 1:110m coastlines (lon, lat in degrees, NaN-separated), shipped with the package."""
+    with resources.files("homa_jax.plot").joinpath("data/ne_110m_coastline.npz").open("rb") as f:
+        data = np.load(f)
+        return data["lon"].astype(float), data["lat"].astype(float)
+
+
+def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, point_labels=None,
+                  title=None, path=None):
+    """3D view of one or more trajectories (each (N, 6) or (N, 3), km) around the central body.
+
+    points: optional (M, 3) positions to mark (impulses, apsides)."""
+    trajs = [np.asarray(t) for t in (trajectories if isinstance(trajectories, (list, tuple)) else [trajectories])]
+    fig = plt.figure(figsize=(7, 7))
+    ax = fig.add_subplot(projection="3d")
+    u, v = np.mgrid[0 : 2 * np.pi : 40j, 0 : np.pi : 20j]
+    R = body.radius
+    ax.plot_surface(R * np.cos(u) * np.sin(v), R * np.sin(u) * np.sin(v), R * np.cos(v), color="tab:blue",
+                    alpha=0.35, linewidth=0)
+    for k, t in enumerate(trajs):
+        label = labels[k] if labels is not None else None
+        ax.plot(t[:, 0], t[:, 1], t[:, 2], lw=1.4, label=label)
+    if points is not None:
+        p = np.atleast_2d(np.asarray(points))
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], color="red", s=25, depthshade=False, zorder=5)
+        for j, txt in enumerate(point_labels or []):
+            ax.text(p[j, 0], p[j, 1], p[j, 2], f" {txt}", fontsize=8)
+    extent = max(R, max(np.nanmax(np.abs(t[:, :3])) for t in trajs))
+    for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
+        setter(-extent, extent)
+    ax.set_box_aspect((1, 1, 1))
+    ax.set_xlabel("x (km)")
+    ax.set_ylabel("y (km)")
+    ax.set_zlabel("z (km)")
+    ax.set_title(title or f"Orbit around the {body.name.capitalize()}")
+    if labels is not None:
+        ax.legend(loc="upper left", fontsize=8)
+    return _finish(fig, path)
+
+
+def _split_at_dateline(lon, lat):
+    """Insert NaN where the track jumps across +-180 deg, so it is not drawn across the map."""
+    lon, lat = np.asarray(lon, float), np.asarray(lat, float)
+    jumps = np.where(np.abs(np.diff(lon)) > 180.0)[0] + 1
+    return np.insert(lon, jumps, np.nan), np.insert(lat, jumps, np.nan)
+
+
+def plot_ground_track(lat_deg, lon_deg, labels=None, markers=None, marker_sizes=None, marker_labels=None,
+                      title="Ground track", path=None):
+    """Ground track(s) on a world map with coastlines, wrapped at the date line.
+
+    lat_deg, lon_deg: arrays (N,) or lists of them. markers: optional (M, 2) [lat, lon] points
+    (e.g. impulses), sized by marker_sizes."""
+    lats = lat_deg if isinstance(lat_deg, (list, tuple)) else [lat_deg]
+    lons = lon_deg if isinstance(lon_deg, (list, tuple)) else [lon_deg]
+    fig, ax = plt.subplots(figsize=(11, 5.5))
+    clon, clat = coastlines()
+    ax.plot(clon, clat, color="0.35", lw=0.6)
+    for k, (la, lo) in enumerate(zip(lats, lons)):
+        lo_s, la_s = _split_at_dateline(lo, la)
+        line, = ax.plot(lo_s, la_s, lw=1.3, label=labels[k] if labels else None)
+        ax.plot(lo_s[0], la_s[0], "o", color=line.get_color(), ms=5)
+    if markers is not None:
+        m = np.atleast_2d(np.asarray(markers, float))
+        sizes = 40 if marker_sizes is None else 40 + 260 * np.asarray(marker_sizes) / max(np.max(marker_sizes), 1e-12)
+        ax.scatter(m[:, 1], m[:, 0], s=sizes, facecolors="none", edgecolors="red", lw=1.5, zorder=5)
+        for j, txt in enumerate(marker_labels or []):
+            ax.annotate(txt, (m[j, 1], m[j, 0]), textcoords="offset points", xytext=(5, 5), fontsize=8)
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-90, 90)
+    ax.set_xticks(np.arange(-180, 181, 30))
+    ax.set_yticks(np.arange(-90, 91, 30))
+    ax.set_xlabel("longitude (deg)")
+    ax.set_ylabel("latitude (deg)")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.set_title(title)
+    if labels:
+        ax.legend(loc="lower left", fontsize=8)
+    return _finish(fig, path)
+
+
+def plot_state_history(t_s, states, labels=("chaser",), title="Position and velocity", path=None):
+    """Position and velocity components against time (hours); states (N, 6) or a list of them."""
+    series = states if isinstance(states, (list, tuple)) else [states]
+    t_h = np.asarray(t_s) / 3600.0
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    for k, s in enumerate(series):
+        s = np.asarray(s)
+        style = "-" if k == 0 else "--"
+        name = labels[k] if k < len(labels) else f"#{k}"
+        for j, comp in enumerate("xyz"):
+            axes[0].plot(t_h, s[:, j], style, label=f"{comp} {name}")
+            axes[1].plot(t_h, s[:, 3 + j], style, label=f"v{comp} {name}")
+    axes[0].set_ylabel("position (km)")
+    axes[1].set_ylabel("velocity (km/s)")
+    axes[1].set_xlabel("time (h)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    axes[0].set_title(title)
+    return _finish(fig, path)
+
+
+def plot_element_history(t_s, coe, title="Classical elements", path=None):
+    """a, e, i, RAAN, argp and true anomaly against time; coe (N, 6) in km and radians."""
+    coe = np.asarray(coe)
+    t_h = np.asarray(t_s) / 3600.0
+    names = ["a (km)", "e", "i (deg)", "RAAN (deg)", "argp (deg)", "true anomaly (deg)"]
+    fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
+    for j, ax in enumerate(axes.T.ravel()):
+        values = coe[:, j] if j < 2 else np.degrees(coe[:, j])
+        ax.plot(t_h, values, lw=1.2)
+        ax.set_ylabel(names[j])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (h)")
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _finish(fig, path)
+
+
+def plot_anomalies(t_s, mean, eccentric, true, fpa, title="Anomalies over one orbit", path=None):
+    """Mean, eccentric and true anomaly and flight path angle (radians in, degrees drawn) against time."""
+    t_h = np.asarray(t_s) / 3600.0
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for values, name in ((mean, "mean"), (eccentric, "eccentric"), (true, "true")):
+        axes[0].plot(t_h, np.degrees(np.mod(np.asarray(values), 2 * np.pi)), label=f"{name} anomaly")
+    axes[0].set_ylabel("anomaly (deg)")
+    axes[0].legend()
+    axes[1].plot(t_h, np.degrees(np.asarray(fpa)), color="tab:red")
+    axes[1].set_ylabel("flight path angle (deg)")
+    axes[1].set_xlabel("time (h)")
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].set_title(title)
+    return _finish(fig, path)

@@ -1,0 +1,88 @@
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import homa_jax as hj
+from homa_jax import cli, plot
+from homa_jax.plot.figures import _split_at_dateline, coastlines
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_homa_help(capsys):
+    assert cli.main([]) == 0
+    assert "orbit" in capsys.readouterr().out
+
+
+def test_homa_orbit_default_is_homa_sec5_1(tmp_path, capsys):
+    assert cli.main(["orbit", "--out", str(tmp_path), "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert "homa-sec5.1" in text and "16485.5" in text
+    info = json.loads((tmp_path / "orbit.json").read_text())
+    np.testing.assert_allclose(info["state_km_km_s"][:3], [-3592.04, -20371.47, 0.0], atol=0.01)
+
+
+def test_homa_orbit_writes_figures(tmp_path):
+    assert cli.main(["orbit", "--case", "molniya", "--out", str(tmp_path), "--points", "200"]) == 0
+    for name in ("orbit_3d", "ground_track", "state_history", "element_history", "anomalies"):
+        f = tmp_path / f"{name}.png"
+        assert f.exists() and f.stat().st_size > 10_000, name
+
+
+def test_homa_orbit_from_state_and_elements(tmp_path, capsys):
+    assert cli.main(["orbit", "--state", "7000", "0", "0", "0", "7.5", "1", "--out", str(tmp_path), "--no-figures"]) == 0
+    assert "classical" in capsys.readouterr().out
+    assert cli.main(["orbit", "--coe", "3000", "0.1", "10", "0", "0", "0", "--central", "moon", "--out",
+                     str(tmp_path), "--no-figures"]) == 0
+    assert "moon" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["orbit", "--coe", "7000", "1.5", "0", "0", "0", "0"], "hyperbola"),
+    (["orbit", "--case", "nope"], "known cases"),
+    (["orbit", "--central", "vulcan"], "unknown body"),
+    (["orbit", "--epoch", "2024-02-30T00:00:00Z"], "day is out of range"),
+    (["orbit", "--duration", "-5"], "positive"),
+])
+def test_homa_orbit_bad_input_is_named(argv, message, capsys, tmp_path):
+    assert cli.main(argv + ["--out", str(tmp_path), "--no-figures"]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_console_script_runs():
+    r = subprocess.run([sys.executable, "-m", "homa_jax.cli", "orbit", "--list-cases"], capture_output=True, text=True)
+    assert r.returncode == 0 and "geo-teardrop" in r.stdout
+
+
+def test_coastlines_are_shipped_and_plausible():
+    lon, lat = coastlines()
+    ok = np.isfinite(lon)
+    assert ok.sum() > 4000
+    assert np.all(np.abs(lon[ok]) <= 180) and np.all(np.abs(lat[ok]) <= 90)
+
+
+def test_ground_track_is_broken_at_the_date_line():
+    lon = np.array([170.0, 179.0, -179.0, -170.0])
+    lat = np.array([0.0, 1.0, 2.0, 3.0])
+    lo, la = _split_at_dateline(lon, lat)
+    assert np.isnan(lo[2]) and lo.size == 5 and la[3] == 2.0
+
+
+def test_figures_save_png(tmp_path):
+    ts = np.linspace(0, 6000, 50)
+    traj = np.asarray(hj.kepler(hj.coe_to_rv(np.array([7000.0, 0.01, 0.9, 0.0, 0.0, 0.0]), hj.EARTH.mu), ts,
+                                hj.EARTH.mu))
+    fig = plot.plot_orbit_3d(traj, path=tmp_path / "a")
+    assert (tmp_path / "a.png").exists() and fig is not None
+
+
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-4]_*.py")))
+def test_examples_run(script, tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert list(tmp_path.glob("*.png"))
