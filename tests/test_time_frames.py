@@ -51,9 +51,11 @@ def test_geodetic_roundtrip_and_erfa(lat, lon, alt):
     assert abs(la - lat) < 1e-12
     if abs(abs(lat) - np.pi / 2) > 1e-9:
         assert abs(np.angle(np.exp(1j * (lo - lon)))) < 1e-12
-    e_lon, e_lat, e_alt = erfa.gc2gd(1, r * 1000.0)  # WGS-84
-    # compared on the ground in metres: ERFA's closed form itself drifts by ~1e-11 rad at 1e5 km altitude
-    assert abs(e_lat - la) * np.linalg.norm(r) < ONE_MM and abs(e_alt / 1000.0 - al) < ONE_MM
+    if alt < 2000.0:
+        # ERFA's closed form (Fukushima 2006) is meant for points near the ellipsoid: above ~10,000 km it
+        # drifts by 1e-11 rad (about 1 mm) while our iteration stays exact (the round trip above)
+        e_lon, e_lat, e_alt = erfa.gc2gd(1, r * 1000.0)  # WGS-84
+        assert abs(e_lat - la) * np.linalg.norm(r) < ONE_MM / 10 and abs(e_alt / 1000.0 - al) < ONE_MM / 10
 
 
 def test_ground_track_shape_and_earth_rotation_rate():
