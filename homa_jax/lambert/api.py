@@ -1,0 +1,81 @@
+"""Public Lambert functions: `lambert` (jit-friendly, NaN on failure), `lambert_with_status`,
+`lambert_all` (every solution up to a number of revolutions, with a mask) and `solve_lambert` (an edge
+wrapper that raises clear errors).
+
+Conventions: r1, r2 (..., 3) in km, tof (...) in s, mu in km^3/s^2, results in km/s; leading shapes
+broadcast. `prograde=True` means motion counter-clockwise about +z (angular momentum with h_z >= 0).
+For revs >= 1 there are two solutions, Izzo's two branches: `branch="left"` has the smaller x and the
+smaller semi-major axis (Der's "high" path), `branch="right"` the larger x and semi-major axis (Der's
+"low" path); pykep orders its multi-revolution solutions the same way.
+Degenerate geometry: at a transfer angle of exactly 0 or 180 degrees the transfer plane is undefined and
+the result is NaN (not ok); near those angles the solution is well defined but ill-conditioned.
+Float32 inputs are promoted to float64 (the whole core computes in float64).
+"""
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+
+from .._array import check_finite, check_last_axis, f64, is_concrete
+from .izzo import lambert_izzo
+
+_BRANCHES = ("left", "right")
+
+
+def _check_static(revs, branch):
+    if isinstance(revs, bool) or not isinstance(revs, (int, np.integer)) or revs < 0:
+        raise ValueError(f"revs must be a non-negative integer (static), got {revs!r}")
+    if branch not in _BRANCHES:
+        raise ValueError(f"branch must be 'left' or 'right', got {branch!r}")
+
+
+def lambert_with_status(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
+    """(v1, v2, ok): velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions."""
+    _check_static(revs, branch)
+    return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), int(revs), bool(prograde), branch == "right")
+
+
+def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
+    """(v1, v2) in km/s; NaN where there is no solution (see `lambert_with_status` for the flag)."""
+    v1, v2, _ = lambert_with_status(r1, r2, tof, mu, revs, prograde, branch)
+    return v1, v2
+
+
+def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
+    """Every solution with 0..max_revs revolutions: v1, v2 (..., K, 3), ok (..., K), revs (K,), right (K,).
+
+    K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, 2 right, ...]."""
+    _check_static(max_revs, "left")
+    plan = [(0, False)] + [(m, right) for m in range(1, max_revs + 1) for right in (False, True)]
+    outs = [lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), m, bool(prograde), right) for m, right in plan]
+    v1 = jnp.stack([o[0] for o in outs], axis=-2)
+    v2 = jnp.stack([o[1] for o in outs], axis=-2)
+    ok = jnp.stack([o[2] for o in outs], axis=-1)
+    return v1, v2, ok, np.array([m for m, _ in plan]), np.array([r for _, r in plan])
+
+
+def solve_lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
+    """Edge wrapper of `lambert`: the same result, or a ValueError that says why there is no solution."""
+    _check_static(revs, branch)
+    check_last_axis("r1", r1, 3)
+    check_last_axis("r2", r2, 3)
+    for name, value in (("r1", r1), ("r2", r2), ("tof", tof), ("mu", mu)):
+        check_finite(name, value)
+    r1a, r2a, tofa = np.asarray(r1, float), np.asarray(r2, float), np.asarray(tof, float)
+    if not np.all(np.asarray(mu) > 0):
+        raise ValueError(f"mu must be positive, got {mu}")
+    if np.any(tofa <= 0):
+        raise ValueError(f"tof must be positive, got {tofa[tofa <= 0]} s")
+    if np.any(np.linalg.norm(r1a, axis=-1) == 0) or np.any(np.linalg.norm(r2a, axis=-1) == 0):
+        raise ValueError("r1 and r2 must be non-zero position vectors")
+    v1, v2, ok = lambert_with_status(r1a, r2a, tofa, mu, revs, prograde, branch)
+    if is_concrete(ok) and not np.all(np.asarray(ok)):
+        r1b, r2b = np.broadcast_arrays(r1a, r2a)
+        cross = np.linalg.norm(np.cross(r1b, r2b), axis=-1) / (np.linalg.norm(r1b, axis=-1) * np.linalg.norm(r2b, axis=-1))
+        if np.any(np.broadcast_to(cross <= 1e-12, np.shape(ok)) & ~np.asarray(ok)):
+            raise ValueError("transfer angle of 0 or 180 degrees: the transfer plane is undefined")
+        if revs > 0:
+            raise ValueError(f"no {revs}-revolution solution: the time of flight is shorter than the minimum "
+                             f"for {revs} revolution(s)")
+        raise ValueError("the Lambert solver did not converge for this geometry")
+    return v1, v2

@@ -1,0 +1,177 @@
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import homa_jax as hj
+from conftest import ONE_MM_S
+
+MU = 398600.4418
+DATA = Path(__file__).parent / "data" / "lambert_pykep.npz"
+DER_R1 = [22592.145603, -1599.915239, -19783.950506]
+DER_R2 = [1922.067697, 4054.157051, -8925.727465]
+
+# (name, mu, r1, r2, tof, kwargs, v1, v2 or None, tolerance km/s): ../shared/REFERENCES.md
+PUBLISHED = [
+    ("curtis_ex5_2", 398600.0, [5000, 10000, 2100], [-14600, 2500, 7000], 3600.0, {},
+     [-5.9925, 1.9254, 3.2456], [-3.3125, -4.1966, -0.38529], 1e-4),
+    ("vallado_ex5_7", MU, [15945.34, 0, 0], [12214.83899, 10249.46731, 0], 76 * 60.0, {},
+     [2.058913, 2.915965, 0], [-3.451565, 0.910315, 0], 1e-6),
+    ("der_i_0rev_prograde", MU, [2249.171260, 1898.007100, 5639.599193], [1744.495443, -4601.556054, 4043.864391],
+     1618.5, {}, [-2.09572809, 3.92602196, -4.94516810], [2.46309613, 0.84490197, 6.10890863], ONE_MM_S),
+    ("der_ii_1rev_prograde_high", MU, DER_R1, DER_R2, 36000.0, dict(revs=1, branch="left"),
+     [0.50335770, 0.61869408, -1.57176904], [-4.18334626, -1.13262727, 6.13307091], ONE_MM_S),
+    ("der_ii_1rev_prograde_low", MU, DER_R1, DER_R2, 36000.0, dict(revs=1, branch="right"),
+     [-2.45759553, 1.16945801, 0.43161258], [-5.53841370, 0.01822220, 5.49641054], ONE_MM_S),
+    ("der_ii_1rev_retrograde_high", MU, DER_R1, DER_R2, 36000.0, dict(revs=1, branch="left", prograde=False),
+     [1.33645655, -0.94654565, 0.30211211], None, ONE_MM_S),
+    ("der_ii_1rev_retrograde_low", MU, DER_R1, DER_R2, 36000.0, dict(revs=1, branch="right", prograde=False),
+     [-1.38861608, -0.47836611, 2.21280154], None, ONE_MM_S),
+    # GMAT's hyperbolic case starts from v1 = (0, 10.35, 5.5) given to 3-4 figures
+    ("gmat_hyperbolic", MU, [7100, 200, 1300], [-38113.5870, 67274.1946, 29309.5799], 12000.0, {},
+     [0, 10.35, 5.5], [-3.6379, 4.4932, 1.7735], 5e-3),
+    ("unit_circle_clockwise", 1.0, [1, 0, 0], [0, 1, 0], 1.5 * np.pi, dict(prograde=False),
+     [0, -1, 0], [1, 0, 0], 1e-12),
+]
+
+
+@pytest.mark.parametrize("case", PUBLISHED, ids=[c[0] for c in PUBLISHED])
+def test_published_lambert_vectors(case):
+    _, mu, r1, r2, tof, kw, v1_ref, v2_ref, tol = case
+    v1, v2 = hj.solve_lambert(np.array(r1, float), np.array(r2, float), tof, mu, **kw)
+    np.testing.assert_allclose(v1, v1_ref, atol=tol)
+    if v2_ref is not None:
+        np.testing.assert_allclose(v2, v2_ref, atol=tol)
+
+
+def test_der_ii_at_5_hours_has_no_1rev_solution():
+    v1, v2, ok = hj.lambert_with_status(DER_R1, DER_R2, 5 * 3600.0, MU, revs=1)
+    assert not bool(ok) and np.all(np.isnan(v1)) and np.all(np.isnan(v2))
+    with pytest.raises(ValueError, match="no 1-revolution solution"):
+        hj.solve_lambert(np.array(DER_R1), np.array(DER_R2), 5 * 3600.0, MU, revs=1)
+
+
+@pytest.fixture(scope="module")
+def pykep_reference():
+    return dict(np.load(DATA))
+
+
+@pytest.mark.parametrize("prograde", [True, False])
+def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde):
+    d = pykep_reference
+    sel = d["cw"] != prograde
+    v1, v2, ok, revs, right = hj.lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
+                                             max_revs=2, prograde=prograde)
+    v1, v2, ok = np.asarray(v1), np.asarray(v2), np.asarray(ok)
+    ref1, ref2 = d["v1"][sel], d["v2"][sel]
+    has = np.isfinite(ref1[..., 0])
+    assert has[:, 1:].sum() > 1000  # the set really exercises multi-revolution branches
+    assert not np.any(has & ~ok), "pykep found a solution that homa_jax did not"
+    for v, ref in ((v1, ref1), (v2, ref2)):
+        rel = np.linalg.norm(v - ref, axis=-1) / np.linalg.norm(ref, axis=-1)
+        assert np.max(rel[has]) < 1e-9
+    # any solution found beyond pykep's must be real too (checked by propagation below)
+    extra = ok & ~has
+    if extra.any():
+        i, k = np.nonzero(extra)
+        r = hj.kepler(np.concatenate([d["r1"][sel][i], v1[i, k]], -1), d["tof"][sel][i], float(d["mu"]))
+        np.testing.assert_allclose(r[:, :3], d["r2"][sel][i], rtol=1e-9)
+
+
+def test_kepler_round_trip_lands_on_r2(pykep_reference):
+    d = pykep_reference
+    v1, _, ok, revs, _ = hj.lambert_all(d["r1"][:2000], d["r2"][:2000], d["tof"][:2000], MU, max_revs=2)
+    ok = np.asarray(ok)
+    for k in range(ok.shape[1]):
+        m = ok[:, k]
+        x = hj.kepler(np.concatenate([d["r1"][:2000][m], np.asarray(v1)[m, k]], -1), d["tof"][:2000][m], MU)
+        err = np.linalg.norm(np.asarray(x)[:, :3] - d["r2"][:2000][m], axis=-1)
+        assert np.all(err <= 1e-9 * np.linalg.norm(d["r2"][:2000][m], axis=-1)), k
+
+
+def _fd_jacobian(f, x, h):
+    cols = []
+    for j in range(x.size):
+        e = np.zeros_like(x)
+        e.flat[j] = h
+        cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
+    return np.stack(cols, -1)
+
+
+@pytest.mark.parametrize("revs, branch, prograde", [(0, "left", True), (0, "left", False), (1, "left", True),
+                                                    (1, "right", True), (2, "right", False)])
+def test_gradients_against_central_differences(revs, branch, prograde):
+    r1, r2 = np.array([7000.0, 1000.0, -500.0]), np.array([-20000.0, 30000.0, 4000.0])
+    tof = 86400.0 * (0.6 + revs)  # solvable for each revs
+    def v(r1_, r2_, t_):
+        return jnp.concatenate(hj.lambert(r1_, r2_, t_, MU, revs=revs, branch=branch, prograde=prograde))
+    assert np.all(np.isfinite(v(r1, r2, tof)))
+    J1, J2, Jt = (np.asarray(j) for j in jax.jacfwd(v, argnums=(0, 1, 2))(r1, r2, tof))
+    R1, R2, Rt = (np.asarray(j) for j in jax.jacrev(v, argnums=(0, 1, 2))(r1, r2, tof))
+    for fwd, rev in ((J1, R1), (J2, R2), (Jt, Rt)):
+        np.testing.assert_allclose(fwd, rev, rtol=1e-10, atol=1e-14)
+    f1 = _fd_jacobian(lambda x: v(x, r2, tof), r1, 1e-2)
+    f2 = _fd_jacobian(lambda x: v(r1, x, tof), r2, 1e-2)
+    ft = _fd_jacobian(lambda x: v(r1, r2, x[0]), np.array([tof]), 1e-1)[:, 0]
+    for ad, fd in ((J1, f1), (J2, f2), (Jt, ft)):
+        np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
+
+
+def test_degenerate_and_impossible_inputs():
+    r1 = np.array([7000.0, 0, 0])
+    _, _, ok = hj.lambert_with_status(r1, -2 * r1, 5000.0, MU)  # 180 degrees: plane undefined
+    assert not bool(ok)
+    _, _, ok = hj.lambert_with_status(r1, 2 * r1, 5000.0, MU)  # 0 degrees
+    assert not bool(ok)
+    _, _, ok = hj.lambert_with_status(r1, [0.0, 8000.0, 0.0], -5.0, MU)
+    assert not bool(ok)
+    _, _, ok = hj.lambert_with_status([0.0, 0, 0], [0.0, 8000.0, 0.0], 100.0, MU)
+    assert not bool(ok)
+    with pytest.raises(ValueError, match="180 degrees"):
+        hj.solve_lambert(r1, -2 * r1, 5000.0, MU)
+    with pytest.raises(ValueError, match="tof must be positive"):
+        hj.solve_lambert(r1, np.array([0.0, 8000.0, 0.0]), 0.0, MU)
+    with pytest.raises(ValueError, match="non-zero"):
+        hj.solve_lambert(np.zeros(3), np.array([0.0, 8000.0, 0.0]), 10.0, MU)
+    with pytest.raises(ValueError, match="revs"):
+        hj.lambert(r1, np.array([0.0, 8000.0, 0.0]), 10.0, MU, revs=-1)
+    with pytest.raises(ValueError, match="branch"):
+        hj.lambert(r1, np.array([0.0, 8000.0, 0.0]), 10.0, MU, revs=1, branch="middle")
+
+
+def test_near_180_degrees_is_solved():
+    # 1e-6 rad short of 180 deg: well defined (if ill-conditioned), and the arc reaches r2
+    r1 = np.array([7000.0, 0.0, 0.0])
+    ang = np.pi - 1e-6
+    r2 = 42164.0 * np.array([np.cos(ang), np.sin(ang), 0.0])
+    v1, _ = hj.solve_lambert(r1, r2, 19000.0, MU)
+    x = hj.kepler(jnp.concatenate([r1, v1]), 19000.0, MU)
+    np.testing.assert_allclose(x[:3], r2, atol=1e-6)
+
+
+def test_vmap_shapes_and_broadcasting():
+    r1 = np.broadcast_to([7000.0, 0.0, 0.0], (4, 5, 3))
+    r2 = np.array([0.0, 9000.0, 1000.0])
+    tof = np.linspace(1000.0, 9000.0, 5)
+    v1, v2 = hj.lambert(r1, r2, tof, MU)
+    assert v1.shape == v2.shape == (4, 5, 3)
+    v1b, _ = jax.vmap(lambda t: hj.lambert(r1[0, 0], r2, t, MU))(tof)
+    np.testing.assert_allclose(v1b, v1[0], rtol=1e-14)
+    v1a, _, ok, revs, right = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
+    assert v1a.shape == (4, 5, 5, 3) and ok.shape == (4, 5, 5) and list(revs) == [0, 1, 1, 2, 2]
+
+
+def test_float32_inputs_are_promoted():
+    v1, _ = hj.lambert(np.array([7000.0, 0, 0], np.float32), np.array([0, 9000.0, 0], np.float32),
+                       np.float32(3000.0), MU)
+    assert v1.dtype == jnp.float64
+
+
+def test_jitted_lambert_does_not_recompile():
+    f = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU))
+    f(np.array([7000.0, 0, 0]), np.array([0, 9000.0, 0]), 3000.0)
+    n = f._cache_size()
+    f(np.array([7100.0, 0, 0]), np.array([0, 9100.0, 10.0]), 3100.0)
+    assert f._cache_size() == n
