@@ -1,0 +1,168 @@
+"""Benchmark: homa_jax's batched Lambert solver against pykep's `lambert_problem` and lamberthub's izzo2015.
+
+Run: python benchmarks/lambert.py
+Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6, 2-revolution solves, the same on
+2 host devices (the batch sharded with jax.sharding; run in a subprocess because the device count is
+fixed when JAX starts), reverse-mode gradient cost over the forward cost, and the compiled temporary
+memory per batch size (linear growth expected). pykep and lamberthub are called in Python loops, as a
+user of those libraries would. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
+"""
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+MU = 398600.4418
+
+
+def problems(n, seed=1):
+    rng = np.random.default_rng(seed)
+    d = rng.normal(size=(2, n, 3))
+    d /= np.linalg.norm(d, axis=-1, keepdims=True)
+    r1 = d[0] * rng.uniform(6600, 60000, (n, 1))
+    r2 = d[1] * rng.uniform(6600, 60000, (n, 1))
+    s = 0.5 * (np.linalg.norm(r1, axis=1) + np.linalg.norm(r2, axis=1) + np.linalg.norm(r2 - r1, axis=1))
+    t_min_energy = np.pi * np.sqrt((s / 2) ** 3 / MU)  # half the minimum-energy period
+    return r1, r2, t_min_energy * rng.uniform(0.3, 3.0, n)
+
+
+def time_jax(f, *args, repeat=3):
+    import jax
+
+    jax.block_until_ready(f(*args))
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        jax.block_until_ready(f(*args))
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def homa_rates(sizes, sharded=False):
+    import jax
+    import jax.numpy as jnp
+
+    import homa_jax as hj
+
+    out = {}
+    f0 = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU))
+    f2 = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU, revs=2, branch="right"))
+    if sharded:
+        from jax.sharding import NamedSharding, PartitionSpec as P
+
+        mesh = jax.make_mesh((jax.device_count(),), ("batch",))
+        put = lambda x: jax.device_put(x, NamedSharding(mesh, P("batch", *([None] * (x.ndim - 1)))))
+    else:
+        put = jnp.asarray
+    for n in sizes:
+        r1, r2, tof = (put(x) for x in problems(n))
+        out[f"0rev_{n}"] = n / time_jax(f0, r1, r2, tof)
+    r1, r2, tof = (put(x) for x in problems(10**5))
+    out["2rev_100000"] = 10**5 / time_jax(f2, r1, r2, tof * 4)
+    return out
+
+
+def gradient_ratio():
+    import jax
+    import jax.numpy as jnp
+
+    import homa_jax as hj
+
+    r1, r2, tof = (jnp.asarray(x) for x in problems(10**5))
+
+    def cost(a, b, t):
+        v1, v2 = hj.lambert(a, b, t, MU)
+        return jnp.sum(jnp.linalg.norm(v1, axis=-1) + jnp.linalg.norm(v2, axis=-1))
+
+    fwd = jax.jit(cost)
+    grad = jax.jit(jax.value_and_grad(cost, argnums=(0, 1, 2)))
+    return time_jax(grad, r1, r2, tof) / time_jax(fwd, r1, r2, tof)
+
+
+def memory_per_size(sizes):
+    import jax
+    import jax.numpy as jnp
+
+    import homa_jax as hj
+
+    f = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU))
+    out = {}
+    for n in sizes:
+        r1, r2, tof = (jnp.asarray(x) for x in problems(n))
+        m = f.lower(r1, r2, tof).compile().memory_analysis()
+        out[n] = (m.temp_size_in_bytes + m.output_size_in_bytes + m.argument_size_in_bytes) / n
+    return out
+
+
+def peer_rates(m=3000):
+    r1, r2, tof = problems(m)
+    rates = {}
+    try:
+        import pykep as pk
+
+        t = time.perf_counter()
+        for i in range(m):
+            pk.lambert_problem(r0=r1[i], r1=r2[i], tof=tof[i], mu=MU, cw=False, multi_revs=0)
+        rates["pykep"] = m / (time.perf_counter() - t)
+        t = time.perf_counter()
+        for i in range(m):
+            pk.lambert_problem(r0=r1[i], r1=r2[i], tof=4 * tof[i], mu=MU, cw=False, multi_revs=2)
+        rates["pykep_2rev_all"] = m / (time.perf_counter() - t)
+    except Exception as exc:
+        rates["pykep_error"] = str(exc)
+    try:
+        from lamberthub import izzo2015
+
+        k = 300
+        izzo2015(MU, r1[0], r2[0], tof[0])  # numba compilation
+        t = time.perf_counter()
+        for i in range(k):
+            izzo2015(MU, r1[i], r2[i], tof[i])
+        rates["lamberthub"] = k / (time.perf_counter() - t)
+    except Exception as exc:
+        rates["lamberthub_error"] = str(exc)
+    return rates
+
+
+def main():
+    if "--sharded-child" in sys.argv:
+        import jax
+
+        print(json.dumps({"devices": jax.device_count(), **homa_rates([10**6], sharded=True)}))
+        return
+    sys.path.insert(0, os.path.dirname(__file__))
+    from _common import machine
+
+    print(f"machine: {machine()}")
+    single = homa_rates([10**3, 10**5, 10**6])
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    child = subprocess.run([sys.executable, __file__, "--sharded-child"], env=env, capture_output=True, text=True)
+    sharded = json.loads(child.stdout.strip().splitlines()[-1]) if child.returncode == 0 else {}
+    peers = peer_rates()
+    ratio = gradient_ratio()
+    mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
+
+    pk_rate = peers.get("pykep", float("nan"))
+    print(f"\n{'case':46s} {'solves/s':>14s} {'vs pykep':>10s}")
+    for key, label in [("0rev_1000", "homa_jax 0-rev, batch 10^3"), ("0rev_100000", "homa_jax 0-rev, batch 10^5"),
+                       ("0rev_1000000", "homa_jax 0-rev, batch 10^6")]:
+        print(f"{label:46s} {single[key]:14,.0f} {single[key] / pk_rate:9.1f}x")
+    if sharded:
+        r = sharded["0rev_1000000"]
+        print(f"{'homa_jax 0-rev, batch 10^6, 2 host devices':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
+    print(f"{'homa_jax 2-rev (one branch), batch 10^5':46s} {single['2rev_100000']:14,.0f} "
+          f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
+    if sharded:
+        print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':46s} {sharded['2rev_100000']:14,.0f}")
+    for key in ("pykep", "pykep_2rev_all", "lamberthub"):
+        if key in peers:
+            print(f"{key + ' (Python loop)':46s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
+    print(f"\nreverse-mode gradient of sum(|v1|+|v2|) over forward, batch 10^5: {ratio:.2f}x")
+    print("compiled memory per problem (bytes): " + ", ".join(f"10^{int(np.log10(n))}: {b:.0f}" for n, b in mem.items()))
+
+
+if __name__ == "__main__":
+    main()
