@@ -153,16 +153,15 @@ def minimum_time_of_flight(lam, revs: int):
 
 @lru_cache(maxsize=None)
 def _x_solver(revs: int, right_branch: bool):
-    """x(lambda, T) for one (revs, branch), differentiable through the implicit function theorem."""
+    """(x, converged)(lambda, T) for one (revs, branch); x differentiable by the implicit function theorem."""
 
     def residual(x, lam, T):
         return time_of_flight(x, lam, revs) - T
 
     def solve(lam, T):
-        x, converged = _householder(_initial_guess(lam, T, revs, right_branch), lam, T, revs)
-        return jnp.where(converged, x, jnp.nan)  # NaN marks a lane that did not converge
+        return _householder(_initial_guess(lam, T, revs, right_branch), lam, T, revs)
 
-    return implicit_root(residual, solve)
+    return implicit_root(residual, solve, has_aux=True)
 
 
 def _norm3(x, y, z):
@@ -215,8 +214,8 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
         _, t_min = minimum_time_of_flight(lam, revs)
         ok = ok & (T >= t_min)
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
-    x = _x_solver(revs, right_branch)(lam_s, T_s)
-    ok = ok & jnp.isfinite(x)
+    x, converged = _x_solver(revs, right_branch)(lam_s, T_s)
+    ok = ok & converged & jnp.isfinite(x)
     x = jnp.where(ok, x, 0.0)
 
     y = _y(x, lam_s)

@@ -1,0 +1,244 @@
+"""The multi-impulse rendezvous problem: decision vector <-> impulse plan, total delta-v and constraints.
+
+A passive target and an active chaser, both given by inertial states at t = 0 (the epoch). A plan of
+N impulses (N >= 2, static): the chaser coasts on its orbit until t_1 and burns; between burns it
+coasts on two-body conics; burns 1..N-2 are free; burn N-1 puts it on a Lambert arc that reaches the
+target's position at t_N, and burn N matches the target's velocity there. Every arc between burns may
+run any number of revolutions (a coast is just Kepler motion); the final Lambert arc is chosen, per
+candidate, as the cheapest of 0..max_revs revolutions, both branches.
+
+Decision vector x (D = 2N - 1 + 3(N - 2) entries, all well scaled, bounds in `bounds()`):
+  x[0]             s in [0.05, 1]: final time t_N = s * horizon_s
+  x[1 : N+1]       w_0..w_{N-1} in [0.02, 1]: relative lengths of the initial coast (w_0) and of the N-1
+                   intervals between burns; intervals = t_N * w / sum(w)
+  x[N+1 :]         for burns 1..N-2, three components each in [-1, 1] along radial, along-track and
+                   cross-track (RTN) directions at the burn, in units of the impulse limit; a vector u
+                   longer than 1 is scaled back to the unit ball, so |dv| <= dv_max holds by construction
+Units everywhere: km, s, km/s. The two Lambert-determined burns carry the impulse limit as a penalty.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._array import f64, norm
+from ..constants import EARTH, Body
+from ..dynamics.kepler import kepler
+from ..lambert.izzo import lambert_izzo
+
+PENALTY_WEIGHT = 10.0  # (km/s of fitness) per km/s of impulse-limit excess and per 1000 km of perigee deficit
+_INVALID_DV = 1e3  # km/s standing in for a missing Lambert solution
+
+
+@dataclass(frozen=True)
+class RendezvousProblem:
+    """Chaser and target states (km, km/s, inertial) at the epoch; N impulses within horizon_s seconds.
+
+    dv_max_km_s: limit on each impulse; r_min_km: minimum perigee radius of every arc that passes its
+    perigee (default: central body radius + 200 km); max_revs: revolutions allowed on the final
+    Lambert arc. Frozen and hashable (states as tuples) so that it is a static argument under jit."""
+
+    chaser_state0: tuple
+    target_state0: tuple
+    impulses: int = 8
+    horizon_s: float = 131700.0
+    dv_max_km_s: float = 1.0
+    r_min_km: float | None = None
+    epoch: str = "2024-01-01T00:00:00Z"
+    central: Body = EARTH
+    max_revs: int = 1
+    penalty_weight: float = PENALTY_WEIGHT
+    name: str = field(default="rendezvous", compare=False)
+
+    def __post_init__(self):
+        for label in ("chaser_state0", "target_state0"):
+            v = np.asarray(getattr(self, label), float)
+            if v.shape != (6,) or not np.all(np.isfinite(v)) or np.linalg.norm(v[:3]) == 0:
+                raise ValueError(f"{label} must be 6 finite numbers [x, y, z, vx, vy, vz] with a non-zero position")
+            object.__setattr__(self, label, tuple(float(a) for a in v))
+        if isinstance(self.impulses, bool) or not isinstance(self.impulses, (int, np.integer)) or self.impulses < 2:
+            raise ValueError(f"impulses must be an integer >= 2 (the last two burns make the final Lambert arc), "
+                             f"got {self.impulses!r}")
+        if not (np.isfinite(self.horizon_s) and self.horizon_s > 0):
+            raise ValueError(f"horizon_s must be positive, got {self.horizon_s}")
+        if not (np.isfinite(self.dv_max_km_s) and self.dv_max_km_s > 0):
+            raise ValueError(f"dv_max_km_s (impulse limit) must be positive, got {self.dv_max_km_s}")
+        if self.r_min_km is None:
+            object.__setattr__(self, "r_min_km", self.central.radius + 200.0)
+        if not self.r_min_km > 0:
+            raise ValueError(f"r_min_km must be positive, got {self.r_min_km}")
+        if isinstance(self.max_revs, bool) or not isinstance(self.max_revs, (int, np.integer)) or self.max_revs < 0:
+            raise ValueError(f"max_revs must be a non-negative integer, got {self.max_revs!r}")
+        bound = self.lower_bound_dv()
+        if bound > self.impulses * self.dv_max_km_s:
+            raise ValueError(f"the impulse limit {self.dv_max_km_s} km/s is too small for any plan of {self.impulses} "
+                             f"impulses: they give at most {self.impulses * self.dv_max_km_s:.3f} km/s, and this "
+                             f"transfer needs at least {bound:.3f} km/s (lower bound)")
+
+    # ---- layout -------------------------------------------------------------------------------
+    @property
+    def dimension(self) -> int:
+        n = self.impulses
+        return 1 + n + 3 * (n - 2)
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        n = self.impulses
+        lo = np.concatenate([[0.05], np.full(n, 0.02), np.full(3 * (n - 2), -1.0)])
+        hi = np.concatenate([[1.0], np.ones(n), np.ones(3 * (n - 2))])
+        return lo, hi
+
+    def lower_bound_dv(self) -> float:
+        """A lower bound on the total delta-v of any plan (km/s), from energy and angular momentum.
+
+        An impulse dv changes the specific energy by at most |dv| (v + |dv|/2) and the angular momentum
+        vector by at most r |dv|; with v <= sqrt(2 mu / r_min) and r limited by both orbits' apoapses,
+        the total |dv| must cover both differences. A coarse bound, used only to refuse hopeless limits."""
+        mu = self.central.mu
+        xc, xt = np.asarray(self.chaser_state0), np.asarray(self.target_state0)
+        def energy(x):
+            return 0.5 * x[3:] @ x[3:] - mu / np.linalg.norm(x[:3])
+        def apo(x):
+            e = energy(x)
+            h = np.linalg.norm(np.cross(x[:3], x[3:]))
+            a = -mu / (2 * e) if e < 0 else np.inf
+            ecc = np.sqrt(max(0.0, 1 + 2 * e * h * h / mu**2))
+            return a * (1 + ecc)
+        r_max = max(apo(xc), apo(xt))
+        v_max = np.sqrt(2 * mu / self.r_min_km)
+        d_energy = abs(energy(xt) - energy(xc))
+        dv_energy = -v_max + np.sqrt(v_max**2 + 2 * d_energy)  # solves dv (v_max + dv/2) = dE
+        dh = np.linalg.norm(np.cross(xt[:3], xt[3:]) - np.cross(xc[:3], xc[3:]))
+        dv_h = dh / r_max if np.isfinite(r_max) else 0.0
+        return float(max(dv_energy, dv_h))
+
+    # ---- decoding -----------------------------------------------------------------------------
+    def decode_times(self, x):
+        """Impulse times (..., N) in seconds from the epoch."""
+        n = self.impulses
+        t_final = x[..., 0] * self.horizon_s
+        w = x[..., 1 : n + 1]
+        intervals = t_final[..., None] * w / jnp.sum(w, axis=-1, keepdims=True)
+        return jnp.cumsum(intervals, axis=-1)
+
+    def free_impulses_rtn(self, x):
+        """Burns 1..N-2 in RTN components (..., N-2, 3), km/s, projected into the impulse-limit ball."""
+        n = self.impulses
+        u = x[..., n + 1 :].reshape(x.shape[:-1] + (n - 2, 3))
+        scale = jnp.maximum(1.0, norm(u, keepdims=True))
+        return self.dv_max_km_s * u / scale
+
+
+def _rtn_to_inertial(state, dv_rtn):
+    r, v = state[..., :3], state[..., 3:]
+    ur = r / norm(r, keepdims=True)
+    h = jnp.cross(r, v)
+    un = h / norm(h, keepdims=True)
+    ut = jnp.cross(un, ur)
+    return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
+
+
+def _passes_perigee_radius(state, dt, mu):
+    """Perigee radius of the conic through `state`, and whether it is reached within the next dt seconds."""
+    r, v = state[..., :3], state[..., 3:]
+    rn = norm(r)
+    rv = jnp.sum(r * v, -1)
+    energy = 0.5 * jnp.sum(v * v, -1) - mu / rn
+    h = norm(jnp.cross(r, v))
+    ecc = jnp.sqrt(jnp.maximum(0.0, 1.0 + 2.0 * energy * h * h / mu**2))
+    rp = h * h / (mu * (1.0 + ecc))
+    # time to the next perigee: from the eccentric/hyperbolic anomaly of the state
+    a = -mu / (2.0 * jnp.where(energy != 0, energy, -1e-30))
+    ell = energy < 0
+    a_e = jnp.where(ell, a, 1.0)
+    n_e = jnp.sqrt(mu / a_e**3)
+    cosE = (1.0 - rn / a_e) / jnp.where(ecc > 0, ecc, 1.0)
+    sinE = rv / jnp.sqrt(mu * a_e) / jnp.where(ecc > 0, ecc, 1.0)
+    M = jnp.arctan2(sinE, cosE) - ecc * sinE
+    t_to_peri_ell = jnp.mod(-M, 2 * jnp.pi) / n_e
+    # open orbits: the perigee lies ahead only while approaching (r . v < 0)
+    a_h = jnp.where(ell, -1.0, a)
+    n_h = jnp.sqrt(mu / (-a_h) ** 3)
+    sinhH = rv / jnp.sqrt(mu * -a_h) / jnp.where(ecc > 0, ecc, 1.0)
+    Mh = ecc * sinhH - jnp.arcsinh(sinhH)
+    t_to_peri_hyp = jnp.where(rv < 0, -Mh / n_h, jnp.inf)
+    t_to_peri = jnp.where(ell, t_to_peri_ell, t_to_peri_hyp)
+    return rp, (t_to_peri <= dt) | (ell & (dt >= 2 * jnp.pi / n_e))
+
+
+def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
+    """Everything about one decoded candidate (x of shape (D,); vmap for populations).
+
+    Returns a dict: times (N,), dv (N, 3) inertial km/s, dv_norm (N,), total_dv, perigee_violation (km),
+    limit_violation (km/s), fitness (total_dv + penalties), states_before (N, 6) at each burn, revs and
+    right-branch index of the chosen final arc. penalty_weight overrides the problem's (refinement uses a
+    stiffer one so that it ends feasible)."""
+    mu = problem.central.mu
+    n = problem.impulses
+    weight = problem.penalty_weight if penalty_weight is None else penalty_weight
+    x = f64(x)
+    times = problem.decode_times(x)
+    dv_free = problem.free_impulses_rtn(x)
+    state = kepler(jnp.asarray(problem.chaser_state0), times[0], mu)
+    before, dvs, perigee_short = [], [], []
+    for k in range(n - 2):  # free burns 1..N-2, each followed by a coast to the next burn
+        before.append(state)
+        dv = _rtn_to_inertial(state, dv_free[k])
+        dvs.append(dv)
+        after = state.at[3:].add(dv)
+        dt = times[k + 1] - times[k]
+        rp, passes = _passes_perigee_radius(after, dt, mu)
+        perigee_short.append(jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
+        state = kepler(after, dt, mu)
+    before.append(state)
+    target_final = kepler(jnp.asarray(problem.target_state0), times[-1], mu)
+    tof = times[-1] - times[-2]
+    r1, r2 = state[:3], target_final[:3]
+    options = [(0, False)] + [(m, right) for m in range(1, problem.max_revs + 1) for right in (False, True)]
+    costs, v1s, v2s, penalties = [], [], [], []
+    for m, right in options:
+        for prograde in (True, False):
+            v1, v2, ok = lambert_izzo(r1, r2, tof, mu, m, prograde, right)
+            # zero (not NaN) where there is no solution: a NaN would poison the gradient through the mask
+            v1, v2 = jnp.where(ok, v1, 0.0), jnp.where(ok, v2, 0.0)
+            d1 = norm(v1 - state[3:])
+            d2 = norm(target_final[3:] - v2)
+            arc_state = jnp.concatenate([r1, v1])
+            rp, passes = _passes_perigee_radius(arc_state, tof, mu)
+            passes = passes | (m > 0)
+            pen_r = jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0)
+            pen_v = jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s)
+            cost = d1 + d2 + weight * (pen_v + pen_r / 1000.0)
+            costs.append(jnp.where(ok, cost, _INVALID_DV))
+            v1s.append(v1)
+            v2s.append(v2)
+            penalties.append(jnp.where(ok, pen_r, 0.0))
+    costs = jnp.stack(costs)
+    best = jnp.argmin(costs)
+    v1, v2 = jnp.stack(v1s)[best], jnp.stack(v2s)[best]
+    dvs.append(v1 - state[3:])
+    dvs.append(target_final[3:] - v2)
+    before.append(jnp.concatenate([r2, v2]))
+    dv = jnp.stack(dvs)
+    dv_norm = norm(dv)
+    total = jnp.sum(dv_norm)
+    limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
+    perigee_violation = jnp.stack(perigee_short + [jnp.stack(penalties)[best]]).max() if n > 2 else jnp.stack(penalties)[best]
+    fitness = total + weight * (limit_violation + perigee_violation / 1000.0)
+    fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
+    option_revs = jnp.array([m for m, _ in options for _ in (0, 1)])
+    option_right = jnp.array([r for _, r in options for _ in (0, 1)])
+    option_prograde = jnp.array([p for _ in options for p in (True, False)])
+    return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
+                limit_violation=limit_violation, perigee_violation=perigee_violation,
+                states_before=jnp.stack(before), final_revs=option_revs[best], final_right=option_right[best],
+                final_prograde=option_prograde[best])
+
+
+def fitness(problem: RendezvousProblem, x):
+    """Penalised total delta-v (km/s) of decision vectors x (..., D)."""
+    f = lambda xi: evaluate_plan(problem, xi)["fitness"]
+    flat = jnp.reshape(f64(x), (-1, problem.dimension))
+    return jax.vmap(f)(flat).reshape(jnp.shape(x)[:-1])

@@ -1,0 +1,34 @@
+"""Gradient refinement of candidate plans with optax: projected Adam on the penalised total delta-v.
+
+The gradient flows through Kepler propagation and the Lambert solver's implicit derivatives, for a
+batch of candidates at once (vmap); after every step the candidates are clipped back into the bounds.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+
+
+def refine(fitness_one, x0, lo, hi, steps: int = 300, learning_rate: float = 2e-3):
+    """Refine candidates x0 (K, D); returns (x, fitness) of the best point each candidate visited."""
+    opt = optax.adam(learning_rate)
+    value_and_grad = jax.vmap(jax.value_and_grad(fitness_one))
+
+    def step(carry, _):
+        x, opt_state, best_x, best_f = carry
+        f, g = value_and_grad(x)
+        g = jnp.where(jnp.isfinite(g), g, 0.0)
+        improved = f < best_f
+        best_x = jnp.where(improved[:, None], x, best_x)
+        best_f = jnp.where(improved, f, best_f)
+        updates, opt_state = opt.update(g, opt_state, x)
+        x = jnp.clip(optax.apply_updates(x, updates), lo, hi)
+        return (x, opt_state, best_x, best_f), None
+
+    f0 = jax.vmap(fitness_one)(x0)
+    carry = (x0, opt.init(x0), x0, f0)
+    (x, _, best_x, best_f), _ = jax.lax.scan(step, carry, None, length=steps)
+    f_last = jax.vmap(fitness_one)(x)
+    take_last = f_last < best_f
+    return jnp.where(take_last[:, None], x, best_x), jnp.where(take_last, f_last, best_f)

@@ -1,0 +1,222 @@
+"""`rendezvous(problem, ...)`: evolutionary search, gradient refinement, verification; checkpoints and resume."""
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics.kepler import kepler
+from .de import DEState, de_init, de_run
+from .problem import RendezvousProblem, _passes_perigee_radius, evaluate_plan, fitness
+from .refine import refine
+
+ONE_METRE = 1e-3  # km
+ONE_MM_S = 1e-6  # km/s
+REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
+_kepler = jax.jit(kepler)
+_perigee = jax.jit(_passes_perigee_radius)
+_evaluate = jax.jit(evaluate_plan, static_argnums=0)
+
+
+@dataclass
+class RendezvousResult:
+    """An impulse plan: times (N,) s from the epoch, dv (N, 3) km/s inertial, total_dv km/s, and checks."""
+
+    problem: RendezvousProblem
+    x: np.ndarray
+    times: np.ndarray
+    dv: np.ndarray
+    total_dv: float
+    feasible: bool
+    verification: dict
+    history: list = field(default_factory=list)  # (generation, best fitness, seconds)
+    evaluations: int = 0
+    seconds: float = 0.0
+
+
+def verify_plan(problem: RendezvousProblem, times, dv) -> dict:
+    """Apply the impulses to the chaser and coast with `kepler`; compare with the target at t_N.
+
+    Independent of how the plan was found: only two-body coasting between the given burns."""
+    mu = problem.central.mu
+    times, dv = np.asarray(times, float), np.asarray(dv, float)
+    state = np.asarray(_kepler(np.asarray(problem.chaser_state0), times[0], mu))
+    min_perigee = np.inf
+    for k in range(len(times)):
+        state = state.copy()
+        state[3:] += dv[k]
+        if k + 1 < len(times):
+            dt = times[k + 1] - times[k]
+            rp, passes = (np.asarray(a) for a in _perigee(jnp.asarray(state), dt, mu))
+            if passes:
+                min_perigee = min(min_perigee, float(rp))
+            state = np.asarray(_kepler(state, dt, mu))
+    target = np.asarray(_kepler(np.asarray(problem.target_state0), times[-1], mu))
+    norms = np.linalg.norm(dv, axis=1)
+    out = {
+        "position_error_km": float(np.linalg.norm(state[:3] - target[:3])),
+        "velocity_error_km_s": float(np.linalg.norm(state[3:] - target[3:])),
+        "max_impulse_km_s": float(norms.max()),
+        "min_perigee_km": float(min_perigee),
+        "final_time_s": float(times[-1]),
+        "times_increasing": bool(np.all(np.diff(times) > 0) and times[0] >= 0),
+    }
+    out["ok"] = bool(out["position_error_km"] <= ONE_METRE and out["velocity_error_km_s"] <= ONE_MM_S
+                     and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + 1e-9)
+                     and out["min_perigee_km"] >= problem.r_min_km * (1 - 1e-12)
+                     and out["final_time_s"] <= problem.horizon_s * (1 + 1e-12) and out["times_increasing"])
+    return out
+
+
+def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
+    """Total delta-v (km/s) of the plan with impulse times (N,) and free burns 1..N-2 (N-2, 3) in RTN km/s.
+
+    Pure and differentiable: `jax.grad(total_dv_of_times, argnums=1)` gives d(total dv)/d(times). The final
+    Lambert arc is the cheapest option at these times, as in the optimiser."""
+    times = jnp.asarray(times, jnp.float64)
+    n = problem.impulses
+    t_final = times[-1]
+    # encode the times and burns into a decision vector, then reuse the one evaluation path
+    intervals = jnp.diff(jnp.concatenate([jnp.zeros(1), times]))
+    u = jnp.asarray(dv_free_rtn, jnp.float64).reshape(-1) / problem.dv_max_km_s
+    x = jnp.concatenate([jnp.atleast_1d(t_final / problem.horizon_s), intervals / t_final, u])
+    assert x.shape[0] == problem.dimension, (x.shape, problem.dimension)
+    return evaluate_plan(problem, x)["total_dv"]
+
+
+def grad_total_dv_wrt_times(problem: RendezvousProblem, times, dv_free_rtn):
+    """d(total delta-v)/d(impulse times), (N,) in (km/s)/s, burns 1..N-2 held fixed in the RTN frame."""
+    return jax.grad(total_dv_of_times, argnums=1)(problem, jnp.asarray(times, jnp.float64), dv_free_rtn)
+
+
+def _free_rtn(problem, x):
+    return np.asarray(problem.free_impulses_rtn(jnp.asarray(x)))
+
+
+def _population_sharding(devices):
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+
+    mesh = Mesh(np.asarray(devices), ("pop",))
+    return NamedSharding(mesh, P("pop")), NamedSharding(mesh, P("pop", None)), NamedSharding(mesh, P())
+
+
+def _save_checkpoint(path: Path, state: DEState, history, evaluations):
+    tmp = path.with_suffix(".tmp.npz")
+    np.savez(tmp, population=np.asarray(state.population), fitness=np.asarray(state.fitness),
+             key=np.asarray(jax.random.key_data(state.key)), generation=int(state.generation),
+             history=np.asarray(history, float).reshape(-1, 3), evaluations=evaluations)
+    tmp.replace(path)
+
+
+def _load_checkpoint(path: Path, problem: RendezvousProblem, population: int):
+    d = np.load(path)
+    if d["population"].shape != (population, problem.dimension):
+        raise ValueError(f"checkpoint {path} holds a population of shape {d['population'].shape}, but this run "
+                         f"needs ({population}, {problem.dimension}): same scenario and --population to resume")
+    state = DEState(jnp.asarray(d["population"]), jnp.asarray(d["fitness"]),
+                    jax.random.wrap_key_data(jnp.asarray(d["key"])), jnp.asarray(int(d["generation"])))
+    return state, [tuple(h) for h in d["history"]], int(d["evaluations"])
+
+
+def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 400, seed: int = 0,
+               refine_top: int = 32, refine_steps: int = 400, chunk: int = 20, checkpoint: str | Path | None = None,
+               resume: bool = False, progress: bool = True, devices=None) -> RendezvousResult:
+    """Optimise an N-impulse rendezvous: DE over the whole population (vmapped, jitted, `chunk` generations
+    per call, sharded over `devices` along the population axis), then Adam refinement of the `refine_top`
+    best distinct candidates through the implicit Lambert gradients, then independent verification.
+
+    Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
+    `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
+    if population < 8:
+        raise ValueError(f"population must be at least 8, got {population}")
+    if generations < 0 or refine_steps < 0:
+        raise ValueError("generations and refine_steps must be non-negative")
+    devices = list(devices) if devices is not None else jax.devices()
+    if population % len(devices):
+        raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
+    lo, hi = (jnp.asarray(b) for b in problem.bounds())
+    fit_fn = partial(fitness, problem)
+    sh_vec, sh_mat, sh_rep = _population_sharding(devices)
+
+    @jax.jit
+    def init(key):
+        return de_init(key, fit_fn, lo, hi, population)
+
+    @partial(jax.jit, static_argnames="n")
+    def advance(state, n):
+        return de_run(state, fit_fn, lo, hi, n)
+
+    def shard(state):
+        return DEState(jax.device_put(state.population, sh_mat), jax.device_put(state.fitness, sh_vec),
+                       jax.device_put(state.key, sh_rep), jax.device_put(state.generation, sh_rep))
+
+    ckpt = Path(checkpoint) if checkpoint is not None else None
+    history, evaluations = [], 0
+    t_start = time.perf_counter()
+    if resume:
+        if ckpt is None or not ckpt.exists():
+            raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
+        state, history, evaluations = _load_checkpoint(ckpt, problem, population)
+        state = shard(state)
+    else:
+        state = shard(init(jax.random.key(seed)))
+        evaluations = population
+    try:
+        while int(state.generation) < generations:
+            n = min(chunk, generations - int(state.generation))
+            state = advance(state, n)
+            evaluations += n * population
+            best = float(jnp.min(state.fitness))
+            history.append((int(state.generation), best, time.perf_counter() - t_start))
+            if progress:
+                _progress(int(state.generation), generations, best, problem, state)
+            if ckpt is not None:
+                _save_checkpoint(ckpt, state, history, evaluations)
+    except KeyboardInterrupt:
+        if ckpt is not None:
+            _save_checkpoint(ckpt, state, history, evaluations)
+            print(f"\ninterrupted: checkpoint saved to {ckpt}; continue with --resume", file=sys.stderr)
+        raise
+    if progress:
+        print(file=sys.stderr)
+
+    # refinement of the best distinct candidates
+    pop, fit = np.asarray(state.population), np.asarray(state.fitness)
+    order = np.argsort(fit)
+    _, first = np.unique(np.round(fit[order], 9), return_index=True)
+    picks = order[np.sort(first)][:refine_top]
+    x0 = jnp.asarray(pop[picks])
+    if refine_steps > 0:
+        fit_one = lambda xi: evaluate_plan(problem, xi, REFINE_PENALTY_WEIGHT)["fitness"]
+        xr, fr = jax.jit(partial(refine, fit_one, steps=refine_steps), static_argnums=())(x0, lo, hi)
+        evaluations += refine_steps * len(picks)
+    else:
+        xr, fr = x0, jnp.asarray(fit[picks])
+    candidates = np.asarray(xr)
+    results = [_result(problem, xi) for xi in candidates]
+    feasible = [r for r in results if r.feasible]
+    best = min(feasible or results, key=lambda r: r.total_dv if r.feasible else r.total_dv + 1e3)
+    best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
+    return best
+
+
+def _result(problem, x) -> RendezvousResult:
+    plan = jax.tree_util.tree_map(np.asarray, _evaluate(problem, jnp.asarray(x)))
+    check = verify_plan(problem, plan["times"], plan["dv"])
+    return RendezvousResult(problem, np.asarray(x), plan["times"], plan["dv"], float(plan["total_dv"]),
+                            bool(check["ok"]), check)
+
+
+def _progress(gen, total, best, problem, state):
+    width = 30
+    done = int(width * gen / max(total, 1))
+    # a feasible candidate has no penalty: its fitness is its total delta-v, at most N impulse limits
+    feasible = best < problem.impulses * problem.dv_max_km_s
+    print(f"\r[{'#' * done}{'.' * (width - done)}] generation {gen}/{total}  best {best:8.4f} km/s  "
+          f"{'feasible' if feasible else 'infeasible'}", end="", file=sys.stderr, flush=True)
