@@ -1,4 +1,4 @@
-"""The `homa` command line: `homa orbit` (orbit analysis and figures); see `homa --help`."""
+"""The `homa` command line: `homa rendezvous` (the main job), `homa orbit`; see `homa --help`."""
 from __future__ import annotations
 
 import argparse
@@ -32,6 +32,21 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--points", type=int, default=721, help="output samples (default 721)")
     o.add_argument("--out", default="out/orbit", help="folder for the figures and report (default out/orbit)")
     o.add_argument("--no-figures", action="store_true", help="print the report only")
+
+    r = sub.add_parser("rendezvous", help="optimise a multi-impulse rendezvous (default: the HOMA paper's Table 1)",
+                       description="Evolutionary search over impulse plans, gradient refinement, verification. "
+                                   "With no scenario file it runs the HOMA paper's Table 1 case: 8 impulses, "
+                                   "impulse limit 1 km/s, final time <= 131,700 s. Writes plan.json, plan.csv, "
+                                   "Figs. 11-15 and a checkpoint to --out.")
+    r.add_argument("scenario", nargs="?", help="scenario TOML file (see examples/rendezvous_scenario.toml)")
+    r.add_argument("--out", default="out/rendezvous", help="output folder (default out/rendezvous)")
+    r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
+    r.add_argument("--population", type=int, help="candidates per generation (default 4096)")
+    r.add_argument("--generations", type=int, help="generations of differential evolution (default 300)")
+    r.add_argument("--seed", type=int, help="random seed (default 0)")
+    r.add_argument("--refine-steps", type=int, help="Adam steps of gradient refinement (default 2000)")
+    r.add_argument("--no-figures", action="store_true", help="write the plan only")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
 
 
@@ -115,6 +130,57 @@ def cmd_orbit(args) -> int:
     return 0
 
 
+def _enable_compilation_cache():
+    """Keep compiled XLA programs between runs of the command line (the optimiser compiles for ~1 minute)."""
+    import os
+
+    import jax
+
+    path = os.environ.get("HOMA_JAX_CACHE", str(Path.home() / ".cache" / "homa_jax" / "xla"))
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+        jax.config.update("jax_compilation_cache_dir", path)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+    except Exception:  # a read-only home: run without the cache
+        pass
+
+
+def cmd_rendezvous(args) -> int:
+    _enable_compilation_cache()
+    from homa_jax.optimize import rendezvous
+    from homa_jax.optimize.report import figures, format_table, write_plan
+    from homa_jax.optimize.scenario import load_scenario
+
+    problem, opt = load_scenario(args.scenario)
+    for name in ("population", "generations", "seed"):
+        if getattr(args, name) is not None:
+            opt[name] = getattr(args, name)
+    if args.refine_steps is not None:
+        opt["refine_steps"] = args.refine_steps
+    for name in ("population", "generations", "refine_steps"):
+        if opt[name] < 0:
+            return _fail(f"--{name.replace('_', '-')} must be non-negative")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"# {problem.name}: {problem.impulses} impulses, limit {problem.dv_max_km_s} km/s each, "
+          f"final time <= {problem.horizon_s:.0f} s, perigee >= {problem.r_min_km:.1f} km")
+    print(f"# population {opt['population']}, {opt['generations']} generations, seed {opt['seed']}, "
+          f"lower bound on total dv {problem.lower_bound_dv():.3f} km/s")
+    result = rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=opt["seed"],
+                        refine_top=opt["refine_top"], refine_steps=opt["refine_steps"], chunk=opt["chunk"],
+                        checkpoint=out / "checkpoint.npz", resume=args.resume, progress=not args.quiet)
+    print(format_table(result))
+    v = result.verification
+    print(f"verification (impulses applied, coasting with kepler): miss {v['position_error_km'] * 1e3:.3g} m, "
+          f"{v['velocity_error_km_s'] * 1e6:.3g} mm/s; max impulse {v['max_impulse_km_s']:.6f} km/s; "
+          f"min perigee {v['min_perigee_km']:.1f} km; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
+    print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")
+    j, c = write_plan(result, out)
+    written = [j, c] + ([] if args.no_figures else figures(result, out))
+    print(f"wrote {', '.join(str(w) for w in written)}")
+    return 0 if result.feasible else 1
+
+
 def main(argv=None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -124,7 +190,9 @@ def main(argv=None) -> int:
     try:
         if args.command == "orbit":
             return cmd_orbit(args)
-    except (ValueError, TypeError, NotImplementedError) as exc:
+        if args.command == "rendezvous":
+            return cmd_rendezvous(args)
+    except (ValueError, TypeError, NotImplementedError, FileNotFoundError) as exc:
         return _fail(str(exc))
     parser.error(f"unknown command {args.command!r}")
     return 2

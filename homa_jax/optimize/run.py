@@ -175,7 +175,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
-                _progress(int(state.generation), generations, best, problem, state)
+                _progress(int(state.generation), generations, best, problem, state.population[jnp.argmin(state.fitness)])
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations)
     except KeyboardInterrupt:
@@ -213,10 +213,10 @@ def _result(problem, x) -> RendezvousResult:
                             bool(check["ok"]), check)
 
 
-def _progress(gen, total, best, problem, state):
+def _progress(gen, total, best, problem, best_x):
     width = 30
     done = int(width * gen / max(total, 1))
-    # a feasible candidate has no penalty: its fitness is its total delta-v, at most N impulse limits
-    feasible = best < problem.impulses * problem.dv_max_km_s
+    plan = _evaluate(problem, best_x)
+    feasible = float(plan["limit_violation"]) == 0.0 and float(plan["perigee_violation"]) == 0.0
     print(f"\r[{'#' * done}{'.' * (width - done)}] generation {gen}/{total}  best {best:8.4f} km/s  "
-          f"{'feasible' if feasible else 'infeasible'}", end="", file=sys.stderr, flush=True)
+          f"{'feasible' if feasible else 'infeasible'}  ", end="", file=sys.stderr, flush=True)

@@ -1,0 +1,148 @@
+"""Reports of a rendezvous plan: the paper's Table 2, plan.json / plan.csv, and Figs. 11-15."""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ..dynamics.kepler import kepler
+from ..elements import period, rv_to_coe
+from ..frames import geodetic
+from .run import RendezvousResult
+
+
+def impulse_table(result: RendezvousResult) -> list[dict]:
+    """One row per impulse: time, geodetic latitude/longitude/altitude at the burn, |dv| (the paper's Table 2)."""
+    p = result.problem
+    states = _states_at_impulses(result)
+    rows = []
+    if p.central.name == "earth":
+        lat, lon, alt = (np.asarray(a) for a in geodetic(states, p.epoch, result.times))
+    else:
+        lat = lon = np.full(len(result.times), np.nan)
+        alt = np.linalg.norm(states[:, :3], axis=1) - p.central.radius
+    for k, t in enumerate(result.times):
+        rows.append({"impulse": k + 1, "t_s": float(t), "lat_deg": float(lat[k]), "lon_deg": float(lon[k]),
+                     "alt_km": float(alt[k]), "dv_km_s": float(np.linalg.norm(result.dv[k])),
+                     "dv_vector_km_s": [float(a) for a in result.dv[k]]})
+    return rows
+
+
+def format_table(result: RendezvousResult) -> str:
+    lines = [f"{'impulse':>7s} {'time (s)':>11s} {'lat (deg)':>10s} {'lon (deg)':>10s} {'alt (km)':>10s} "
+             f"{'|dv| (km/s)':>12s}"]
+    for r in impulse_table(result):
+        lines.append(f"{r['impulse']:7d} {r['t_s']:11.1f} {r['lat_deg']:10.3f} {r['lon_deg']:10.3f} "
+                     f"{r['alt_km']:10.1f} {r['dv_km_s']:12.5f}")
+    lines.append(f"{'total':>7s} {'':11s} {'':10s} {'':10s} {'':10s} {result.total_dv:12.5f}")
+    return "\n".join(lines)
+
+
+def plan_dict(result: RendezvousResult) -> dict:
+    """The plan in the format of ../shared/API.md (plan.json), plus checks and provenance."""
+    p = result.problem
+    return {
+        "epoch": p.epoch,
+        "mu_km3_s2": p.central.mu,
+        "chaser_state0": list(p.chaser_state0),
+        "target_state0": list(p.target_state0),
+        "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv]} for t, dv in zip(result.times, result.dv)],
+        "total_dv_km_s": float(result.total_dv),
+        "feasible": bool(result.feasible),
+        "impulse_limit_km_s": p.dv_max_km_s,
+        "horizon_s": p.horizon_s,
+        "r_min_km": p.r_min_km,
+        "verification": result.verification,
+        "evaluations": int(result.evaluations),
+        "seconds": float(result.seconds),
+    }
+
+
+def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    j = out / "plan.json"
+    j.write_text(json.dumps(plan_dict(result), indent=2))
+    c = out / "plan.csv"
+    with c.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["impulse", "t_s", "dvx_km_s", "dvy_km_s", "dvz_km_s", "dv_km_s", "lat_deg", "lon_deg", "alt_km"])
+        for r in impulse_table(result):
+            w.writerow([r["impulse"], r["t_s"], *r["dv_vector_km_s"], r["dv_km_s"], r["lat_deg"], r["lon_deg"], r["alt_km"]])
+    return j, c
+
+
+def _states_at_impulses(result):
+    """Chaser states just before each burn (km, km/s)."""
+    p, mu = result.problem, result.problem.central.mu
+    state = np.asarray(kepler(np.asarray(p.chaser_state0), result.times[0], mu))
+    out = []
+    for k, t in enumerate(result.times):
+        out.append(state.copy())
+        state = state.copy()
+        state[3:] += result.dv[k]
+        if k + 1 < len(result.times):
+            state = np.asarray(kepler(state, result.times[k + 1] - t, mu))
+    return np.array(out)
+
+
+def chaser_history(result: RendezvousResult, samples: int = 2000):
+    """Times (M,) over [0, t_N] and chaser states (M, 6), impulses applied at their times."""
+    p, mu = result.problem, result.problem.central.mu
+    ts = np.union1d(np.linspace(0.0, result.times[-1], samples), result.times)
+    before = _states_at_impulses(result)
+    seg = np.searchsorted(result.times, ts, side="right")  # number of burns applied by time t
+    states = np.empty((len(ts), 6))
+    m0 = seg == 0
+    states[m0] = np.asarray(kepler(np.asarray(p.chaser_state0), ts[m0], mu))
+    for k in range(len(result.times)):
+        m = seg == k + 1
+        if np.any(m):
+            start = before[k].copy()
+            start[3:] += result.dv[k]
+            states[m] = np.asarray(kepler(start, ts[m] - result.times[k], mu))
+    return ts, states
+
+
+def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
+    """The paper's Figs. 11-15 as PNG files in `out`."""
+    import matplotlib.pyplot as plt
+
+    from .. import plot
+
+    out = Path(out)
+    p, mu = result.problem, result.problem.central.mu
+    ts, chaser = chaser_history(result)
+    target = np.asarray(kepler(np.asarray(p.target_state0), ts, mu))
+    burns = _states_at_impulses(result)
+    def orbit(state):
+        T = float(period(rv_to_coe(state, mu)[0], mu))
+        return np.asarray(kepler(state, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
+    paths = []
+    labels = [f"{k + 1}" for k in range(len(result.times))]
+    fig = plot.plot_orbit_3d([orbit(np.asarray(p.chaser_state0)), orbit(np.asarray(p.target_state0)), chaser],
+                             p.central, labels=["initial (chaser) orbit", "final (target) orbit", "transfer"],
+                             points=burns[:, :3], point_labels=labels,
+                             title=f"{p.name}: total dv {result.total_dv:.3f} km/s", path=out / "fig11_transfer_3d.png")
+    paths.append(out / "fig11_transfer_3d.png")
+    plt.close(fig)
+    fig = plot.plot_element_history(ts, np.asarray(rv_to_coe(chaser, mu)), title="Chaser elements",
+                                    path=out / "fig12_chaser_elements.png")
+    paths.append(out / "fig12_chaser_elements.png")
+    plt.close(fig)
+    fig = plot.plot_state_history(ts, [chaser, target], labels=("chaser", "target"),
+                                  title="Position and velocity of chaser and target", path=out / "fig13_14_states.png")
+    paths.append(out / "fig13_14_states.png")
+    plt.close(fig)
+    if p.central.name == "earth":
+        lat, lon, _ = (np.asarray(a) for a in geodetic(chaser, p.epoch, ts))
+        rows = impulse_table(result)
+        fig = plot.plot_ground_track(lat, lon, labels=["chaser"], markers=[[r["lat_deg"], r["lon_deg"]] for r in rows],
+                                     marker_sizes=[r["dv_km_s"] for r in rows], marker_labels=labels,
+                                     title="Chaser ground track, impulses sized by |dv|",
+                                     path=out / "fig15_ground_track.png")
+        paths.append(out / "fig15_ground_track.png")
+        plt.close(fig)
+    return paths
