@@ -1,0 +1,163 @@
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import homa_jax as hj
+from homa_jax.cases import get_case
+from homa_jax.optimize import RendezvousProblem, evaluate_plan, rendezvous, verify_plan
+from homa_jax.optimize.run import grad_total_dv_wrt_times, total_dv_of_times
+from homa_jax.optimize.scenario import TABLE1, load_scenario, scenario_from_dict
+
+MU = hj.EARTH.mu
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def small_problem():
+    # coplanar-ish LEO to a slightly higher, slightly inclined orbit: easy, so that small budgets solve it
+    chaser = get_case("iss").state()
+    target = hj.coe_to_rv(np.array([7400.0, 0.01, np.radians(52.0), np.radians(2.0), 0.0, np.radians(40.0)]), MU)
+    return RendezvousProblem(chaser, target, impulses=3, horizon_s=30000.0, dv_max_km_s=1.0, max_revs=1)
+
+
+def test_table1_plan_is_feasible_and_verified():
+    problem, _ = load_scenario(None)
+    assert problem.impulses == 8 and problem.horizon_s == 131700.0 and problem.dv_max_km_s == 1.0
+    result = rendezvous(problem, population=1024, generations=120, seed=3, refine_top=16, refine_steps=600,
+                        progress=False)
+    v = result.verification
+    assert result.feasible, v
+    assert v["position_error_km"] < 1e-3 and v["velocity_error_km_s"] < 1e-6  # 1 m and 1 mm/s
+    assert v["max_impulse_km_s"] <= 1.0 + 1e-9 and v["min_perigee_km"] >= problem.r_min_km
+    assert result.times[-1] <= 131700.0 and np.all(np.diff(result.times) > 0)
+    assert 2.86 < result.total_dv < 8.0  # above the lower bound, below N impulse limits
+
+
+def test_small_problem_is_solved_and_verified():
+    problem = small_problem()
+    result = rendezvous(problem, population=256, generations=40, seed=1, refine_top=8, refine_steps=300,
+                        progress=False)
+    assert result.feasible, result.verification
+    assert result.verification["position_error_km"] < 1e-3
+
+
+def test_verify_plan_rejects_a_wrong_plan():
+    problem = small_problem()
+    lo, hi = problem.bounds()
+    x = 0.5 * (lo + hi)
+    plan = jax.tree_util.tree_map(np.asarray, evaluate_plan(problem, x))
+    assert verify_plan(problem, plan["times"], plan["dv"])["position_error_km"] < 1e-3
+    bad = plan["dv"].copy()
+    bad[1, 0] += 1e-3  # 1 m/s off on the middle burn
+    v = verify_plan(problem, plan["times"], bad)
+    assert not v["ok"] and v["position_error_km"] > 1.0
+
+
+def test_gradient_of_total_dv_wrt_times_matches_central_differences():
+    problem = small_problem()
+    lo, hi = problem.bounds()
+    x = lo + 0.37 * (hi - lo)
+    plan = evaluate_plan(problem, x)
+    times = np.asarray(plan["times"])
+    free = np.asarray(problem.free_impulses_rtn(jnp.asarray(x)))
+    np.testing.assert_allclose(total_dv_of_times(problem, times, free), plan["total_dv"], rtol=1e-12)
+    g = np.asarray(grad_total_dv_wrt_times(problem, times, free))
+    f = jax.jit(lambda t: total_dv_of_times(problem, t, free))
+    h = 1e-2  # s
+    fd = np.array([(f(times + h * e) - f(times - h * e)) / (2 * h) for e in np.eye(len(times))])
+    np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.abs(g).max())
+
+
+def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
+    problem = small_problem()
+    kw = dict(population=64, seed=5, refine_top=4, refine_steps=0, chunk=5, progress=False)
+    full = rendezvous(problem, generations=20, **kw)
+    again = rendezvous(problem, generations=20, **kw)
+    np.testing.assert_array_equal(full.x, again.x)
+    ckpt = tmp_path / "ckpt.npz"
+    rendezvous(problem, generations=10, checkpoint=ckpt, **kw)
+    resumed = rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.x, full.x)
+    with pytest.raises(ValueError, match="population"):
+        rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **{**kw, "population": 128})
+
+
+def test_sharded_over_two_devices_gives_the_same_answer():
+    code = textwrap.dedent("""
+        import jax, numpy as np, json, sys
+        sys.path.insert(0, %r)
+        from test_rendezvous import small_problem
+        from homa_jax.optimize import rendezvous
+        assert jax.device_count() == 2
+        kw = dict(population=64, generations=10, seed=7, refine_top=4, refine_steps=0, progress=False)
+        one = rendezvous(small_problem(), devices=jax.devices()[:1], **kw)
+        two = rendezvous(small_problem(), devices=jax.devices(), **kw)
+        print(json.dumps({"same": bool(np.array_equal(one.x, two.x)), "dv": [one.total_dv, two.total_dv]}))
+    """ % str(Path(__file__).parent))
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-3000:]
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    assert out["same"], out
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"impulses": 1}, "impulses must be an integer >= 2"),
+    ({"dv_max_km_s": 0.0}, "impulse limit"),
+    ({"horizon_s": -5.0}, "horizon_s must be positive"),
+    ({"dv_max_km_s": 0.2}, "too small for any plan of 8 impulses"),
+    ({"colour": "red"}, "unknown key"),
+    ({"chaser": {"coe_deg": [7000, 1.5, 0, 0, 0, 0]}}, "hyperbola"),
+    ({"chaser": {"tle": "x"}}, "unknown key"),
+    ({"optimizer": {"population": -3}}, "non-negative"),
+])
+def test_bad_scenarios_are_named(change, message):
+    d = {**TABLE1, **change}
+    with pytest.raises(ValueError, match=message):
+        scenario_from_dict(d)
+
+
+def test_malformed_toml_is_named(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text("impulses = = 3\n")
+    with pytest.raises(ValueError, match="not valid TOML"):
+        load_scenario(f)
+
+
+def test_example_scenario_loads_as_table1():
+    problem, opt = load_scenario(ROOT / "examples" / "rendezvous_scenario.toml")
+    ref, _ = load_scenario(None)
+    np.testing.assert_allclose(problem.chaser_state0, ref.chaser_state0, rtol=1e-14)
+    np.testing.assert_allclose(problem.target_state0, ref.target_state0, rtol=1e-14)
+    assert opt["population"] == 4096
+
+
+def test_homa_rendezvous_cli_writes_plan(tmp_path):
+    scenario = tmp_path / "s.toml"
+    scenario.write_text(textwrap.dedent("""
+        impulses = 3
+        horizon_s = 30000.0
+        [chaser]
+        case = "iss"
+        [target]
+        coe_deg = [7400.0, 0.01, 52.0, 2.0, 0.0, 40.0]
+        [optimizer]
+        population = 64
+        generations = 5
+        refine_steps = 0
+    """))
+    r = subprocess.run([sys.executable, "-m", "homa_jax.cli", "rendezvous", str(scenario), "--out", str(tmp_path / "o"),
+                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=600,
+                       env=dict(os.environ, HOMA_JAX_CACHE=str(tmp_path / "cache")))
+    assert r.returncode in (0, 1), r.stderr[-2000:]  # 1 = ran, but the tiny budget found no feasible plan
+    plan = json.loads((tmp_path / "o" / "plan.json").read_text())
+    assert set(plan) >= {"epoch", "mu_km3_s2", "chaser_state0", "target_state0", "impulses", "total_dv_km_s"}
+    assert len(plan["impulses"]) == 3 and "impulse" in r.stdout
+    assert abs(sum(np.linalg.norm(i["dv_km_s"]) for i in plan["impulses"]) - plan["total_dv_km_s"]) < 1e-12
