@@ -3,7 +3,7 @@ a = 30000 km, e = 0.1 orbit, impulse limit 1 km/s, final time <= 131,700 s; from
 
 Prints the paper's Table 2 for this solution, verifies it independently (apply the burns, coast with
 `hj.kepler`), shows d(total dv)/d(impulse times), and writes plan.json / plan.csv and Figs. 11-15.
-Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS]   (default out/07_rendezvous, 300)
+Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS]   (default out/07_rendezvous, 600)
 """
 import sys
 from pathlib import Path
@@ -15,10 +15,11 @@ from homa_jax.optimize.report import figures, format_table, write_plan
 from homa_jax.optimize.scenario import load_scenario
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/07_rendezvous")
-generations = int(sys.argv[2]) if len(sys.argv) > 2 else 300
+generations = int(sys.argv[2]) if len(sys.argv) > 2 else 600
 problem, opt = load_scenario(None)  # the built-in Table 1 case
 result = hj.optimize.rendezvous(problem, population=opt["population"], generations=generations, seed=0,
-                                refine_top=opt["refine_top"], refine_steps=opt["refine_steps"])
+                                refine_top=opt["refine_top"], refine_steps=opt["refine_steps"],
+                                memetic_steps=opt["memetic_steps"])
 print(format_table(result))
 print(f"feasible: {result.feasible}; verification: {result.verification}")
 print(f"rough estimates for this transfer (Hohmann/bi-elliptic with plane change): 4.8-5.2 km/s; "

@@ -42,7 +42,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="out/rendezvous", help="output folder (default out/rendezvous)")
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
     r.add_argument("--population", type=int, help="candidates per generation (default 4096)")
-    r.add_argument("--generations", type=int, help="generations of differential evolution (default 300)")
+    r.add_argument("--generations", type=int, help="generations of differential evolution (default 600)")
     r.add_argument("--seed", type=int, help="random seed (default 0)")
     r.add_argument("--refine-steps", type=int, help="Adam steps of gradient refinement (default 2000)")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
@@ -167,7 +167,8 @@ def cmd_rendezvous(args) -> int:
     print(f"# population {opt['population']}, {opt['generations']} generations, seed {opt['seed']}, "
           f"lower bound on total dv {problem.lower_bound_dv():.3f} km/s")
     result = rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=opt["seed"],
-                        refine_top=opt["refine_top"], refine_steps=opt["refine_steps"], chunk=opt["chunk"],
+                        refine_top=opt["refine_top"], refine_steps=opt["refine_steps"],
+                        memetic_steps=opt["memetic_steps"], chunk=opt["chunk"],
                         checkpoint=out / "checkpoint.npz", resume=args.resume, progress=not args.quiet)
     print(format_table(result))
     v = result.verification

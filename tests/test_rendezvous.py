@@ -43,7 +43,7 @@ def test_table1_plan_is_feasible_and_verified():
 def test_small_problem_is_solved_and_verified():
     problem = small_problem()
     result = rendezvous(problem, population=256, generations=40, seed=1, refine_top=8, refine_steps=300,
-                        progress=False)
+                        memetic_steps=0, progress=False)
     assert result.feasible, result.verification
     assert result.verification["position_error_km"] < 1e-3
 
@@ -77,7 +77,7 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
 
 def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
     problem = small_problem()
-    kw = dict(population=64, seed=5, refine_top=4, refine_steps=0, chunk=5, progress=False)
+    kw = dict(population=64, seed=5, refine_top=4, refine_steps=0, memetic_steps=0, chunk=5, progress=False)
     full = rendezvous(problem, generations=20, **kw)
     again = rendezvous(problem, generations=20, **kw)
     np.testing.assert_array_equal(full.x, again.x)
@@ -96,7 +96,9 @@ def test_sharded_over_two_devices_gives_the_same_answer():
         from test_rendezvous import small_problem
         from homa_jax.optimize import rendezvous
         assert jax.device_count() == 2
-        kw = dict(population=64, generations=10, seed=7, refine_top=4, refine_steps=0, progress=False)
+        # memetic gradient steps included: the whole default path must agree to the last bit
+        kw = dict(population=64, generations=10, seed=7, refine_top=4, refine_steps=20, memetic_steps=20,
+                  progress=False)
         one = rendezvous(small_problem(), devices=jax.devices()[:1], **kw)
         two = rendezvous(small_problem(), devices=jax.devices(), **kw)
         print(json.dumps({"same": bool(np.array_equal(one.x, two.x)), "dv": [one.total_dv, two.total_dv]}))
@@ -152,6 +154,7 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
         population = 64
         generations = 5
         refine_steps = 0
+        memetic_steps = 0
     """))
     r = subprocess.run([sys.executable, "-m", "homa_jax.cli", "rendezvous", str(scenario), "--out", str(tmp_path / "o"),
                         "--quiet", "--no-figures"], capture_output=True, text=True, timeout=600,

@@ -2,6 +2,8 @@
 
 The gradient flows through Kepler propagation and the Lambert solver's implicit derivatives, for a
 batch of candidates at once (vmap); after every step the candidates are clipped back into the bounds.
+The number of steps is a traced value, so one compilation serves every call with the same batch size
+(the memetic steps inside the search and the final refinement alike).
 """
 from __future__ import annotations
 
@@ -10,12 +12,12 @@ import jax.numpy as jnp
 import optax
 
 
-def refine(fitness_one, x0, lo, hi, steps: int = 300, learning_rate: float = 2e-3):
-    """Refine candidates x0 (K, D); returns (x, fitness) of the best point each candidate visited."""
+def refine(fitness_one, x0, lo, hi, steps, learning_rate: float = 2e-3):
+    """Refine candidates x0 (K, D) for `steps` Adam steps; returns (x, fitness) of the best point each visited."""
     opt = optax.adam(learning_rate)
     value_and_grad = jax.vmap(jax.value_and_grad(fitness_one))
 
-    def step(carry, _):
+    def step(_, carry):
         x, opt_state, best_x, best_f = carry
         f, g = value_and_grad(x)
         g = jnp.where(jnp.isfinite(g), g, 0.0)
@@ -24,11 +26,10 @@ def refine(fitness_one, x0, lo, hi, steps: int = 300, learning_rate: float = 2e-
         best_f = jnp.where(improved, f, best_f)
         updates, opt_state = opt.update(g, opt_state, x)
         x = jnp.clip(optax.apply_updates(x, updates), lo, hi)
-        return (x, opt_state, best_x, best_f), None
+        return x, opt_state, best_x, best_f
 
     f0 = jax.vmap(fitness_one)(x0)
-    carry = (x0, opt.init(x0), x0, f0)
-    (x, _, best_x, best_f), _ = jax.lax.scan(step, carry, None, length=steps)
+    x, _, best_x, best_f = jax.lax.fori_loop(0, steps, step, (x0, opt.init(x0), x0, f0))
     f_last = jax.vmap(fitness_one)(x)
     take_last = f_last < best_f
     return jnp.where(take_last[:, None], x, best_x), jnp.where(take_last, f_last, best_f)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 from dataclasses import dataclass, field
-from functools import partial
+from functools import lru_cache, partial
 from pathlib import Path
 
 import jax
@@ -124,24 +124,15 @@ def _load_checkpoint(path: Path, problem: RendezvousProblem, population: int):
     return state, [tuple(h) for h in d["history"]], int(d["evaluations"])
 
 
-def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 400, seed: int = 0,
-               refine_top: int = 32, refine_steps: int = 400, chunk: int = 20, checkpoint: str | Path | None = None,
-               resume: bool = False, progress: bool = True, devices=None) -> RendezvousResult:
-    """Optimise an N-impulse rendezvous: DE over the whole population (vmapped, jitted, `chunk` generations
-    per call, sharded over `devices` along the population axis), then Adam refinement of the `refine_top`
-    best distinct candidates through the implicit Lambert gradients, then independent verification.
-
-    Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
-    `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
-    if population < 8:
-        raise ValueError(f"population must be at least 8, got {population}")
-    if generations < 0 or refine_steps < 0:
-        raise ValueError("generations and refine_steps must be non-negative")
-    devices = list(devices) if devices is not None else jax.devices()
-    if population % len(devices):
-        raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
+@lru_cache(maxsize=8)
+def _compiled(problem, population, refine_top, devices, memetic_steps):
+    """The jitted pieces of a run, built once per (problem, sizes, devices): later runs in the same
+    process (a resume, a benchmark's second run, tests) reuse their compiled programs."""
+    devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
     fit_fn = partial(fitness, problem)
+    refine_fn = partial(evaluate_plan, problem, penalty_weight=REFINE_PENALTY_WEIGHT)
+    fit_refine = lambda xi: refine_fn(xi)["fitness"]
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
 
     @jax.jit
@@ -152,9 +143,62 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     def advance(state, n):
         return de_run(state, fit_fn, lo, hi, n)
 
+    @jax.jit
+    def polish(x, steps):
+        """Refined candidates, with their fitness on the search's own (softer) penalty scale."""
+        xr, _ = refine(fit_refine, x, lo, hi, steps)
+        return xr, fit_fn(xr)
+
+    def polish_on_one_device(x, steps):
+        # the elite is small: refining it on the first device alone runs the same compiled program
+        # whatever the number of devices, so that results agree to the last bit on 1 or N devices
+        xr, f = polish(jax.device_put(x, devices[0]), steps)
+        return jax.device_put(xr, sh_rep), jax.device_put(f, sh_rep)
+
+    @jax.jit
+    def insert(state, elite, x, f):
+        better = f < state.fitness[elite]
+        pop = state.population.at[elite].set(jnp.where(better[:, None], x, state.population[elite]))
+        fit = state.fitness.at[elite].set(jnp.where(better, f, state.fitness[elite]))
+        return DEState(pop, fit, state.key, state.generation)
+
+    def memetic(state):
+        elite = jax.device_put(jnp.argsort(state.fitness)[:refine_top], sh_rep)
+        x, f = polish_on_one_device(state.population[elite], memetic_steps)
+        return insert(state, elite, x, f)
+
     def shard(state):
         return DEState(jax.device_put(state.population, sh_mat), jax.device_put(state.fitness, sh_vec),
                        jax.device_put(state.key, sh_rep), jax.device_put(state.generation, sh_rep))
+
+    return init, advance, memetic, polish_on_one_device, shard
+
+
+def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 600, seed: int = 0,
+               refine_top: int = 32, refine_steps: int = 2000, memetic_steps: int = 100, chunk: int = 20,
+               checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
+               devices=None) -> RendezvousResult:
+    """Optimise an N-impulse rendezvous.
+
+    Differential evolution over the whole population (vmapped, jitted, `chunk` generations per call,
+    sharded over `devices` along the population axis). After every chunk the `refine_top` best candidates
+    take `memetic_steps` Adam steps on the penalised total delta-v through the implicit Lambert gradients
+    and go back into the population when better (a memetic search: gradients sharpen the elite, evolution
+    keeps exploring). At the end the `refine_top` best distinct candidates are refined for `refine_steps`
+    and the cheapest plan that passes independent verification is returned.
+
+    Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
+    `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
+    if population < 8:
+        raise ValueError(f"population must be at least 8, got {population}")
+    if generations < 0 or refine_steps < 0 or memetic_steps < 0:
+        raise ValueError("generations, refine_steps and memetic_steps must be non-negative")
+    devices = list(devices) if devices is not None else jax.devices()
+    if population % len(devices):
+        raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
+    refine_top = max(1, min(refine_top, population))
+    init, advance, memetic, polish_on_one_device, shard = _compiled(problem, population, refine_top, tuple(devices),
+                                                                    memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     history, evaluations = [], 0
@@ -172,6 +216,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             n = min(chunk, generations - int(state.generation))
             state = advance(state, n)
             evaluations += n * population
+            if memetic_steps > 0:
+                state = memetic(state)
+                evaluations += (memetic_steps + 2) * refine_top
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
@@ -186,22 +233,20 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     if progress:
         print(file=sys.stderr)
 
-    # refinement of the best distinct candidates
+    # final refinement of the best distinct candidates, padded with the next best to refine_top rows so
+    # that it reuses the compiled `polish` of the memetic steps
     pop, fit = np.asarray(state.population), np.asarray(state.fitness)
-    order = np.argsort(fit)
+    order = np.argsort(fit, kind="stable")
     _, first = np.unique(np.round(fit[order], 9), return_index=True)
-    picks = order[np.sort(first)][:refine_top]
-    x0 = jnp.asarray(pop[picks])
+    distinct = order[np.sort(first)]
+    picks = np.concatenate([distinct, np.setdiff1d(order, distinct, assume_unique=True)])[:refine_top]
+    xr = state.population[jnp.asarray(picks)]
     if refine_steps > 0:
-        fit_one = lambda xi: evaluate_plan(problem, xi, REFINE_PENALTY_WEIGHT)["fitness"]
-        xr, fr = jax.jit(partial(refine, fit_one, steps=refine_steps), static_argnums=())(x0, lo, hi)
-        evaluations += refine_steps * len(picks)
-    else:
-        xr, fr = x0, jnp.asarray(fit[picks])
-    candidates = np.asarray(xr)
-    results = [_result(problem, xi) for xi in candidates]
+        xr, _ = polish_on_one_device(xr, refine_steps)
+    evaluations += (refine_steps + 2) * len(picks)
+    results = [_result(problem, xi) for xi in np.asarray(xr)]
     feasible = [r for r in results if r.feasible]
-    best = min(feasible or results, key=lambda r: r.total_dv if r.feasible else r.total_dv + 1e3)
+    best = min(feasible or results, key=lambda r: r.total_dv)
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
     return best
 

@@ -15,8 +15,9 @@ from .problem import RendezvousProblem
 TOP_KEYS = {"name", "epoch", "central", "impulses", "horizon_s", "dv_max_km_s", "r_min_km", "max_revs",
             "chaser", "target", "optimizer"}
 ORBIT_KEYS = {"coe_deg", "state", "case"}
-OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "chunk"}
-OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 300, "seed": 0, "refine_top": 32, "refine_steps": 2000,
+OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk"}
+OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 600, "seed": 0, "refine_top": 32, "refine_steps": 2000,
+                      "memetic_steps": 100,
                       "chunk": 20}
 
 # The HOMA paper, Sec. 5.3, Table 1 (see ../shared/REFERENCES.md): 8 impulses, final time <= 131,700 s.
