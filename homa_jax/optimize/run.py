@@ -81,22 +81,20 @@ def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
     Lambert arc is the cheapest option at these times, as in the optimiser."""
     times = jnp.asarray(times, jnp.float64)
     n = problem.impulses
+    if times.shape != (n,) or jnp.shape(dv_free_rtn) != (n - 2, 3):
+        raise ValueError(f"expected times of shape ({n},) and free burns of shape ({n - 2}, 3), "
+                         f"got {times.shape} and {jnp.shape(dv_free_rtn)}")
     t_final = times[-1]
     # encode the times and burns into a decision vector, then reuse the one evaluation path
     intervals = jnp.diff(jnp.concatenate([jnp.zeros(1), times]))
     u = jnp.asarray(dv_free_rtn, jnp.float64).reshape(-1) / problem.dv_max_km_s
     x = jnp.concatenate([jnp.atleast_1d(t_final / problem.horizon_s), intervals / t_final, u])
-    assert x.shape[0] == problem.dimension, (x.shape, problem.dimension)
     return evaluate_plan(problem, x)["total_dv"]
 
 
 def grad_total_dv_wrt_times(problem: RendezvousProblem, times, dv_free_rtn):
     """d(total delta-v)/d(impulse times), (N,) in (km/s)/s, burns 1..N-2 held fixed in the RTN frame."""
     return jax.grad(total_dv_of_times, argnums=1)(problem, jnp.asarray(times, jnp.float64), dv_free_rtn)
-
-
-def _free_rtn(problem, x):
-    return np.asarray(problem.free_impulses_rtn(jnp.asarray(x)))
 
 
 def _population_sharding(devices):
