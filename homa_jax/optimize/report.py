@@ -10,7 +10,7 @@ import numpy as np
 from ..dynamics.kepler import kepler
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .run import RendezvousResult
+from .run import RendezvousResult, states_at_burns
 
 
 def impulse_table(result: RendezvousResult) -> list[dict]:
@@ -76,16 +76,7 @@ def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
 
 def _states_at_impulses(result):
     """Chaser states just before each burn (km, km/s)."""
-    p, mu = result.problem, result.problem.central.mu
-    state = np.asarray(kepler(np.asarray(p.chaser_state0), result.times[0], mu))
-    out = []
-    for k, t in enumerate(result.times):
-        out.append(state.copy())
-        state = state.copy()
-        state[3:] += result.dv[k]
-        if k + 1 < len(result.times):
-            state = np.asarray(kepler(state, result.times[k + 1] - t, mu))
-    return np.array(out)
+    return states_at_burns(result.problem, result.times, result.dv)[0]
 
 
 def chaser_history(result: RendezvousResult, samples: int = 2000):

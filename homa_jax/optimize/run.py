@@ -40,23 +40,37 @@ class RendezvousResult:
     seconds: float = 0.0
 
 
+def states_at_burns(problem: RendezvousProblem, times, dv):
+    """Apply the burns to the chaser and coast with `kepler` between them (NumPy edge).
+
+    Returns the states just before each burn (N, 6) and the state just after the last one (6,)."""
+    mu = problem.central.mu
+    times, dv = np.asarray(times, float), np.asarray(dv, float)
+    state = np.asarray(_kepler(np.asarray(problem.chaser_state0), times[0], mu))
+    before = []
+    for k in range(len(times)):
+        before.append(state)
+        state = state.copy()
+        state[3:] += dv[k]
+        if k + 1 < len(times):
+            state = np.asarray(_kepler(state, times[k + 1] - times[k], mu))
+    return np.array(before), state
+
+
 def verify_plan(problem: RendezvousProblem, times, dv) -> dict:
     """Apply the impulses to the chaser and coast with `kepler`; compare with the target at t_N.
 
     Independent of how the plan was found: only two-body coasting between the given burns."""
     mu = problem.central.mu
     times, dv = np.asarray(times, float), np.asarray(dv, float)
-    state = np.asarray(_kepler(np.asarray(problem.chaser_state0), times[0], mu))
+    before, state = states_at_burns(problem, times, dv)
     min_perigee = np.inf
-    for k in range(len(times)):
-        state = state.copy()
-        state[3:] += dv[k]
-        if k + 1 < len(times):
-            dt = times[k + 1] - times[k]
-            rp, passes = (np.asarray(a) for a in _perigee(jnp.asarray(state), dt, mu))
-            if passes:
-                min_perigee = min(min_perigee, float(rp))
-            state = np.asarray(_kepler(state, dt, mu))
+    for k in range(len(times) - 1):  # every coast after a burn
+        after = before[k].copy()
+        after[3:] += dv[k]
+        rp, passes = (np.asarray(a) for a in _perigee(jnp.asarray(after), times[k + 1] - times[k], mu))
+        if passes:
+            min_perigee = min(min_perigee, float(rp))
     target = np.asarray(_kepler(np.asarray(problem.target_state0), times[-1], mu))
     norms = np.linalg.norm(dv, axis=1)
     out = {
