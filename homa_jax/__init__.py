@@ -52,3 +52,4 @@ from . import lambert as _lambert_pkg  # noqa: E402
 from .lambert import lambert as lambert, lambert_all as lambert_all  # noqa: E402
 from .lambert import lambert_with_status as lambert_with_status, solve_lambert as solve_lambert  # noqa: E402
 from . import optimize as optimize  # noqa: E402
+from . import sgp4 as sgp4  # noqa: E402
