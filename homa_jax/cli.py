@@ -24,7 +24,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="classical elements, km and degrees")
     g.add_argument("--state", nargs=6, type=float, metavar=("X", "Y", "Z", "VX", "VY", "VZ"),
                    help="inertial state, km and km/s")
-    o.add_argument("--list-cases", action="store_true", help="list the named orbits and exit")
+    g.add_argument("--tle", metavar="FILE", help="a TLE or OMM file; propagated with SGP4 (see --satellite)")
+    o.add_argument("--satellite", help="name or catalogue number in the --tle file (default: the first)")
+    o.add_argument("--list-cases", action="store_true", help="list the named orbits (built-in and saved) and exit")
+    o.add_argument("--save-as", metavar="NAME", help="save this orbit to the user catalogue under NAME "
+                   "($HOMA_JAX_ORBITS or ~/.config/homa_jax/orbits.json)")
     o.add_argument("--central", default=None, help="central body (default: earth, or the case's)")
     o.add_argument("--epoch", default=None, help="UTC epoch, ISO 8601 (default 2024-01-01T00:00:00Z or the case's)")
     o.add_argument("--revs", type=float, default=1.0, help="revolutions to propagate (ellipses; default 1)")
@@ -55,37 +59,58 @@ def _fail(msg: str) -> int:
     return 2
 
 
-def cmd_orbit(args) -> int:
+def _orbit_from_args(args):
+    """(label, description, central, epoch, state0, TLE lines or None) of the orbit `homa orbit` was given."""
     import homa_jax as hj
-    from homa_jax.analysis import describe, format_report, two_body_history
-    from homa_jax.cases import CASES, get_case
+    from homa_jax.cases import Case, get_case
 
-    if args.list_cases:
-        for c in CASES.values():
-            print(f"{c.name:24s} {c.description}")
-        return 0
-    epoch, central_name = "2024-01-01T00:00:00Z", "earth"
+    if args.tle is not None:
+        sats = hj.sgp4.load(args.tle)
+        sats = sats.find(args.satellite) if args.satellite else sats[0]
+        tle = sats.tles[0]
+        lines = tle.lines or tle.to_lines()
+        case = Case("tle", None, tle.name or f"satellite {tle.satnum}", tle=lines)
+        label = f"{tle.satnum} {tle.name}".strip() + " (SGP4)"
+        return label, case.description, hj.EARTH, case.epoch, case.state(), lines
     if args.coe is not None:
         coe = np.array(args.coe, float)
         coe[2:] = np.radians(coe[2:])
-        central = hj.constants.body(args.central or central_name)
+        central = hj.constants.body(args.central or "earth")
         state0 = np.asarray(hj.coe_to_rv(hj.validate_coe(coe, "--coe"), central.mu))
-        label = "user elements"
-    elif args.state is not None:
+        return "user elements", "", central, "2024-01-01T00:00:00Z", state0, None
+    if args.state is not None:
         state0 = np.array(args.state, float)
         if not np.all(np.isfinite(state0)) or np.linalg.norm(state0[:3]) == 0:
-            return _fail("--state must be finite with a non-zero position")
-        central = hj.constants.body(args.central or central_name)
-        label = "user state"
-    else:
-        case = get_case(args.case or DEFAULT_CASE)
-        central = hj.constants.body(args.central or case.central)
-        epoch = case.epoch
-        state0 = np.asarray(hj.coe_to_rv(hj.validate_coe(case.coe(), case.name), central.mu))
-        label = f"{case.name}: {case.description}"
-    epoch = args.epoch or epoch
-    hj.time.parse_epoch(epoch)  # clear error on a bad epoch before any work
+            raise ValueError("--state must be finite with a non-zero position")
+        return "user state", "", hj.constants.body(args.central or "earth"), "2024-01-01T00:00:00Z", state0, None
+    case = get_case(args.case or DEFAULT_CASE)
+    central = hj.constants.body(args.central or case.central)
+    return f"{case.name}: {case.description}", case.description, central, case.epoch, case.state(), case.tle
 
+
+def cmd_orbit(args) -> int:
+    import homa_jax as hj
+    from homa_jax.analysis import describe, format_report, two_body_history
+    from homa_jax.cases import Case, all_cases, save_case
+
+    if args.list_cases:
+        for c in all_cases().values():
+            print(f"{c.name:24s} {c.description}")
+        return 0
+    label, description, central, epoch, state0, tle_lines = _orbit_from_args(args)
+    if tle_lines is None:
+        epoch = args.epoch or epoch
+    elif args.epoch:
+        return _fail("a TLE orbit starts at its own epoch; --epoch does not apply")
+    hj.time.parse_epoch(epoch)  # clear error on a bad epoch before any work
+    if args.save_as:
+        if tle_lines is not None:
+            saved = Case(args.save_as, None, description, tle=tle_lines)
+        else:
+            coe = np.asarray(hj.rv_to_coe(state0, central.mu))
+            saved = Case(args.save_as, (coe[0], coe[1], *np.degrees(coe[2:])), f"saved from {label}",
+                         central=central.name, epoch=epoch)
+        print(f"saved {args.save_as!r} to {save_case(saved)}")
     info = describe(state0, central)
     print(f"# {label}  (epoch {epoch})")
     print(format_report(info))
@@ -109,7 +134,11 @@ def cmd_orbit(args) -> int:
 
     from homa_jax import plot
 
-    ts, traj = two_body_history(state0, duration, args.points, central)
+    if tle_lines is None:
+        ts, traj = two_body_history(state0, duration, args.points, central)
+    else:  # SGP4 (osculating states in GCRF), as the HOMA paper's Figs. 16-21
+        ts = np.linspace(0.0, duration, args.points)
+        traj = hj.sgp4.states(hj.sgp4.load(*tle_lines), ts / 60.0, frame="gcrf")[0]
     coe_hist = np.asarray(hj.rv_to_coe(traj, central.mu))
     written = [plot.plot_orbit_3d(traj, central, labels=[label], points=traj[:1], point_labels=["t0"],
                                   path=out / "orbit_3d.png"),
@@ -193,8 +222,10 @@ def main(argv=None) -> int:
             return cmd_orbit(args)
         if args.command == "rendezvous":
             return cmd_rendezvous(args)
-    except (ValueError, TypeError, NotImplementedError, FileNotFoundError) as exc:
+    except (ValueError, TypeError, NotImplementedError, FileNotFoundError, RuntimeError) as exc:
         return _fail(str(exc))
+    except KeyError as exc:
+        return _fail(exc.args[0])
     parser.error(f"unknown command {args.command!r}")
     return 2
 

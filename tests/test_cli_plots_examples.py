@@ -80,9 +80,40 @@ def test_figures_save_png(tmp_path):
     assert (tmp_path / "a.png").exists() and fig is not None
 
 
-@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-4]_*.py")))
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-46]_*.py")))
 def test_examples_run(script, tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path)], capture_output=True,
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     assert list(tmp_path.glob("*.png"))
+
+
+def test_user_catalogue_saves_and_finds_orbits(tmp_path, monkeypatch, capsys):
+    from homa_jax.cases import Case, get_case, save_case
+
+    monkeypatch.setenv("HOMA_JAX_ORBITS", str(tmp_path / "orbits.json"))
+    save_case(Case("My LEO", (7000.0, 0.001, 45.0, 10.0, 20.0, 30.0), "a test orbit"))
+    leo = get_case("my leo")
+    np.testing.assert_allclose(leo.coe()[2], np.radians(45.0))
+    with pytest.raises(ValueError, match="already has"):
+        save_case(Case("my leo", (8000.0, 0.0, 0.0, 0.0, 0.0, 0.0), "again"))
+    with pytest.raises(ValueError, match="built-in"):
+        save_case(Case("ISS", (8000.0, 0.0, 0.0, 0.0, 0.0, 0.0), "shadow"))
+    # from the command line: a TLE file, saved under a name, then used by name
+    tle = get_case("iridium-162").tle
+    (tmp_path / "iridium.tle").write_text(f"IRIDIUM 162\n{tle[0]}\n{tle[1]}\n")
+    assert cli.main(["orbit", "--tle", str(tmp_path / "iridium.tle"), "--satellite", "43482", "--save-as", "iri",
+                     "--out", str(tmp_path), "--no-figures"]) == 0
+    assert "43482 IRIDIUM 162 (SGP4)" in capsys.readouterr().out
+    assert cli.main(["orbit", "--list-cases"]) == 0
+    listing = capsys.readouterr().out
+    assert "my leo" in listing and "iri " in listing
+    assert cli.main(["orbit", "--case", "iri", "--out", str(tmp_path), "--no-figures"]) == 0
+    info = json.loads((tmp_path / "orbit.json").read_text())
+    np.testing.assert_allclose(info["state_km_km_s"], get_case("iridium-162").state(), atol=1e-9)
+    assert cli.main(["orbit", "--tle", str(tmp_path / "iridium.tle"), "--satellite", "nope", "--out",
+                     str(tmp_path), "--no-figures"]) == 2
+    assert "no satellite named or numbered 'nope'" in capsys.readouterr().err
+    (tmp_path / "orbits.json").write_text('{"cases": [{"name": "x", "description": "bad", "coe_deg": [1, 2]}]}')
+    with pytest.raises(ValueError, match="entry 1"):
+        get_case("x")

@@ -117,7 +117,9 @@ def test_sharded_over_two_devices_gives_the_same_answer():
     ({"dv_max_km_s": 0.2}, "too small for any plan of 8 impulses"),
     ({"colour": "red"}, "unknown key"),
     ({"chaser": {"coe_deg": [7000, 1.5, 0, 0, 0, 0]}}, "hyperbola"),
-    ({"chaser": {"tle": "x"}}, "unknown key"),
+    ({"chaser": {"tle": "x"}}, "tle must be two strings"),
+    ({"chaser": {"coe_deg": [7000, 0, 0, 0, 0, 0], "satellite": "ISS"}}, "satellite only applies with tle_file"),
+    ({"chaser": {"coe_deg": [7000, 0, 0, 0, 0, 0], "case": "iss"}}, "exactly one of"),
     ({"optimizer": {"population": -3}}, "non-negative"),
 ])
 def test_bad_scenarios_are_named(change, message):
@@ -164,3 +166,24 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
     assert set(plan) >= {"epoch", "mu_km3_s2", "chaser_state0", "target_state0", "impulses", "total_dv_km_s"}
     assert len(plan["impulses"]) == 3 and "impulse" in r.stdout
     assert abs(sum(np.linalg.norm(i["dv_km_s"]) for i in plan["impulses"]) - plan["total_dv_km_s"]) < 1e-12
+
+
+def test_tle_chaser_and_target_start_from_sgp4_states_at_the_epoch(tmp_path):
+    from homa_jax import sgp4
+
+    iridium = get_case("iridium-162").tle
+    target = sgp4.from_mean_elements(satnum=90002, epoch="2018-06-26T18:00:00Z", inclination_deg=0.05,
+                                     raan_deg=80.0, eccentricity=0.0002, argp_deg=10.0, mean_anomaly_deg=30.0,
+                                     mean_motion_rev_day=1.0027, name="GEO TARGET")
+    (tmp_path / "targets.tle").write_text(target.to_text())
+    (tmp_path / "tle.toml").write_text(
+        f'impulses = 4\nhorizon_s = 86400.0\ndv_max_km_s = 2.0\n'
+        f'[chaser]\ntle = ["{iridium[0]}", "{iridium[1]}"]\n'
+        f'[target]\ntle_file = "targets.tle"\nsatellite = "GEO TARGET"\n')
+    problem, _ = load_scenario(tmp_path / "tle.toml")
+    assert problem.epoch == target.epoch_iso()  # no epoch given: the later TLE epoch
+    expected = sgp4.states(sgp4.load(*iridium), 0.0, since=problem.epoch, frame="gcrf")[0, 0]
+    np.testing.assert_allclose(problem.chaser_state0, expected, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(problem.target_state0, sgp4.states(sgp4.load(target), 0.0)[0, 0], atol=1e-9)
+    with pytest.warns(UserWarning, match="days from the TLE epoch"):
+        scenario_from_dict({**TABLE1, "chaser": {"tle": list(iridium)}})

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,9 @@ from .problem import RendezvousProblem
 
 TOP_KEYS = {"name", "epoch", "central", "impulses", "horizon_s", "dv_max_km_s", "r_min_km", "max_revs",
             "chaser", "target", "optimizer"}
-ORBIT_KEYS = {"coe_deg", "state", "case"}
+ORBIT_KINDS = {"coe_deg", "state", "case", "tle", "tle_file"}
+ORBIT_KEYS = ORBIT_KINDS | {"satellite"}  # satellite: name or catalogue number within tle_file
+TLE_EPOCH_WARNING_DAYS = 30.0  # SGP4 errors grow by about 1-3 km per day away from the element set's epoch
 OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk"}
 OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 600, "seed": 0, "refine_top": 32, "refine_steps": 2000,
                       "memetic_steps": 100,
@@ -42,13 +45,46 @@ def _check_keys(where: str, table: dict, allowed: set):
         raise ValueError(f"{where}: unknown key(s) {', '.join(sorted(unknown))}; allowed: {', '.join(sorted(allowed))}")
 
 
-def _orbit_state(where: str, spec, mu: float) -> np.ndarray:
+def _orbit_kind(where: str, spec) -> tuple[str, object]:
     if not isinstance(spec, dict):
-        raise ValueError(f"[{where}] must be a table with one of: {', '.join(sorted(ORBIT_KEYS))}")
+        raise ValueError(f"[{where}] must be a table with one of: {', '.join(sorted(ORBIT_KINDS))}")
     _check_keys(f"[{where}]", spec, ORBIT_KEYS)
-    if len(spec) != 1:
-        raise ValueError(f"[{where}] needs exactly one of {', '.join(sorted(ORBIT_KEYS))}, got {sorted(spec) or 'none'}")
-    (kind, value), = spec.items()
+    kinds = sorted(set(spec) & ORBIT_KINDS)
+    if len(kinds) != 1:
+        raise ValueError(f"[{where}] needs exactly one of {', '.join(sorted(ORBIT_KINDS))}, got {kinds or 'none'}")
+    if "satellite" in spec and kinds[0] != "tle_file":
+        raise ValueError(f"[{where}] satellite only applies with tle_file")
+    return kinds[0], spec[kinds[0]]
+
+
+def _orbit_tle(where: str, spec, base_dir: Path):
+    """The TLE record of an orbit given as a TLE (tle, tle_file or a TLE case), else None."""
+    from .. import sgp4
+
+    kind, value = _orbit_kind(where, spec)
+    if kind == "tle":
+        if not (isinstance(value, list) and len(value) == 2 and all(isinstance(x, str) for x in value)):
+            raise ValueError(f"[{where}] tle must be two strings [line1, line2]")
+        return sgp4.parse_tle(*value, source=f"[{where}] tle")
+    if kind == "tle_file":
+        sats = sgp4.load(base_dir / str(value))
+        chosen = sats.find(spec["satellite"]) if "satellite" in spec else sats[0]
+        return chosen.tles[0]
+    if kind == "case" and get_case(str(value)).tle is not None:
+        return sgp4.parse_tle(*get_case(str(value)).tle)
+    return None
+
+
+def _orbit_state(where: str, spec, mu: float, epoch: str, tle) -> np.ndarray:
+    from .. import sgp4
+
+    if tle is not None:  # SGP4 to the scenario epoch, TEME -> GCRF
+        days = abs(sum(parse_epoch(epoch)) - sum(tle.epoch_jd()))
+        if days > TLE_EPOCH_WARNING_DAYS:
+            warnings.warn(f"[{where}] the scenario epoch is {days:.0f} days from the TLE epoch "
+                          f"{tle.epoch_iso()}; SGP4 loses accuracy that far out", stacklevel=3)
+        return sgp4.states(sgp4.load(tle), 0.0, since=epoch, frame="gcrf")[0, 0]
+    kind, value = _orbit_kind(where, spec)
     if kind == "case":
         coe = get_case(str(value)).coe()
     elif kind == "coe_deg":
@@ -64,14 +100,21 @@ def _orbit_state(where: str, spec, mu: float) -> np.ndarray:
     return np.asarray(coe_to_rv(validate_coe(coe, f"[{where}] elements"), mu))
 
 
-def scenario_from_dict(d: dict) -> tuple[RendezvousProblem, dict]:
-    """(problem, optimizer settings) from a scenario dictionary (the TOML file's content)."""
+def scenario_from_dict(d: dict, base_dir: Path | str = ".") -> tuple[RendezvousProblem, dict]:
+    """(problem, optimizer settings) from a scenario dictionary (the TOML file's content).
+
+    Orbits given as TLEs are propagated by SGP4 to the epoch; without an `epoch` key the epoch is then
+    the later of the TLE epochs (otherwise 2024-01-01T00:00:00Z). tle_file paths are relative to base_dir."""
     _check_keys("scenario", d, TOP_KEYS)
     for part in ("chaser", "target"):
         if part not in d:
             raise ValueError(f"scenario: missing [{part}] table")
     central = lookup_body(d.get("central", "earth"))
-    epoch = str(d.get("epoch", "2024-01-01T00:00:00Z"))
+    tles = {part: _orbit_tle(part, d[part], Path(base_dir)) for part in ("chaser", "target")}
+    if any(t is not None for t in tles.values()) and central.name != "earth":
+        raise ValueError("scenario: TLE orbits need central = \"earth\"")
+    latest_tle = max((t for t in tles.values() if t is not None), key=lambda t: sum(t.epoch_jd()), default=None)
+    epoch = str(d.get("epoch", latest_tle.epoch_iso() if latest_tle else "2024-01-01T00:00:00Z"))
     parse_epoch(epoch)
     opt = dict(OPTIMIZER_DEFAULTS)
     opt_in = d.get("optimizer", {})
@@ -88,8 +131,9 @@ def scenario_from_dict(d: dict) -> tuple[RendezvousProblem, dict]:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise ValueError(f"scenario: {key} must be a number, got {value!r}")
             kwargs[key] = cast(value)
-    problem = RendezvousProblem(_orbit_state("chaser", d["chaser"], central.mu),
-                                _orbit_state("target", d["target"], central.mu), epoch=epoch, central=central,
+    problem = RendezvousProblem(_orbit_state("chaser", d["chaser"], central.mu, epoch, tles["chaser"]),
+                                _orbit_state("target", d["target"], central.mu, epoch, tles["target"]),
+                                epoch=epoch, central=central,
                                 name=str(d.get("name", "rendezvous")), **kwargs)
     return problem, opt
 
@@ -105,4 +149,4 @@ def load_scenario(path: str | Path | None) -> tuple[RendezvousProblem, dict]:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise ValueError(f"scenario file {path} is not valid TOML: {exc}") from None
-    return scenario_from_dict(data)
+    return scenario_from_dict(data, base_dir=path.parent)

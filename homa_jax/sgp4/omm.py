@@ -25,7 +25,6 @@ TLE_PARAMETERS = ["EPHEMERIS_TYPE", "CLASSIFICATION_TYPE", "NORAD_CAT_ID", "ELEM
                   "BSTAR", "MEAN_MOTION_DOT", "MEAN_MOTION_DDOT"]
 KEYS = METADATA + MEAN_ELEMENTS + TLE_PARAMETERS
 _REQUIRED = MEAN_ELEMENTS + ["NORAD_CAT_ID", "BSTAR", "MEAN_MOTION_DOT", "MEAN_MOTION_DDOT"]
-_EPOCH0 = dt.datetime(2000, 1, 1)
 
 
 def _object_id(designator: str, year: int) -> str:
@@ -38,12 +37,10 @@ def _object_id(designator: str, year: int) -> str:
 
 def tle_to_omm(tle: TLE) -> dict:
     """OMM keywords of one TLE record (strings, numbers as the TLE prints them)."""
-    jd1, jd2 = tle.epoch_jd()
-    epoch = _EPOCH0 + dt.timedelta(days=(jd1 - 2451544.5) + jd2)
     return {
         "OBJECT_NAME": tle.name, "OBJECT_ID": _object_id(tle.intl_designator, tle.epoch_year),
         "CENTER_NAME": "EARTH", "REF_FRAME": "TEME", "TIME_SYSTEM": "UTC", "MEAN_ELEMENT_THEORY": "SGP4",
-        "EPOCH": epoch.strftime("%Y-%m-%dT%H:%M:%S.%f"), "MEAN_MOTION": repr(tle.mean_motion_rev_day),
+        "EPOCH": tle.epoch_iso().rstrip("Z"), "MEAN_MOTION": repr(tle.mean_motion_rev_day),
         "ECCENTRICITY": repr(tle.eccentricity), "INCLINATION": repr(tle.inclination_deg),
         "RA_OF_ASC_NODE": repr(tle.raan_deg), "ARG_OF_PERICENTER": repr(tle.argp_deg),
         "MEAN_ANOMALY": repr(tle.mean_anomaly_deg), "EPHEMERIS_TYPE": str(tle.ephemeris_type),

@@ -203,12 +203,13 @@ def propagate(sats, minutes, *, since=None, on_error: str = "raise"):
 
 
 def absolute_times(sats: Satellites, minutes, since=None):
-    """UTC two-part Julian dates (n_sat, n_times) of the propagation times."""
+    """UTC two-part Julian dates of the propagation times: (n_sat, n_times), or (1, n_times) when all
+    satellites share the times (`since` given), which broadcasts against (n_sat, n_times)."""
     from ..time import parse_epoch
 
     minutes = np.atleast_1d(np.asarray(minutes, float))
     jd1, jd2 = sats.epochs_jd() if since is None else (np.array([v]) for v in parse_epoch(since))
-    shape = (len(sats), len(minutes))
+    shape = (len(jd1), len(minutes))
     return np.broadcast_to(jd1[:, None], shape), np.broadcast_to(jd2[:, None] + minutes / 1440.0, shape)
 
 

@@ -13,6 +13,7 @@ ephemeris type, element number) as in the old test sets.
 """
 from __future__ import annotations
 
+import datetime as _dt
 import math
 import re
 from dataclasses import dataclass, field, fields, replace
@@ -71,6 +72,12 @@ class TLE:
             fraction = printed
         return _jan0_jd(self.epoch_year) + day_whole, fraction
 
+    def epoch_iso(self) -> str:
+        """Epoch as a UTC ISO 8601 string with microseconds."""
+        jd1, jd2 = self.epoch_jd()
+        when = _dt.datetime(2000, 1, 1) + _dt.timedelta(days=(jd1 - 2451544.5) + jd2)
+        return when.strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
     def orbit_fields(self) -> tuple:
         """Everything that defines the satellite's orbit and identity (not name, classification, designator)."""
         skip = {"name", "classification", "intl_designator", "lines"}
@@ -93,7 +100,8 @@ def _jan0_jd(year: int) -> float:
 
 def checksum(line: str) -> int:
     """Modulo-10 checksum of the first 68 columns: digits count their value, each '-' counts one."""
-    return sum(int(c) if c.isdigit() else (1 if c == "-" else 0) for c in line[:68]) % 10
+    body = line[:68]
+    return (sum(d * body.count(str(d)) for d in range(1, 10)) + body.count("-")) % 10  # str.count: C speed
 
 
 # ---------------------------------------------------------------------------------------------------
