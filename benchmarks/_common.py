@@ -3,7 +3,13 @@ from __future__ import annotations
 
 import os
 import platform
+import sys
 import time
+
+# Scripts run from this folder have it first on sys.path, where benchmarks/sgp4.py would shadow the sgp4
+# package (which homa_jax imports). Every benchmark imports this module first; it takes the folder off.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
 
 
 def best_of(fn, repeat=5):

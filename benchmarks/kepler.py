@@ -3,13 +3,12 @@
 Run: python benchmarks/kepler.py [N]   (default N = 1,000,000 states). Prints throughput and ratios
 measured in the same run. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
 """
-import sys
+from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
 
-import jax
-import numpy as np
+import sys  # noqa: E402
 
-sys.path.insert(0, __file__.rsplit("/", 1)[0])
-from _common import best_of, machine  # noqa: E402
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
 
 import homa_jax as hj  # noqa: E402
 

@@ -7,6 +7,8 @@ fixed when JAX starts), reverse-mode gradient cost over the forward cost, and th
 memory per batch size (linear growth expected). pykep and lamberthub are called in Python loops, as a
 user of those libraries would. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
 """
+import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
+
 import json
 import os
 import subprocess
@@ -133,7 +135,6 @@ def main():
 
         print(json.dumps({"devices": jax.device_count(), **homa_rates([10**6], sharded=True)}))
         return
-    sys.path.insert(0, os.path.dirname(__file__))
     from _common import machine
 
     print(f"machine: {machine()}")

@@ -8,6 +8,8 @@ same decision vector and fitness written with pykep's `propagate_lagrangian` and
 run in a subprocess (pykep can abort at exit) on the same evaluation budget, with the time at which it
 first reaches homa_jax's result. Rough estimates for this transfer: 4.8-5.2 km/s.
 """
+import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
+
 import json
 import os
 import subprocess
@@ -151,7 +153,6 @@ def main():
     if "--pygmo-child" in sys.argv:
         pygmo_child(int(sys.argv[sys.argv.index("--pygmo-child") + 1]), float(sys.argv[-1]))
         return
-    sys.path.insert(0, HERE)
     from _common import machine
 
     print(f"machine: {machine()}")

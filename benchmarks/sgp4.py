@@ -8,14 +8,10 @@ Run: python benchmarks/sgp4.py [N_SATELLITES] [N_TIMES]   (default 10000 1440)
 import sys
 import time
 
-import numpy as np
+from _common import best_of, machine  # first: it keeps this file from shadowing the sgp4 package
 
-# This file's name shadows the sgp4 package while its folder leads sys.path: import the package first.
-_HERE = sys.path.pop(0)
+import numpy as np  # noqa: E402
 from sgp4.api import Satrec, SatrecArray  # noqa: E402
-
-sys.path.insert(0, _HERE)
-from _common import best_of, machine  # noqa: E402
 
 import homa_jax as hj  # noqa: E402
 
