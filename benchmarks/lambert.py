@@ -81,7 +81,10 @@ def gradient_ratio():
 
     fwd = jax.jit(cost)
     grad = jax.jit(jax.value_and_grad(cost, argnums=(0, 1, 2)))
-    return time_jax(grad, r1, r2, tof) / time_jax(fwd, r1, r2, tof)
+    t_fwd, t_grad = float("inf"), float("inf")
+    for _ in range(5):  # interleaved best-of, so that noise on this shared machine hits both alike
+        t_fwd, t_grad = min(t_fwd, time_jax(fwd, r1, r2, tof, repeat=1)), min(t_grad, time_jax(grad, r1, r2, tof, repeat=1))
+    return t_grad / t_fwd
 
 
 def memory_per_size(sizes):
