@@ -72,7 +72,9 @@ class ForceModel:
     """The accelerations acting on a spacecraft, as a sum of pure terms.
 
     central: the central body (a `Body` or its name); epoch: UTC epoch of t = 0 (ISO string);
-    gravity: None (point mass) or "J2".."J6" (zonal terms up to that degree, from `central.zonal`);
+    gravity: None (point mass), "J2".."J6" (zonal terms up to that degree, from `central.zonal`, about
+    the inertial z axis), or (degree, order) up to (70, 70): the EIGEN-6S field in the precise ITRF
+    (its own mu and radius; Earth orientation tables over `frame_span_days` around the epoch);
     relativity: add the Schwarzschild term; extra: user terms `f(t, state) -> (..., 3)` km/s^2.
     third_bodies, drag and srp are part of the high-precision model and are refused with a clear
     error until they are available. Frozen and hashable, so that a model is a static jit argument.
@@ -86,6 +88,7 @@ class ForceModel:
     srp: object = None
     relativity: bool = False
     extra: tuple[Callable, ...] = field(default=())
+    frame_span_days: tuple[float, float] = (-1.0, 30.0)  # Earth orientation tables, for gravity=(n, m)
 
     def __post_init__(self):
         object.__setattr__(self, "central", lookup_body(self.central))
@@ -98,8 +101,7 @@ class ForceModel:
                     raise ValueError(f"gravity={self.gravity!r}: {self.central.name} has zonal terms only up to "
                                      f"J{len(self.central.zonal) + 1}")
             elif isinstance(self.gravity, tuple):
-                raise NotImplementedError("gravity=(degree, order): full spherical harmonics are not available yet; "
-                                          "use 'J2'..'J6' (zonal) or None")
+                self._build_geopotential()
             else:
                 raise ValueError(f"gravity must be None, 'J2'..'J6' or (degree, order), got {self.gravity!r}")
         for name in ("drag", "srp"):
@@ -111,15 +113,43 @@ class ForceModel:
             if not callable(term):
                 raise TypeError(f"extra terms must be callables f(t, state) -> acceleration, got {term!r}")
 
+    def _build_geopotential(self):
+        """gravity=(degree, order): EIGEN-6S in the ITRF, which is turned by IAU 2006/2000A with IERS EOP
+        (tables over `frame_span_days` around the epoch, see homa_jax/earth_rotation.py)."""
+        from ..earth_rotation import EarthRotation
+        from ..time import parse_epoch
+        from .geopotential import eigen6s
+
+        if self.central.name != "earth":
+            raise ValueError(f"gravity=(degree, order) needs the Earth's field; the central body is {self.central.name}")
+        if len(self.gravity) != 2 or not all(isinstance(k, int) and not isinstance(k, bool) for k in self.gravity):
+            raise ValueError(f"gravity=(degree, order) must be two integers, got {self.gravity!r}")
+        degree, order = self.gravity
+        jd = parse_epoch(self.epoch)
+        object.__setattr__(self, "_field", eigen6s(degree, order, epoch_jd=sum(jd)))
+        start, stop = self.frame_span_days
+        object.__setattr__(self, "_rotation", EarthRotation.build(jd, start * 86400.0, stop * 86400.0))
+
     @property
     def zonal_degree(self) -> int:
-        return 0 if self.gravity is None else _ZONAL_NAMES[self.gravity.upper()]
+        return _ZONAL_NAMES[self.gravity.upper()] if isinstance(self.gravity, str) else 0
+
+    def geopotential_acceleration(self, t, state):
+        """Acceleration of the full field (central term included) in GCRF: R^T a_ITRF(R r)."""
+        from .geopotential import acceleration
+
+        R = self._rotation.matrix(t)
+        r_itrf = jnp.einsum("...ij,...j->...i", R, state[..., :3])
+        return jnp.einsum("...ji,...j->...i", R, acceleration(r_itrf, self._field))
 
     def acceleration(self, t, state):
         """Total acceleration (..., 3) in km/s^2 at time t (s from the epoch)."""
         state = f64(state)
         mu = self.central.mu
-        acc = point_mass_acceleration(state, mu)
+        if isinstance(self.gravity, tuple):
+            acc = self.geopotential_acceleration(t, state)
+        else:
+            acc = point_mass_acceleration(state, mu)
         if self.zonal_degree:
             acc = acc + zonal_acceleration(state, mu, self.central.radius, self.central.zonal[: self.zonal_degree - 1])
         if self.relativity:

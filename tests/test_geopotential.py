@@ -1,0 +1,104 @@
+"""Spherical-harmonic gravity (EIGEN-6S) and the precise Earth rotation, against Orekit, ERFA and scipy."""
+from pathlib import Path
+
+import erfa
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.special import factorial, lpmv
+
+import homa_jax as hj
+from homa_jax.dynamics import geopotential as gp
+from homa_jax.dynamics.forces import zonal_potential
+from homa_jax.earth_rotation import EarthRotation, eop, gcrf_to_itrf_matrix_erfa
+
+DATA = Path(__file__).parent / "data"
+ONE_CM = 1e-5  # km
+MAS = np.pi / 648000.0 / 1000.0  # one milliarcsecond in radians
+POINTS = jnp.array([[6800.0, 1200.0, 3000.0], [100.0, 200.0, 7000.0], [0.0, 0.0, -7100.0],
+                    [7000.0, 0.0, 0.0], [-20000.0, 15000.0, -9000.0]])
+
+
+def test_normalised_legendre_functions_match_scipy():
+    """Pt_nm cos^m(phi) = fully normalised P_nm (no Condon-Shortley phase) for n, m <= 30."""
+    n_max = 30
+    t = np.array([-0.93, -0.2, 0.0, 0.41, 0.999])
+    ours = np.asarray(gp.legendre_functions(jnp.asarray(t), n_max, n_max)) * (1 - t * t)[:, None, None] ** (
+        np.arange(n_max + 1) / 2.0)
+    for n in range(n_max + 1):
+        for m in range(n_max + 1):
+            if m > n:
+                assert np.all(ours[:, n, m] == 0)
+                continue
+            norm = np.sqrt((2 - (m == 0)) * (2 * n + 1) * factorial(n - m) / factorial(n + m))
+            ref = (-1.0) ** m * lpmv(m, n, t) * norm  # scipy includes the Condon-Shortley phase
+            np.testing.assert_allclose(ours[:, n, m], ref, rtol=1e-11, atol=1e-13, err_msg=f"n={n} m={m}")
+
+
+def test_zonal_field_equals_the_zonal_fast_path():
+    f = gp.eigen6s(6)
+    C = np.zeros_like(f.C)
+    C[:, 0] = f.C[:, 0]
+    zonal = gp.GravityField(C, np.zeros_like(C), f.mu, f.radius)
+    j = [-f.C[n, 0] * np.sqrt(2 * n + 1) for n in range(2, 7)]
+    ref = f.mu / jnp.linalg.norm(POINTS, axis=-1) + zonal_potential(POINTS, f.mu, f.radius, j)
+    np.testing.assert_allclose(gp.potential(POINTS, zonal), ref, rtol=1e-15)
+
+
+def test_acceleration_is_the_gradient_of_the_potential_and_harmonic():
+    f = gp.eigen6s(70)
+    a = np.asarray(jax.jit(lambda r: gp.acceleration(r, f))(POINTS))
+    pot = jax.jit(lambda r: gp.potential(r, f))
+    h = 1e-3  # km
+    fd = np.stack([(pot(POINTS + h * e) - pot(POINTS - h * e)) / (2 * h) for e in np.eye(3)], -1)
+    np.testing.assert_allclose(a, fd, rtol=0, atol=1e-8 * np.abs(a).max())
+    hess = jax.vmap(jax.hessian(lambda x: gp.potential(x, gp.eigen6s(30))))(POINTS)
+    laplacian = np.trace(np.asarray(hess), axis1=-2, axis2=-1)
+    assert np.all(np.abs(laplacian) < 1e-12 * np.abs(hess).max())  # outside the masses: Laplace
+
+
+def test_earth_rotation_matches_erfa_c2t06a_within_0_01_mas():
+    er = EarthRotation.build("2024-03-01T00:00:00Z", -86400.0, 3 * 86400.0)
+    ts = np.linspace(-80000.0, 2.5 * 86400.0, 301)
+    jd1, jd2 = hj.time.parse_epoch("2024-03-01T00:00:00Z")
+    ours = np.asarray(jax.jit(er.matrix)(ts))
+    ref = gcrf_to_itrf_matrix_erfa(np.full_like(ts, jd1), jd2 + ts / 86400.0)
+    assert np.abs(ours - ref).max() < 0.01 * MAS
+    # and it is the full model: against the JAX core's precession-only frame the gap is about 10"
+    coarse = np.asarray(hj.frames.gcrf_to_itrf_matrix("2024-03-01T00:00:00Z", ts))
+    assert 1e3 * MAS < np.abs(coarse - ref).max() < 25e3 * MAS
+
+
+def test_eop_is_continuous_in_ut1_across_a_leap_second_and_refuses_unknown_dates():
+    xp, yp, dut1 = eop(np.array([2457753.5, 2457754.5]), np.array([-1e-6, 1e-6]))  # 2017-01-01 leap second
+    assert abs((dut1[1] - dut1[0]) - 1.0) < 1e-3
+    assert np.all(np.abs(xp) < 1) and np.all(np.abs(yp) < 1)
+    with pytest.raises(ValueError, match="Earth orientation data covers"):
+        eop(np.array([2400000.5]), np.array([0.0]))
+
+
+@pytest.mark.parametrize("orbit", ["leo", "homa_table4"])
+def test_orekit_two_body_j2_and_20x20_over_one_day(orbit):
+    """Orekit 13 references (tests/data/README.md): two-body and J2 within 1 cm, 20x20 within 5 cm."""
+    d = np.load(DATA / "orekit_geopotential.npz")
+    ts, x0 = d["t_s"], d[f"{orbit}_state0"]
+    two_body = np.asarray(hj.kepler(x0, ts, float(d["mu_km3_s2"])))
+    assert np.linalg.norm(two_body[:, :3] - d[f"{orbit}_two_body"][:, :3], axis=1).max() < ONE_CM
+    for name, gravity, tol in (("j2", (2, 0), ONE_CM), ("gravity_20x20", (20, 20), 5 * ONE_CM)):
+        model = hj.ForceModel(gravity=gravity, epoch="2024-03-01T00:00:00Z", frame_span_days=(-0.1, 1.1))
+        traj = np.asarray(hj.propagate(x0, ts, model, rtol=1e-12, atol=1e-12))
+        miss = np.linalg.norm(traj[:, :3] - d[f"{orbit}_{name}"][:, :3], axis=1)
+        assert miss.max() < tol, (name, miss.max())
+
+
+@pytest.mark.parametrize("gravity, message", [
+    ((80, 80), "goes to degree 70"),
+    ((20, 30), "order <= degree"),
+    ((20.0, 20), "two integers"),
+])
+def test_bad_gravity_fields_are_named(gravity, message):
+    with pytest.raises(ValueError, match=message):
+        hj.ForceModel(gravity=gravity, epoch="2024-03-01T00:00:00Z")
+    with pytest.raises(ValueError, match="Earth's field"):
+        hj.ForceModel(central="moon", gravity=(4, 4))
