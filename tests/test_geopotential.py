@@ -80,13 +80,16 @@ def test_eop_is_continuous_in_ut1_across_a_leap_second_and_refuses_unknown_dates
 
 @pytest.mark.parametrize("orbit", ["leo", "homa_table4"])
 def test_orekit_two_body_j2_and_20x20_over_one_day(orbit):
-    """Orekit 13 references (tests/data/README.md): two-body and J2 within 1 cm, 20x20 within 5 cm."""
+    """Orekit 13 references (tests/data/README.md): two-body and J2 within 1 cm; 20x20, alone and with the
+    Sun and Moon (DE421 here, DE440 in Orekit), within 5 cm."""
     d = np.load(DATA / "orekit_geopotential.npz")
     ts, x0 = d["t_s"], d[f"{orbit}_state0"]
     two_body = np.asarray(hj.kepler(x0, ts, float(d["mu_km3_s2"])))
     assert np.linalg.norm(two_body[:, :3] - d[f"{orbit}_two_body"][:, :3], axis=1).max() < ONE_CM
-    for name, gravity, tol in (("j2", (2, 0), ONE_CM), ("gravity_20x20", (20, 20), 5 * ONE_CM)):
-        model = hj.ForceModel(gravity=gravity, epoch="2024-03-01T00:00:00Z", frame_span_days=(-0.1, 1.1))
+    for name, gravity, third, tol in (("j2", (2, 0), (), ONE_CM), ("gravity_20x20", (20, 20), (), 5 * ONE_CM),
+                                      ("gravity_20x20_sun_moon", (20, 20), ("sun", "moon"), 5 * ONE_CM)):
+        model = hj.ForceModel(gravity=gravity, third_bodies=third, epoch="2024-03-01T00:00:00Z",
+                              table_span_days=(-0.1, 1.1))
         traj = np.asarray(hj.propagate(x0, ts, model, rtol=1e-12, atol=1e-12))
         miss = np.linalg.norm(traj[:, :3] - d[f"{orbit}_{name}"][:, :3], axis=1)
         assert miss.max() < tol, (name, miss.max())
@@ -102,3 +105,21 @@ def test_bad_gravity_fields_are_named(gravity, message):
         hj.ForceModel(gravity=gravity, epoch="2024-03-01T00:00:00Z")
     with pytest.raises(ValueError, match="Earth's field"):
         hj.ForceModel(central="moon", gravity=(4, 4))
+
+
+def test_sun_and_moon_tables_and_the_analytic_fallback_against_de421():
+    from homa_jax.dynamics import ephemeris as E
+
+    t = np.linspace(0.0, 5 * 86400.0, 41)
+    jd1, jd2 = hj.time.parse_epoch("2024-03-01T00:00:00Z")
+    tt1, tt2 = hj.time.utc_to_tt(jd1, jd2)
+    for name, series, max_deg in (("sun", E.analytic_sun, 0.1), ("moon", E.analytic_moon, 0.1)):
+        exact, _ = E.de421_geocentric(name, tt1 + (float(tt2) + t / 86400.0))
+        table = E.BodyTable.build(name, "2024-03-01T00:00:00Z", -86400.0, 6 * 86400.0)
+        assert np.abs(np.asarray(table.position(t)) - exact).max() < 1e-2  # 10 m (measured ~1 m)
+        approx = np.asarray(series(E.centuries_tt("2024-03-01T00:00:00Z", t)))
+        cos = np.sum(approx * exact, -1) / np.linalg.norm(approx, axis=-1) / np.linalg.norm(exact, axis=-1)
+        assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < max_deg
+        assert np.abs(np.linalg.norm(approx, axis=-1) / np.linalg.norm(exact, axis=-1) - 1).max() < 2e-3
+    with pytest.raises(ValueError, match="choose from 'sun', 'moon'"):
+        hj.ForceModel(third_bodies=("jupiter",))

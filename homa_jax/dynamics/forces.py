@@ -74,10 +74,11 @@ class ForceModel:
     central: the central body (a `Body` or its name); epoch: UTC epoch of t = 0 (ISO string);
     gravity: None (point mass), "J2".."J6" (zonal terms up to that degree, from `central.zonal`, about
     the inertial z axis), or (degree, order) up to (70, 70): the EIGEN-6S field in the precise ITRF
-    (its own mu and radius; Earth orientation tables over `frame_span_days` around the epoch);
+    (its own mu and radius; Earth orientation tables over `table_span_days` around the epoch);
     relativity: add the Schwarzschild term; extra: user terms `f(t, state) -> (..., 3)` km/s^2.
-    third_bodies, drag and srp are part of the high-precision model and are refused with a clear
-    error until they are available. Frozen and hashable, so that a model is a static jit argument.
+    third_bodies: ("sun", "moon") with the indirect term, positions from `ephemeris`; drag and srp are
+    refused with a clear error until they are available. Frozen and hashable, so that a model is a
+    static jit argument (its tables are built once, when it is made).
     """
 
     central: Body | str = EARTH
@@ -88,7 +89,8 @@ class ForceModel:
     srp: object = None
     relativity: bool = False
     extra: tuple[Callable, ...] = field(default=())
-    frame_span_days: tuple[float, float] = (-1.0, 30.0)  # Earth orientation tables, for gravity=(n, m)
+    ephemeris: str = "de421"  # Sun/Moon positions: "de421" (JPL, tabulated) or "analytic" (low precision)
+    table_span_days: tuple[float, float] = (-1.0, 30.0)  # Earth orientation and ephemeris tables
 
     def __post_init__(self):
         object.__setattr__(self, "central", lookup_body(self.central))
@@ -108,14 +110,14 @@ class ForceModel:
             if getattr(self, name) is not None:
                 raise NotImplementedError(f"{name}: this force model is not available yet (set {name}=None)")
         if self.third_bodies:
-            raise NotImplementedError("third_bodies: Sun/Moon/planet perturbations are not available yet (use ())")
+            self._build_third_bodies()
         for term in self.extra:
             if not callable(term):
                 raise TypeError(f"extra terms must be callables f(t, state) -> acceleration, got {term!r}")
 
     def _build_geopotential(self):
         """gravity=(degree, order): EIGEN-6S in the ITRF, which is turned by IAU 2006/2000A with IERS EOP
-        (tables over `frame_span_days` around the epoch, see homa_jax/earth_rotation.py)."""
+        (tables over `table_span_days` around the epoch, see homa_jax/earth_rotation.py)."""
         from ..earth_rotation import EarthRotation
         from ..time import parse_epoch
         from .geopotential import eigen6s
@@ -127,8 +129,31 @@ class ForceModel:
         degree, order = self.gravity
         jd = parse_epoch(self.epoch)
         object.__setattr__(self, "_field", eigen6s(degree, order, epoch_jd=sum(jd)))
-        start, stop = self.frame_span_days
+        start, stop = self.table_span_days
         object.__setattr__(self, "_rotation", EarthRotation.build(jd, start * 86400.0, stop * 86400.0))
+
+    def _build_third_bodies(self):
+        from .ephemeris import BodyTable
+
+        unknown = [b for b in self.third_bodies if b not in ("sun", "moon")]
+        if unknown:
+            raise ValueError(f"third_bodies: {unknown} not available; choose from 'sun', 'moon'")
+        if self.central.name != "earth":
+            raise ValueError(f"third_bodies need the Earth as central body, not {self.central.name}")
+        if self.ephemeris not in ("de421", "analytic"):
+            raise ValueError(f"ephemeris must be 'de421' or 'analytic', not {self.ephemeris!r}")
+        if self.ephemeris == "de421":
+            start, stop = self.table_span_days
+            tables = {b: BodyTable.build(b, self.epoch, start * 86400.0, stop * 86400.0) for b in self.third_bodies}
+            object.__setattr__(self, "_bodies", tables)
+
+    def body_position(self, name: str, t):
+        """Geocentric GCRF position (km) of the Sun or the Moon at t seconds after the epoch."""
+        from .ephemeris import analytic_moon, analytic_sun, centuries_tt
+
+        if self.ephemeris == "de421":
+            return self._bodies[name].position(t)
+        return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
 
     @property
     def zonal_degree(self) -> int:
@@ -152,6 +177,11 @@ class ForceModel:
             acc = point_mass_acceleration(state, mu)
         if self.zonal_degree:
             acc = acc + zonal_acceleration(state, mu, self.central.radius, self.central.zonal[: self.zonal_degree - 1])
+        for name in self.third_bodies:
+            from .ephemeris import third_body_acceleration
+
+            body = lookup_body(name)
+            acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), body.mu)
         if self.relativity:
             acc = acc + relativity_acceleration(state, mu)
         for term in self.extra:
