@@ -35,6 +35,7 @@ from .constants import JUPITER as JUPITER, MARS as MARS, MERCURY as MERCURY, NEP
 from .constants import SATURN as SATURN, URANUS as URANUS, VENUS as VENUS  # noqa: E402
 from .dynamics import ForceModel as ForceModel, kepler as kepler, propagate as propagate  # noqa: E402
 from .dynamics import solver_names as solver_names  # noqa: E402
+from .dynamics import Drag as Drag, SolarRadiationPressure as SolarRadiationPressure  # noqa: E402
 from .elements import (  # noqa: E402
     coe_to_equinoctial as coe_to_equinoctial,
     coe_to_rv as coe_to_rv,

@@ -81,15 +81,20 @@ def test_eop_is_continuous_in_ut1_across_a_leap_second_and_refuses_unknown_dates
 @pytest.mark.parametrize("orbit", ["leo", "homa_table4"])
 def test_orekit_two_body_j2_and_20x20_over_one_day(orbit):
     """Orekit 13 references (tests/data/README.md): two-body and J2 within 1 cm; 20x20, alone and with the
-    Sun and Moon (DE421 here, DE440 in Orekit), within 5 cm."""
+    Sun and Moon (DE421 here, DE440 in Orekit), within 5 cm; the full model with Harris-Priester drag and
+    SRP within 1 m (the issue asks for 10 m; measured 0.54 m for the LEO, where drag and SRP move it 1.4 km)."""
     d = np.load(DATA / "orekit_geopotential.npz")
     ts, x0 = d["t_s"], d[f"{orbit}_state0"]
     two_body = np.asarray(hj.kepler(x0, ts, float(d["mu_km3_s2"])))
     assert np.linalg.norm(two_body[:, :3] - d[f"{orbit}_two_body"][:, :3], axis=1).max() < ONE_CM
-    for name, gravity, third, tol in (("j2", (2, 0), (), ONE_CM), ("gravity_20x20", (20, 20), (), 5 * ONE_CM),
-                                      ("gravity_20x20_sun_moon", (20, 20), ("sun", "moon"), 5 * ONE_CM)):
+    area, mass, cd, cr = d["area_m2_mass_kg_cd_cr"]
+    surfaces = dict(drag=hj.Drag(cd * area / mass), srp=hj.SolarRadiationPressure(cr * area / mass))
+    for name, gravity, third, extra, tol in (
+            ("j2", (2, 0), (), {}, ONE_CM), ("gravity_20x20", (20, 20), (), {}, 5 * ONE_CM),
+            ("gravity_20x20_sun_moon", (20, 20), ("sun", "moon"), {}, 5 * ONE_CM),
+            ("full", (20, 20), ("sun", "moon"), surfaces, 100 * ONE_CM)):
         model = hj.ForceModel(gravity=gravity, third_bodies=third, epoch="2024-03-01T00:00:00Z",
-                              table_span_days=(-0.1, 1.1))
+                              table_span_days=(-0.1, 1.1), **extra)
         traj = np.asarray(hj.propagate(x0, ts, model, rtol=1e-12, atol=1e-12))
         miss = np.linalg.norm(traj[:, :3] - d[f"{orbit}_{name}"][:, :3], axis=1)
         assert miss.max() < tol, (name, miss.max())
@@ -123,3 +128,25 @@ def test_sun_and_moon_tables_and_the_analytic_fallback_against_de421():
         assert np.abs(np.linalg.norm(approx, axis=-1) / np.linalg.norm(exact, axis=-1) - 1).max() < 2e-3
     with pytest.raises(ValueError, match="choose from 'sun', 'moon'"):
         hj.ForceModel(third_bodies=("jupiter",))
+
+
+def test_harris_priester_density_matches_orekit_and_shadow_is_continuous():
+    from homa_jax.dynamics.nongravitational import (exponential_density, harris_priester_density,
+                                                    sunlit_fraction)
+
+    d = np.load(DATA / "orekit_geopotential.npz")
+    s = d["hp_density_samples"]
+    er = EarthRotation.build("2024-03-01T00:00:00Z", -3600.0, 90000.0)
+    r_itrf = np.einsum("nij,nj->ni", np.asarray(er.matrix(s[:, 0])), s[:, 1:4])
+    altitude = hj.frames.itrf_to_geodetic(r_itrf)[2]
+    model = hj.ForceModel(third_bodies=("sun",), epoch="2024-03-01T00:00:00Z", table_span_days=(-0.1, 1.1))
+    rho = harris_priester_density(altitude, s[:, 1:4], model.body_position("sun", s[:, 0]), 4.0)
+    np.testing.assert_allclose(np.asarray(rho), s[:, 4], rtol=1e-3)
+    np.testing.assert_allclose(exponential_density(jnp.array([400.0, 0.0])), [3.725e-12, 1.225], rtol=1e-12)
+    # shadow: full light on the day side, none at the centre of the umbra, a continuous penumbra between
+    sun = jnp.array([1.496e8, 0.0, 0.0])
+    assert float(sunlit_fraction(jnp.array([7000.0, 0.0, 0.0]), sun)) == 1.0
+    assert float(sunlit_fraction(jnp.array([-7000.0, 0.0, 0.0]), sun)) == 0.0
+    z = jnp.linspace(6300.0, 6460.0, 400)
+    nu = np.asarray(sunlit_fraction(jnp.stack([-7000.0 + 0 * z, 0 * z, z], -1), sun))
+    assert nu[0] == 0.0 and nu[-1] == 1.0 and np.all(np.diff(nu) >= -1e-12) and np.abs(np.diff(nu)).max() < 0.05

@@ -104,7 +104,7 @@ def test_force_model_refuses_what_it_does_not_have():
         hj.ForceModel(gravity="J9")
     with pytest.raises(ValueError, match="zonal terms only up to"):
         hj.ForceModel(central="mars", gravity="J4")
-    with pytest.raises(NotImplementedError, match="drag"):
+    with pytest.raises(TypeError, match="drag must be a homa_jax.dynamics.Drag"):
         hj.ForceModel(drag={"cd": 2.2})
     with pytest.raises(ValueError, match="unknown body"):
         hj.ForceModel(central="pluto")

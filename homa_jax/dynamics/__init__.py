@@ -3,3 +3,4 @@ from .kepler import kepler as kepler, stumpff as stumpff
 from .forces import ForceModel as ForceModel
 from .propagate import propagate as propagate
 from .solvers import MATLAB_ALIASES as MATLAB_ALIASES, SOLVERS as SOLVERS, solver_names as solver_names
+from .nongravitational import Drag as Drag, SolarRadiationPressure as SolarRadiationPressure

@@ -76,9 +76,10 @@ class ForceModel:
     the inertial z axis), or (degree, order) up to (70, 70): the EIGEN-6S field in the precise ITRF
     (its own mu and radius; Earth orientation tables over `table_span_days` around the epoch);
     relativity: add the Schwarzschild term; extra: user terms `f(t, state) -> (..., 3)` km/s^2.
-    third_bodies: ("sun", "moon") with the indirect term, positions from `ephemeris`; drag and srp are
-    refused with a clear error until they are available. Frozen and hashable, so that a model is a
-    static jit argument (its tables are built once, when it is made).
+    third_bodies: ("sun", "moon") with the indirect term, positions from `ephemeris`; drag: a `Drag`
+    (Harris-Priester or exponential density, co-rotating atmosphere); srp: a `SolarRadiationPressure`
+    (conical shadow). Frozen and hashable, so that a model is a static jit argument (its tables are
+    built once, when it is made).
     """
 
     central: Body | str = EARTH
@@ -106,10 +107,16 @@ class ForceModel:
                 self._build_geopotential()
             else:
                 raise ValueError(f"gravity must be None, 'J2'..'J6' or (degree, order), got {self.gravity!r}")
-        for name in ("drag", "srp"):
-            if getattr(self, name) is not None:
-                raise NotImplementedError(f"{name}: this force model is not available yet (set {name}=None)")
-        if self.third_bodies:
+        from .nongravitational import Drag, SolarRadiationPressure
+
+        if self.drag is not None and not isinstance(self.drag, Drag):
+            raise TypeError(f"drag must be a homa_jax.dynamics.Drag(cd_area_over_mass_m2_kg, ...), got {self.drag!r}")
+        if self.srp is not None and not isinstance(self.srp, SolarRadiationPressure):
+            raise TypeError(f"srp must be a homa_jax.dynamics.SolarRadiationPressure(cr_area_over_mass_m2_kg), "
+                            f"got {self.srp!r}")
+        if (self.drag is not None or self.srp is not None) and self.central.name != "earth":
+            raise ValueError(f"drag and srp are modelled for the Earth, not {self.central.name}")
+        if self.third_bodies or self.srp is not None or (self.drag is not None and self.drag.density == "harris-priester"):
             self._build_third_bodies()
         for term in self.extra:
             if not callable(term):
@@ -144,7 +151,8 @@ class ForceModel:
             raise ValueError(f"ephemeris must be 'de421' or 'analytic', not {self.ephemeris!r}")
         if self.ephemeris == "de421":
             start, stop = self.table_span_days
-            tables = {b: BodyTable.build(b, self.epoch, start * 86400.0, stop * 86400.0) for b in self.third_bodies}
+            needed = set(self.third_bodies) | ({"sun"} if self.srp is not None or self.drag is not None else set())
+            tables = {b: BodyTable.build(b, self.epoch, start * 86400.0, stop * 86400.0) for b in needed}
             object.__setattr__(self, "_bodies", tables)
 
     def body_position(self, name: str, t):
@@ -154,6 +162,19 @@ class ForceModel:
         if self.ephemeris == "de421":
             return self._bodies[name].position(t)
         return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
+
+    def drag_acceleration(self, t, state):
+        from ..frames import itrf_to_geodetic
+        from .nongravitational import drag_acceleration, exponential_density, harris_priester_density
+
+        r = state[..., :3]
+        r_fixed = jnp.einsum("...ij,...j->...i", self._rotation.matrix(t), r) if isinstance(self.gravity, tuple) else r
+        altitude = itrf_to_geodetic(r_fixed)[2]  # the ellipsoid is symmetric about the pole: any longitude will do
+        if self.drag.density == "exponential":
+            rho = exponential_density(altitude)
+        else:
+            rho = harris_priester_density(altitude, r, self.body_position("sun", t), self.drag.harris_priester_n)
+        return drag_acceleration(state, rho, self.drag.cd_area_over_mass_m2_kg, self.central.rotation_rate)
 
     @property
     def zonal_degree(self) -> int:
@@ -182,6 +203,13 @@ class ForceModel:
 
             body = lookup_body(name)
             acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), body.mu)
+        if self.drag is not None:
+            acc = acc + self.drag_acceleration(t, state)
+        if self.srp is not None:
+            from .nongravitational import srp_acceleration
+
+            acc = acc + srp_acceleration(state[..., :3], self.body_position("sun", t),
+                                         self.srp.cr_area_over_mass_m2_kg, self.srp.shadow)
         if self.relativity:
             acc = acc + relativity_acceleration(state, mu)
         for term in self.extra:
