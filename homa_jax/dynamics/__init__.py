@@ -4,3 +4,4 @@ from .forces import ForceModel as ForceModel
 from .propagate import propagate as propagate
 from .solvers import MATLAB_ALIASES as MATLAB_ALIASES, SOLVERS as SOLVERS, solver_names as solver_names
 from .nongravitational import Drag as Drag, SolarRadiationPressure as SolarRadiationPressure
+from .batch import BatchResult as BatchResult, propagate_batch as propagate_batch

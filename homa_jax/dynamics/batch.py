@@ -1,0 +1,157 @@
+"""Batched propagation of whole populations: fixed-step 8th-order Runge-Kutta on one (N, 6) array.
+
+Adaptive solvers under `vmap` run every lane as long as the slowest one (a near-radial orbit in the
+batch made diffrax's adaptive vmap hit max_steps and drag all lanes with it). Here the population is
+one array and every step advances every lane with the same step: the cost is the same for any mix of
+orbits, each force evaluation is one vectorised call, and XLA fuses the stages over the population.
+The scheme is Dormand & Prince's 8th-order method (the tableau of `diffrax.Dopri8`, 13 evaluations per
+step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../shared/REFERENCES.md).
+
+Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
+body's equatorial radius, i.e. impact) is frozen at its last state above it, with status IMPACT and
+the event time interpolated linearly in radius between the two steps; a lane whose state stops being
+finite is frozen with status NON_FINITE. Frozen lanes keep their last valid state in the outputs.
+Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentric orbit of the batch
+(about 1/100 of its perigee-crossing time scale; `hj.propagate` is the adaptive alternative).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import diffrax
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from .._array import f64
+from .forces import ForceModel
+
+OK, IMPACT, NON_FINITE = 0, 1, 2
+STATUS_NAMES = {OK: "ok", IMPACT: "impact", NON_FINITE: "non-finite"}
+
+_TABLEAU = diffrax.Dopri8.tableau
+_C = np.asarray(_TABLEAU.c[:12])                          # nodes of stages 2..13
+_A = [np.asarray(row) for row in _TABLEAU.a_lower[:12]]   # their coefficients
+_B = np.asarray(_TABLEAU.b_sol[:13])                      # weights (the 14th stage is first-same-as-last)
+
+
+class BatchResult(NamedTuple):
+    t_s: jax.Array           # (K,) output times
+    states: jax.Array        # (N, K, 6) km, km/s
+    status: jax.Array        # (N,) OK, IMPACT or NON_FINITE
+    event_t_s: jax.Array     # (N,) time of the event (inf where none)
+
+
+def _rk8_step(f, t, y, h):
+    ks = [f(t, y)]
+    for c, a in zip(_C, _A):
+        ks.append(f(t + c * h, y + h * sum(a_j * k for a_j, k in zip(a, ks) if a_j != 0.0)))
+    return y + h * sum(b_j * k for b_j, k in zip(_B, ks) if b_j != 0.0)
+
+
+def propagate_batch(states0, duration_s: float, model: ForceModel | None = None, *, step_s: float = 60.0,
+                    save_every: int = 1, min_radius_km: float | None = None) -> BatchResult:
+    """Propagate states0 (N, 6) for duration_s with fixed steps; outputs every `save_every` steps.
+
+    duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
+    model = ForceModel() if model is None else model
+    y0 = f64(states0)
+    if y0.ndim != 2 or y0.shape[-1] != 6:
+        raise ValueError(f"states0 must have shape (N, 6), got {y0.shape}")
+    if not duration_s > 0 or not step_s > 0:
+        raise ValueError(f"duration_s and step_s must be positive, got {duration_s}, {step_s}")
+    if not (isinstance(save_every, int) and save_every >= 1):
+        raise ValueError(f"save_every must be a positive integer, got {save_every}")
+    n_steps = int(np.ceil(duration_s / step_s - 1e-9))
+    n_steps = int(np.ceil(n_steps / save_every)) * save_every
+    h = duration_s / n_steps
+    r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
+    return _run(y0, float(h), n_steps // save_every, save_every, r_min, model)
+
+
+def _run(y0, h, n_out, save_every, r_min, model):
+    return _compiled(model, h, n_out, save_every, r_min)(y0)
+
+
+def _components_field(model: ForceModel):
+    """For point mass + zonal models: the vector field on the state as 6 rows (6, N), written on separate
+    components. XLA's CPU code is about twice as fast on such contiguous rows as on (N, 6) slices, and
+    these are the models population studies use most. None for other models (the generic path)."""
+    if model.third_bodies or model.drag is not None or model.srp is not None or model.extra or model.relativity \
+            or isinstance(model.gravity, tuple):
+        return None
+    mu, radius = model.central.mu, model.central.radius
+    zonal = model.central.zonal[: max(model.zonal_degree - 1, 0)]
+
+    def potential(x, y, z):
+        r = jnp.sqrt(x * x + y * y + z * z)
+        total, q = 0.0, radius / r
+        p_prev, p = jnp.ones_like(z), z / r  # Legendre P_0, P_1 of sin(latitude)
+        qn = q
+        for n, jn in enumerate(zonal, start=2):
+            p_prev, p = p, ((2 * n - 1) * (z / r) * p - (n - 1) * p_prev) / n
+            qn = qn * q
+            total = total - jn * qn * p
+        return jnp.sum(mu / r * (1.0 + total))
+
+    grad = jax.grad(potential, argnums=(0, 1, 2))
+
+    def field(t, y):
+        x, y_, z = y[0], y[1], y[2]
+        if len(zonal) <= 1:  # point mass or J2 in closed form (the gradient of the same potential)
+            inv_r2 = 1.0 / (x * x + y_ * y_ + z * z)
+            inv_r3 = jnp.sqrt(inv_r2) * inv_r2
+            k = 1.5 * (zonal[0] if zonal else 0.0) * radius * radius * inv_r2
+            z2 = z * z * inv_r2
+            gxy = -mu * inv_r3 * (1.0 + k * (1.0 - 5.0 * z2))
+            ax, ay, az = gxy * x, gxy * y_, -mu * inv_r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z
+        else:
+            ax, ay, az = grad(x, y_, z)
+        return jnp.stack([y[3], y[4], y[5], ax, ay, az])
+
+    return field
+
+
+from functools import lru_cache  # noqa: E402
+
+
+@lru_cache(maxsize=64)
+def _compiled(model, h, n_out, save_every, r_min):
+    fast = _components_field(model)
+    # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
+    f, lanes_last = (fast, True) if fast is not None else (model.vector_field, False)
+
+    def radius(y):
+        r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
+        return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+
+    def step(carry, _):
+        t, y, status, event_t = carry
+        y_new = _rk8_step(f, t, y, h)
+        r_old, r_new = radius(y), radius(y_new)
+        active = status == OK
+        finite = jnp.all(jnp.isfinite(y_new), axis=0 if lanes_last else -1)
+        hit = active & finite & (r_new < r_min)
+        blown = active & ~finite
+        frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
+        event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
+        status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
+        keep = (status == OK)[None, :] if lanes_last else (status == OK)[:, None]
+        return (t + h, jnp.where(keep, y_new, y), status, event_t), None
+
+    def chunk(carry, _):
+        carry, _ = lax.scan(step, carry, None, length=save_every)
+        return carry, carry[1]
+
+    @jax.jit
+    def run(y0):
+        y = y0.T if lanes_last else y0
+        status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
+        carry0 = (jnp.asarray(0.0), y, status0, jnp.where(status0 == IMPACT, 0.0, jnp.inf))
+        (_, _, status, event_t), ys = lax.scan(chunk, carry0, None, length=n_out)
+        ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
+        states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
+        return BatchResult(h * save_every * jnp.arange(n_out + 1), states, status, event_t)
+
+    return run

@@ -1,0 +1,66 @@
+"""Batched fixed-step propagation: accuracy against the adaptive propagator, lanes that fail, gradients."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import homa_jax as hj
+from homa_jax.dynamics.batch import IMPACT, NON_FINITE, OK, propagate_batch
+
+ONE_MM = 1e-6  # km
+MU = hj.EARTH.mu
+
+
+def leo_population(n, seed=0):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(6800.0, 8000.0, n)
+    e = np.minimum(rng.uniform(0.0, 0.05, n), 1 - 6578.0 / a)
+    coe = np.stack([a, e, rng.uniform(0, np.pi, n), *rng.uniform(0, 2 * np.pi, (3, n))], -1)
+    return np.asarray(hj.coe_to_rv(coe, MU))
+
+
+def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre():
+    x0 = leo_population(48)
+    model = hj.ForceModel(gravity="J2")
+    res = propagate_batch(x0, 86400.0, model, step_s=60.0, save_every=360)
+    assert res.states.shape == (48, 5, 6) and np.all(np.asarray(res.status) == OK)
+    ref = np.asarray(hj.propagate(x0, np.array([0.0, 86400.0]), model, rtol=1e-13, atol=1e-13))[:, -1]
+    miss = np.linalg.norm(np.asarray(res.states[:, -1, :3]) - ref[:, :3], axis=-1)
+    assert miss.max() < ONE_MM, miss.max()
+    # the generic (N, 6) path, used for every other model, agrees with the fast one (closed-form J2 there,
+    # the gradient of the potential here: round-off differences grow to micrometres over a day)
+    shifted = hj.ForceModel(gravity="J2", extra=(lambda t, s: 0.0 * s[..., :3],))
+    other = propagate_batch(x0[:8], 86400.0, shifted, step_s=60.0, save_every=1440)
+    np.testing.assert_allclose(np.asarray(other.states[:, -1]), np.asarray(res.states[:8, -1]), rtol=0, atol=0.1 * ONE_MM)
+
+
+def test_failing_lanes_are_flagged_and_do_not_touch_the_others():
+    x0 = leo_population(16, seed=3)
+    radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])            # falls into the Earth
+    broken = np.array([np.nan, 0.0, 0.0, 0.0, 7.5, 0.0])
+    batch = np.concatenate([x0[:8], radial[None], x0[8:], broken[None]])
+    model = hj.ForceModel()
+    res = propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20)
+    clean = propagate_batch(np.concatenate([x0[:8], x0[8:]]), 6000.0, model, step_s=30.0, save_every=20)
+    status = np.asarray(res.status)
+    assert status[8] == IMPACT and status[-1] == NON_FINITE
+    assert np.all(status[[*range(8), *range(9, 17)]] == OK)
+    keep = [*range(8), *range(9, 17)]
+    np.testing.assert_array_equal(np.asarray(res.states)[keep], np.asarray(clean.states))
+    # the impact time agrees with Kepler's (radius = Earth radius) to a fraction of a step
+    ts = np.linspace(0.0, 6000.0, 60001)
+    r = np.linalg.norm(np.asarray(hj.kepler(radial, ts, MU))[:, :3], axis=-1)
+    t_hit = ts[np.argmax(r < hj.EARTH.radius)]
+    assert abs(float(res.event_t_s[8]) - t_hit) < 5.0
+    assert np.all(np.isfinite(np.asarray(res.states)[8]))  # frozen at its last state above the surface
+
+
+def test_state_transition_matrix_through_the_batch_matches_kepler():
+    x0 = leo_population(3, seed=5)
+
+    def final(x):
+        return propagate_batch(x, 3000.0, hj.ForceModel(), step_s=30.0, save_every=100).states[:, -1]
+
+    jac = jax.jacfwd(lambda x: final(x).ravel())(jnp.asarray(x0)).reshape(3, 6, 3, 6)
+    for i in range(3):
+        stm = jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))(jnp.asarray(x0[i]))
+        np.testing.assert_allclose(np.asarray(jac[i, :, i, :]), np.asarray(stm), rtol=1e-7, atol=1e-9)
