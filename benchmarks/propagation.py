@@ -1,0 +1,166 @@
+"""Benchmark: batched propagation of LEO populations (two-body + J2, one day) against peers, one run.
+
+Side by side: homa_jax `propagate_batch` (fixed-step RK8 over the population), heyoka's batch mode
+(`taylor_adaptive_batch`, SIMD lanes, one core), scipy's DOP853 in a Python loop, and a naive
+`jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
+day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
+lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun + Moon model on 1,024
+orbits, and the compiled memory of homa_jax's batch.
+Run: python benchmarks/propagation.py [N_LARGE]   (default 10000)
+"""
+from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
+
+import sys  # noqa: E402
+import time  # noqa: E402
+
+import jax  # noqa: E402
+import numpy as np  # noqa: E402
+
+import homa_jax as hj  # noqa: E402
+
+MU, RE, J2 = hj.EARTH.mu, hj.EARTH.radius, hj.EARTH.zonal[0]
+DAY = 86400.0
+ONE_MM = 1e-6
+
+
+def population(n, seed=0, radial=0):
+    rng = np.random.default_rng(seed)
+    a = rng.uniform(6800.0, 8000.0, n)
+    e = np.minimum(rng.uniform(0.0, 0.05, n), 1 - 6578.0 / a)
+    coe = np.stack([a, e, rng.uniform(0, np.pi, n), *rng.uniform(0, 2 * np.pi, (3, n))], -1)
+    x = np.array(hj.coe_to_rv(coe, MU))
+    if radial:  # near-radial lanes: mostly radial velocity, perigee far inside the Earth
+        x[:radial, 3:] = x[:radial, :3] / np.linalg.norm(x[:radial, :3], axis=-1, keepdims=True) * 1.0
+    return x
+
+
+def j2_rhs(t, s):
+    x, y, z = s[0], s[1], s[2]
+    r2 = x * x + y * y + z * z
+    r3 = r2 * np.sqrt(r2)
+    k = 1.5 * J2 * RE * RE / r2
+    z2 = z * z / r2
+    g = -MU / r3 * (1 + k * (1 - 5 * z2))
+    return [s[3], s[4], s[5], g * x, g * y, -MU / r3 * (1 + k * (3 - 5 * z2)) * z]
+
+
+def heyoka_run(x0, tol):
+    import heyoka as hy
+
+    x, y, z, vx, vy, vz = hy.make_vars("x", "y", "z", "vx", "vy", "vz")
+    r2 = x * x + y * y + z * z
+    k = 1.5 * J2 * RE * RE / r2
+    z2 = z * z / r2
+    r3 = r2 * hy.sqrt(r2)
+    g = -MU / r3 * (1.0 + k * (1.0 - 5.0 * z2))
+    sys_ = [(x, vx), (y, vy), (z, vz), (vx, g * x), (vy, g * y), (vz, -MU / r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z)]
+    b = hy.recommended_simd_size()
+    n = len(x0)
+    pad = (-n) % b
+    xs = np.concatenate([x0, np.repeat(x0[-1:], pad, 0)])
+    ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol)
+    out = np.empty_like(xs)
+    t0 = time.perf_counter()
+    for i in range(0, len(xs), b):
+        ta.set_time(np.zeros(b))
+        ta.state[:] = xs[i:i + b].T
+        ta.propagate_until(np.full(b, DAY))
+        out[i:i + b] = ta.state.T
+    return out[:n], time.perf_counter() - t0
+
+
+def scipy_run(x0, rtol):
+    from scipy.integrate import solve_ivp
+
+    t0 = time.perf_counter()
+    out = np.array([solve_ivp(j2_rhs, (0.0, DAY), x, method="DOP853", rtol=rtol, atol=rtol * 1e-3).y[:, -1]
+                    for x in x0])
+    return out, time.perf_counter() - t0
+
+
+def homa_batch(x0, step, model=None):
+    model = model or hj.ForceModel(gravity="J2")
+    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=int(DAY / step)))
+    res = run()
+    return np.asarray(res.states[:, -1]), best_of(run, repeat=2), res
+
+
+def diffrax_vmap(x0, rtol):
+    model = hj.ForceModel(gravity="J2")
+    ts = np.array([0.0, DAY])
+    run = lambda: jax.block_until_ready(hj.propagate(x0, ts, model, rtol=rtol, atol=rtol))
+    out = np.asarray(run())[:, -1]
+    return out, best_of(run, repeat=1)
+
+
+def miss_mm(a, b):
+    return np.linalg.norm(a[:, :3] - b[:, :3], axis=-1).max() / ONE_MM
+
+
+def main(n_large=10_000):
+    print(f"# {machine()}")
+    ref_x = population(64, seed=1)
+    ref, _ = heyoka_run(ref_x, 1e-15)
+    # settings for about 1 mm at one day, chosen against the reference
+    step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
+    tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
+    tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
+    tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
+    print(f"settings for <= 1 mm after one day: homa_jax step {step:.0f} s, heyoka tol {tol_hy:g}, "
+          f"scipy rtol {tol_sp:g}, diffrax rtol {tol_dx:g}")
+
+    rows = []
+    for n in (1024, n_large):
+        x0 = population(n)
+        _, t_h, _ = homa_batch(x0, step)
+        _, t_hy = heyoka_run(x0, tol_hy)
+        rows.append((n, "homa_jax propagate_batch (2 cores)", n / t_h))
+        rows.append((n, "heyoka taylor_adaptive_batch (1 core)", n / t_hy))
+        if n == 1024:
+            _, t_dx = diffrax_vmap(x0, tol_dx)
+            rows.append((n, "diffrax vmap over adaptive Dopri8", n / t_dx))
+            _, t_sp = scipy_run(x0[:16], tol_sp)
+            rows.append((n, "scipy DOP853 loop (16 orbits timed)", 16 / t_sp))
+    print("\n| orbits | method | orbit-days/s |\n|---|---|---:|")
+    for n, label, rate in rows:
+        print(f"| {n} | {label} | {rate:,.0f} |")
+    by = {(n, label.split()[0]): rate for n, label, rate in rows}
+    for n in (1024, n_large):
+        print(f"homa_jax / heyoka at {n}: {by[(n, 'homa_jax')] / by[(n, 'heyoka')]:.2f}")
+    print(f"homa_jax / scipy at 1024: {by[(1024, 'homa_jax')] / by[(1024, 'scipy')]:.0f}x; "
+          f"homa_jax / diffrax vmap: {by[(1024, 'homa_jax')] / by[(1024, 'diffrax')]:.1f}x")
+
+    bad = population(1024, radial=10)
+    _, t_clean, _ = homa_batch(population(1024), step)
+    _, t_bad, res = homa_batch(bad, step)
+    status = np.asarray(res.status)
+    print(f"pathological batch (10 near-radial lanes of 1024): {t_bad:.3f} s vs clean {t_clean:.3f} s "
+          f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == 1).sum())}")
+    t = time.perf_counter()
+    diffrax_vmap(population(64), tol_dx)
+    t_dclean = time.perf_counter() - t
+    t = time.perf_counter()
+    try:
+        diffrax_vmap(bad[:64], tol_dx)
+        outcome = "finished"
+    except Exception as exc:  # diffrax raises when a lane exhausts max_steps, taking the batch with it
+        outcome = f"failed ({type(exc).__name__}: max_steps reached)" if "max" in str(exc) else f"failed ({exc})"
+    t_dbad = time.perf_counter() - t
+    print(f"diffrax vmap, 64 lanes with 10 near-radial: {outcome} after {t_dbad:.2f} s; clean batch {t_dclean:.2f} s "
+          "(compilation included in both)")
+
+    full = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
+                         table_span_days=(-0.1, 1.1))
+    x0 = population(1024)
+    _, t_full, _ = homa_batch(x0, 60.0, full)
+    print(f"20x20 + Sun + Moon, 1024 orbits, 60 s steps: {1024 / t_full:,.0f} orbit-days/s")
+    f = jax.jit(lambda x: hj.propagate_batch(x, DAY, hj.ForceModel(gravity="J2"), step_s=step,
+                                             save_every=int(DAY / step)).states)
+    for n in (1024, n_large):
+        m = f.lower(population(n)).compile().memory_analysis()
+        total = m.temp_size_in_bytes + m.output_size_in_bytes + m.argument_size_in_bytes
+        print(f"compiled memory, {n} orbits: {total / 1e6:.1f} MB ({total / n:.0f} bytes per orbit)")
+
+
+if __name__ == "__main__":
+    main(*(int(a) for a in sys.argv[1:2]))
