@@ -16,12 +16,10 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import re
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields
 
 from sgp4.alpha5 import from_alpha5, to_alpha5
 
-# Julian date of 1949 December 31 0h UTC: the origin of the epoch that sgp4init expects.
-_JD_1949_DEC_31 = 2433281.5
 TLE_LINE_LENGTH = 69
 
 
@@ -341,7 +339,3 @@ def _year_of_jd(jd: float) -> int:
     while _jan0_jd(year) > jd:
         year -= 1
     return year
-
-
-def with_name(tle: TLE, name: str) -> TLE:
-    return replace(tle, name=name)
