@@ -10,8 +10,8 @@ in which the Earth's rotation cancels: GMST82 - ERA drifts by 0.13 arcsec per da
 right ascension), so UT1 - UTC (|dUT1| < 0.9 s) moves the result by microarcseconds and no Earth
 orientation data is needed.
 The rotation varies smoothly (the shortest nutation term above 0.1 mas has a period of 5.6 days), so for
-many distinct times it is evaluated on a grid of 1/32 day and interpolated linearly (error < 0.01 mas,
-a fraction of a millimetre).
+many distinct times it is evaluated on a grid of 1/32 day and interpolated linearly (error 0.005 mas,
+0.15 mm in LEO, under 1 mm at GEO).
 
 TEME -> ITRF does depend on UT1 and polar motion; give `dut1_s`, `xp_arcsec`, `yp_arcsec` from IERS
 Bulletin A for the precise frame. Without them (UT1 = UTC, pole at the CIO) positions on the Earth are off
