@@ -36,7 +36,7 @@ from .constants import SATURN as SATURN, URANUS as URANUS, VENUS as VENUS  # noq
 from .dynamics import ForceModel as ForceModel, kepler as kepler, propagate as propagate  # noqa: E402
 from .dynamics import solver_names as solver_names  # noqa: E402
 from .dynamics import Drag as Drag, SolarRadiationPressure as SolarRadiationPressure  # noqa: E402
-from .dynamics import propagate_batch as propagate_batch  # noqa: E402
+from .dynamics import propagate_batch as propagate_batch, propagate_with_events as propagate_with_events  # noqa: E402
 from .elements import (  # noqa: E402
     coe_to_equinoctial as coe_to_equinoctial,
     coe_to_rv as coe_to_rv,

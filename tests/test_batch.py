@@ -64,3 +64,24 @@ def test_state_transition_matrix_through_the_batch_matches_kepler():
     for i in range(3):
         stm = jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))(jnp.asarray(x0[i]))
         np.testing.assert_allclose(np.asarray(jac[i, :, i, :]), np.asarray(stm), rtol=1e-7, atol=1e-9)
+
+
+def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
+    from homa_jax.dynamics.propagate import IMPACT as HIT, MAX_STEPS, OK as FINE, propagate_with_events
+
+    circular = np.array([7000.0, 0.0, 0.0, 0.0, 7.546, 0.0])
+    radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])
+    ts = np.linspace(0.0, 6000.0, 7)
+    res = propagate_with_events(np.stack([circular, radial]), ts, hj.ForceModel())
+    assert list(np.asarray(res.status)) == [FINE, HIT]
+    # the event time is Kepler's time of reaching the Earth's radius, to a millisecond
+    t_hit = float(res.event_t_s[1])
+    r_hit = np.linalg.norm(np.asarray(hj.kepler(radial, t_hit, MU))[:3])
+    assert abs(r_hit - hj.EARTH.radius) < 1e-6 and np.isinf(float(res.event_t_s[0]))
+    # later outputs hold the state at the event; the healthy lane equals plain `propagate`
+    states = np.asarray(res.states)
+    np.testing.assert_allclose(np.linalg.norm(states[1, 1:, :3], axis=-1), hj.EARTH.radius, atol=1e-6)
+    np.testing.assert_array_equal(states[0], np.asarray(hj.propagate(circular, ts, hj.ForceModel())))
+    # a lane that runs out of steps says so and does not stop the other
+    short = propagate_with_events(np.stack([circular, radial]), ts, hj.ForceModel(), max_steps=20)
+    assert list(np.asarray(short.status)) == [MAX_STEPS, HIT]

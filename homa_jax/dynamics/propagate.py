@@ -2,10 +2,12 @@
 
 States at t = 0 (the model's epoch) are integrated to the requested output times. A batch of initial
 states (..., 6) is solved lane by lane under `jax.vmap`, each lane with its own step control.
+`propagate_with_events` adds an impact (or altitude) event and a status per lane.
 """
 from __future__ import annotations
 
 from functools import partial
+from typing import NamedTuple
 
 import diffrax
 import jax
@@ -75,3 +77,65 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
         raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
     return _propagate(f64(state0), ts, model, solver.strip().lower(), float(rtol), float(atol), int(max_steps),
                       None if step_s is None else float(step_s), bool(throw))
+
+
+class PropagationResult(NamedTuple):
+    states: jax.Array     # (..., len(ts), 6); after an event the lane holds its state at the event
+    status: jax.Array     # (...,) OK, IMPACT (radius below the threshold), MAX_STEPS or FAILED
+    event_t_s: jax.Array  # (...,) time of the event, inf where none
+
+
+OK, IMPACT, MAX_STEPS, FAILED = 0, 1, 2, 3
+STATUS_NAMES = {OK: "ok", IMPACT: "impact", MAX_STEPS: "max_steps", FAILED: "failed"}
+
+
+@partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "min_radius_km"))
+def _propagate_events(state0, ts, model, solver_name, rtol, atol, max_steps, min_radius_km):
+    import optimistix as optx
+
+    solver = get_solver(solver_name)
+    term = diffrax.ODETerm(model.vector_field)
+    event = diffrax.Event(lambda t, y, args, **kw: jnp.sqrt(jnp.sum(y[:3] * y[:3])) - min_radius_km,
+                          root_finder=optx.Newton(rtol=1e-12, atol=1e-9))
+
+    def one(y0):
+        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=ts[-1], dt0=None, y0=y0,
+                                  saveat=diffrax.SaveAt(ts=ts, t1=True), event=event, max_steps=max_steps,
+                                  stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), throw=False)
+        hit = sol.result == diffrax.RESULTS.event_occurred
+        status = jnp.where(sol.result == diffrax.RESULTS.successful, OK,
+                           jnp.where(hit, IMPACT, jnp.where(sol.result == diffrax.RESULTS.max_steps_reached,
+                                                            MAX_STEPS, FAILED)))
+        # diffrax stores the ts it reached, then the final state (t1=True), then inf: the final entry
+        # sits right after the last reached output time
+        last = jnp.sum(jnp.isfinite(sol.ts)) - 1
+        last_t, last_y = sol.ts[last], sol.ys[last]
+        reached = jnp.arange(ts.shape[0]) < last
+        ys = jnp.where(reached[:, None], sol.ys[:-1], last_y)
+        return ys, status, jnp.where(hit, last_t, jnp.inf)
+
+    ys, status, t_event = jax.vmap(one)(state0.reshape(-1, 6))
+    lead = state0.shape[:-1]
+    return PropagationResult(ys.reshape(lead + ts.shape + (6,)), status.reshape(lead), t_event.reshape(lead))
+
+
+def propagate_with_events(state0, ts, model: ForceModel | None = None, *, min_radius_km: float | None = None,
+                          solver: str = "dopri8", rtol: float = 1e-12, atol: float = 1e-12,
+                          max_steps: int = 100_000):
+    """Like `propagate`, with an impact event and a status per lane instead of an exception or NaN.
+
+    A lane whose radius falls below `min_radius_km` (default: the central body's radius; e.g. radius +
+    100 km for an altitude threshold) stops there: status IMPACT, `event_t_s` the event time (Newton
+    root of |r|^2 - r_min^2), and its later outputs hold the state at the event. A lane that exhausts
+    `max_steps` reports MAX_STEPS (its later outputs hold its last state); the other lanes are unaffected.
+    Forward propagation only (ts >= 0)."""
+    model = DEFAULT_MODEL if model is None else model
+    r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
+    ts_np = np.atleast_1d(np.asarray(ts, float))
+    if ts_np.ndim != 1 or not np.all(np.diff(ts_np) >= 0) or ts_np[0] < 0 or not ts_np[-1] > 0:
+        raise ValueError("ts must be one-dimensional, increasing, >= 0 and reach beyond 0")
+    check_last_axis("state0", state0, 6)
+    check_finite("state0", state0)
+    get_solver(solver)
+    return _propagate_events(f64(state0), f64(ts_np), model, solver.strip().lower(), float(rtol), float(atol),
+                             int(max_steps), r_min)
