@@ -10,25 +10,23 @@ Householder's third-order iteration from the paper's initial guesses, with the m
 its corrected form x0 = exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 (poliastro issue 1362). For revs >= 1 a
 solution exists only when T >= T_min(revs); T_min is found by Halley's iteration on dT/dx = 0.
 
-Derivatives: x(lambda, T) is differentiated with the implicit function theorem on T(x, lambda) - T* = 0,
-with closed-form partial derivatives (see `_x_solver`), so forward and reverse mode are exact wherever
-the solver converged.
+Derivatives: x(lambda, T) is differentiated with the implicit function theorem on T(x, lambda) - T* = 0
+(`implicit_root`), so forward and reverse mode are exact wherever the solver converged.
 """
 from __future__ import annotations
 
 from functools import lru_cache
 
-import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
+
+from .._array import implicit_root
 
 # Battin's series where |S1| < 0.1 (18 terms reach 2e-15 there); Lancaster's form is within 1.4e-14
 # of the series for 0.1 < |S1| < 0.25 (checked on a 3000 x 3000 grid of x and lambda)
 _SERIES_S1 = 0.1
 _SERIES_TERMS = 18
 _MAX_HOUSEHOLDER = 20
-_FIXED_STEPS = 3
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
 _X_STOP = (1e-5, 1e-8)
@@ -64,8 +62,7 @@ def _tof_lancaster(x, lam, y, revs):
     w = jnp.sqrt(jnp.abs((1.0 - z) * (1.0 + z)))
     one_plus_z = jnp.where(ell & (1.0 + z > 0), 1.0 + z, 1e-300)
     psi = jnp.where(ell, 2.0 * jnp.arctan(w / one_plus_z), jnp.log1p(jnp.where(ell, 0.0, z - 1.0 + w)))
-    inv = 1.0 / safe
-    return ((psi + revs * jnp.pi) * jnp.sqrt(jnp.abs(inv)) - x + lam * y) * inv
+    return ((psi + revs * jnp.pi) / jnp.sqrt(jnp.abs(safe)) - x + lam * y) / safe
 
 
 def time_of_flight(x, lam, revs: int = 0):
@@ -82,42 +79,24 @@ def time_of_flight(x, lam, revs: int = 0):
 def _tof_derivatives(x, T, lam):
     """dT/dx, d2T/dx2, d3T/dx3 from T itself (Izzo 2015, eq. 22); singular only exactly at x = 1."""
     one_minus_x2 = 1.0 - x * x
-    inv_d = 1.0 / jnp.where(jnp.abs(one_minus_x2) > 1e-14, one_minus_x2, 1e-14)
+    d = jnp.where(jnp.abs(one_minus_x2) > 1e-14, one_minus_x2, 1e-14)
     y = _y(x, lam)
-    inv_y = 1.0 / jnp.where(y > 0, y, 1e-300)  # one division for y, y^3, y^5 (divisions dominate here)
-    inv_y2 = inv_y * inv_y
+    y = jnp.where(y > 0, y, 1e-300)
     l2, l3 = lam * lam, lam**3
-    dT = (3.0 * T * x - 2.0 + 2.0 * l3 * x * inv_y) * inv_d
-    d2T = (3.0 * T + 5.0 * x * dT + 2.0 * (1.0 - l2) * l3 * inv_y * inv_y2) * inv_d
-    d3T = (7.0 * x * d2T + 8.0 * dT - 6.0 * (1.0 - l2) * l2 * l3 * x * inv_y * inv_y2 * inv_y2) * inv_d
+    dT = (3.0 * T * x - 2.0 + 2.0 * l3 * x / y) / d
+    d2T = (3.0 * T + 5.0 * x * dT + 2.0 * (1.0 - l2) * l3 / y**3) / d
+    d3T = (7.0 * x * d2T + 8.0 * dT - 6.0 * (1.0 - l2) * l2 * l3 * x / y**5) / d
     return dT, d2T, d3T
-
-
-def _householder_step(x, lam, T_target, revs):
-    """One Householder step; returns (x_new, dx), with dx = inf where the step was not a root step."""
-    upper = 1.0 - 1e-15 if revs > 0 else jnp.inf  # multi-revolution solutions are ellipses: x < 1
-    T = time_of_flight(x, lam, revs)
-    f = T - T_target
-    d1, d2, d3 = _tof_derivatives(x, T, lam)
-    num = f * (d1 * d1 - 0.5 * f * d2)
-    den = d1 * (d1 * d1 - f * d2) + d3 * f * f / 6.0
-    dx = jnp.where(den != 0, num / jnp.where(den != 0, den, 1.0), jnp.inf)
-    dx = jnp.where(jnp.isfinite(dx), dx, jnp.inf)
-    x_new = jnp.clip(x - jnp.where(jnp.isfinite(dx), dx, 0.0), -1.0 + 1e-15, upper)
-    # a step cut by the domain edge is not a root step: report it as large
-    return x_new, jnp.where(x_new == x - dx, dx, jnp.inf)
 
 
 def _householder(x0, lam, T_target, revs):
     """Householder iterations until every lane's step is below its stop tolerance; returns (x, converged).
 
-    The first _FIXED_STEPS steps are unrolled (XLA fuses them into one pass over the batch; from Izzo's
-    guesses they are enough for the bulk of lanes); a bounded while loop then continues only while some
-    lane is still moving. A lane counts as converged when its last step was such a small root step; a
-    step cut short by the domain edge never counts, which catches lanes pinned there with no root."""
+    A lane counts as converged when its last step was such a small root step; a step cut short by the
+    domain edge never counts, which catches lanes pinned there with no root."""
     stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
-    x, dx = lax.fori_loop(0, _FIXED_STEPS, lambda _, c: _householder_step(c[0], lam, T_target, revs),
-                          (x0, jnp.full_like(x0, jnp.inf)))
+
+    upper = 1.0 - 1e-15 if revs > 0 else jnp.inf  # multi-revolution solutions are ellipses: x < 1
 
     def cond(carry):
         i, _, dx = carry
@@ -125,9 +104,19 @@ def _householder(x0, lam, T_target, revs):
 
     def body(carry):
         i, x, _ = carry
-        return (i + 1, *_householder_step(x, lam, T_target, revs))
+        T = time_of_flight(x, lam, revs)
+        f = T - T_target
+        d1, d2, d3 = _tof_derivatives(x, T, lam)
+        num = f * (d1 * d1 - 0.5 * f * d2)
+        den = d1 * (d1 * d1 - f * d2) + d3 * f * f / 6.0
+        dx = jnp.where(den != 0, num / jnp.where(den != 0, den, 1.0), jnp.inf)
+        dx = jnp.where(jnp.isfinite(dx), dx, jnp.inf)
+        x_new = jnp.clip(x - jnp.where(jnp.isfinite(dx), dx, 0.0), -1.0 + 1e-15, upper)
+        # a step cut by the domain edge is not a root step: report it as large
+        dx = jnp.where(x_new == x - dx, dx, jnp.inf)
+        return i + 1, x_new, dx
 
-    _, x, dx = lax.while_loop(cond, body, (_FIXED_STEPS, x, dx))
+    _, x, dx = lax.while_loop(cond, body, (0, x0, jnp.full_like(x0, jnp.inf)))
     return x, jnp.abs(dx) <= stop
 
 
@@ -162,44 +151,17 @@ def minimum_time_of_flight(lam, revs: int):
     return x, time_of_flight(x, lam, revs)
 
 
-def _dtof_dx(x, T, lam, revs):
-    """dT/dx at fixed lambda: Izzo's eq. 22 from T itself, or, where Battin's series is used (around the
-    parabola x = 1, where eq. 22 divides 0 by 0), the derivative of the series, a polynomial."""
-    d1 = _tof_derivatives(x, T, lam)[0]
-    if revs > 0:
-        return d1
-    y = _y(x, lam)
-    eta = y - lam * x
-    use_series = jnp.abs(0.5 * (1.0 - lam - x * eta)) < _SERIES_S1
-    _, d_series = jax.jvp(lambda x_: _tof_series(x_, lam, _y(x_, lam)), (x,), (jnp.ones_like(x),))
-    return jnp.where(use_series, d_series, d1)
-
-
 @lru_cache(maxsize=None)
 def _x_solver(revs: int, right_branch: bool):
-    """(x, converged)(lambda, T) for one (revs, branch); x is differentiated by the implicit function
-    theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
-    dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
-    sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
-    operations instead of a pass through T."""
+    """(x, converged)(lambda, T) for one (revs, branch); x differentiable by the implicit function theorem."""
 
-    @jax.custom_jvp
+    def residual(x, lam, T):
+        return time_of_flight(x, lam, revs) - T
+
     def solve(lam, T):
         return _householder(_initial_guess(lam, T, revs, right_branch), lam, T, revs)
 
-    @solve.defjvp
-    def solve_jvp(primals, tangents):
-        lam, T = primals
-        dlam, dT = tangents
-        x, converged = solve(lam, T)
-        y = _y(x, lam)
-        dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
-        dtdx = _dtof_dx(x, T, lam, revs)  # at the root T(x) = T*, so T* stands in for T(x)
-        dtdx = jnp.where(dtdx != 0, dtdx, 1.0)
-        dx = (dT - dtdlam * dlam) / dtdx
-        return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
-
-    return solve
+    return implicit_root(residual, solve, has_aux=True)
 
 
 def _norm3(x, y, z):
@@ -231,9 +193,8 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
     s = 0.5 * (r1n + r2n + c)
     good_r = (r1n > 0) & (r2n > 0)
     r1n_s, r2n_s = jnp.where(good_r, r1n, 1.0), jnp.where(good_r, r2n, 1.0)
-    inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions are the costly operation here
-    ir1 = tuple(a * inv_r1 for a in p1)
-    ir2 = tuple(b * inv_r2 for b in p2)
+    ir1 = tuple(a / r1n_s for a in p1)
+    ir2 = tuple(b / r2n_s for b in p2)
     h = _cross3(ir1, ir2)
     sin_theta = _norm3(*h)  # of the shorter way round, in [0, 1]
     planar = sin_theta > 1e-12  # below this the transfer plane is undefined (0 or 180 degrees)
@@ -261,13 +222,12 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
     gamma = jnp.sqrt(mu * s_safe / 2.0)
     rho = (r1n_s - r2n_s) / jnp.where(c > 0, c, 1.0)
     sigma = jnp.sqrt(jnp.clip(1.0 - rho * rho, 0.0, 1.0))
-    vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) * inv_r1
-    vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) * inv_r2
-    vt = sign * gamma * sigma * (y + lam_s * x)
-    inv_sin = 1.0 / jnp.where(planar, sin_theta, 1.0)
-    ih = tuple(k * inv_sin for k in h)
+    vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) / r1n_s
+    vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) / r2n_s
+    vt = gamma * sigma * (y + lam_s * x)
+    ih = tuple(k / jnp.where(planar, sin_theta, 1.0) for k in h)
     it1, it2 = _cross3(ih, ir1), _cross3(ih, ir2)
-    vt1, vt2 = vt * inv_r1, vt * inv_r2
+    vt1, vt2 = sign * vt / r1n_s, sign * vt / r2n_s
     v1 = jnp.stack([jnp.where(ok, vr1 * a + vt1 * t, jnp.nan) for a, t in zip(ir1, it1)], axis=-1)
     v2 = jnp.stack([jnp.where(ok, vr2 * b + vt2 * t, jnp.nan) for b, t in zip(ir2, it2)], axis=-1)
     return v1, v2, ok
