@@ -21,8 +21,9 @@ import erfa
 import jax.numpy as jnp
 import numpy as np
 
-from .constants import J2000_JD, SECONDS_PER_DAY
-from .time import parse_epoch, tai_minus_utc
+from .constants import SECONDS_PER_DAY
+from .frames import rot3
+from .time import earth_rotation_angle, parse_epoch, tai_minus_utc
 
 _ARCSEC = np.pi / 648000.0
 _MJD0 = 2400000.5
@@ -43,6 +44,11 @@ def iers_finals(path=None):
     if not rows:
         raise ValueError(f"no Earth orientation rows in {path}")
     return tuple(np.array(c) for c in zip(*rows))
+
+
+def tt_from_utc(jd_utc1, jd_utc2):
+    """TT two-part Julian date from UTC, by ERFA (NumPy, any shape)."""
+    return erfa.taitt(*erfa.utctai(jd_utc1, jd_utc2))
 
 
 def _tai_minus_utc(jd_utc):
@@ -71,7 +77,7 @@ def eop(jd_utc1, jd_utc2):
 def gcrf_to_itrf_matrix_erfa(jd_utc1, jd_utc2):
     """(..., 3, 3) GCRF -> ITRF by ERFA's c2t06a with IERS EOP: the reference that `EarthRotation` follows."""
     xp, yp, dut1 = eop(jd_utc1, jd_utc2)
-    tt = erfa.taitt(*erfa.utctai(jd_utc1, jd_utc2))
+    tt = tt_from_utc(jd_utc1, jd_utc2)
     return erfa.c2t06a(tt[0], tt[1], jd_utc1, np.asarray(jd_utc2) + dut1 / SECONDS_PER_DAY, xp * _ARCSEC,
                        yp * _ARCSEC)
 
@@ -91,14 +97,14 @@ class EarthRotation:
 
     @classmethod
     def build(cls, epoch, start_s: float = -86400.0, stop_s: float = 30 * 86400.0) -> "EarthRotation":
-        jd1, jd2 = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
+        jd1, jd2 = parse_epoch(epoch)
         if not stop_s > start_s:
             raise ValueError(f"stop_s ({stop_s}) must be after start_s ({start_s})")
         step = GRID_DAYS * SECONDS_PER_DAY
         t = start_s + step * np.arange(int(np.ceil((stop_s - start_s) / step)) + 2)
         utc2 = jd2 + t / SECONDS_PER_DAY
         xp, yp, dut1 = eop(np.full_like(t, jd1), utc2)
-        tt = erfa.taitt(*erfa.utctai(np.full_like(t, jd1), utc2))
+        tt = tt_from_utc(np.full_like(t, jd1), utc2)
         q = erfa.c2i06a(*tt)
         w = erfa.pom00(xp * _ARCSEC, yp * _ARCSEC, erfa.sp00(*tt))
         return cls((float(jd1), float(jd2)), float(t[0]), float(step), q, w, dut1)
@@ -116,11 +122,6 @@ class EarthRotation:
         t_s = jnp.asarray(t_s, jnp.float64)
         jd1, jd2 = self.epoch
         dut1 = self._interp(self.dut1_s, t_s)
-        # ERA from UT1 in two parts: whole days of the epoch exactly, the rest as a day fraction
-        du = (jd1 - J2000_JD) + jd2 + (t_s + dut1) / SECONDS_PER_DAY
-        frac = np.mod(jd1, 1.0) + jnp.mod(jd2 + (t_s + dut1) / SECONDS_PER_DAY, 1.0)
-        era = 2.0 * jnp.pi * jnp.mod(frac + 0.7790572732640 + 0.00273781191135448 * du, 1.0)
-        c, s = jnp.cos(era), jnp.sin(era)
-        z, o = jnp.zeros_like(era), jnp.ones_like(era)
-        r3 = jnp.stack([jnp.stack([c, s, z], -1), jnp.stack([-s, c, z], -1), jnp.stack([z, z, o], -1)], -2)
-        return self._interp(self.w, t_s) @ r3 @ self._interp(self.q, t_s)
+        # ERA from UT1 in two parts: the epoch's day exactly, the rest as a day fraction
+        era = earth_rotation_angle(jd1, jd2 + (t_s + dut1) / SECONDS_PER_DAY)
+        return self._interp(self.w, t_s) @ rot3(era) @ self._interp(self.q, t_s)

@@ -16,6 +16,7 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import diffrax
@@ -25,7 +26,7 @@ import numpy as np
 from jax import lax
 
 from .._array import f64
-from .forces import ForceModel
+from .forces import ForceModel, _legendre
 
 OK, IMPACT, NON_FINITE = 0, 1, 2
 STATUS_NAMES = {OK: "ok", IMPACT: "impact", NON_FINITE: "non-finite"}
@@ -67,11 +68,7 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     n_steps = int(np.ceil(n_steps / save_every)) * save_every
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
-    return _run(y0, float(h), n_steps // save_every, save_every, r_min, model)
-
-
-def _run(y0, h, n_out, save_every, r_min, model):
-    return _compiled(model, h, n_out, save_every, r_min)(y0)
+    return _compiled(model, float(h), n_steps // save_every, save_every, r_min)(y0)
 
 
 def _components_field(model: ForceModel):
@@ -84,16 +81,11 @@ def _components_field(model: ForceModel):
     mu, radius = model.central.mu, model.central.radius
     zonal = model.central.zonal[: max(model.zonal_degree - 1, 0)]
 
-    def potential(x, y, z):
+    def potential(x, y, z):  # as forces.zonal_potential, on separate components
         r = jnp.sqrt(x * x + y * y + z * z)
-        total, q = 0.0, radius / r
-        p_prev, p = jnp.ones_like(z), z / r  # Legendre P_0, P_1 of sin(latitude)
-        qn = q
-        for n, jn in enumerate(zonal, start=2):
-            p_prev, p = p, ((2 * n - 1) * (z / r) * p - (n - 1) * p_prev) / n
-            qn = qn * q
-            total = total - jn * qn * p
-        return jnp.sum(mu / r * (1.0 + total))
+        p = _legendre(len(zonal) + 1, z / r)
+        total = sum(jn * (radius / r) ** n * p[n] for n, jn in enumerate(zonal, start=2))
+        return jnp.sum(mu / r * (1.0 - total))
 
     grad = jax.grad(potential, argnums=(0, 1, 2))
 
@@ -111,9 +103,6 @@ def _components_field(model: ForceModel):
         return jnp.stack([y[3], y[4], y[5], ax, ay, az])
 
     return field
-
-
-from functools import lru_cache  # noqa: E402
 
 
 @lru_cache(maxsize=64)

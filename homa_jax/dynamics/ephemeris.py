@@ -89,7 +89,7 @@ class BodyTable:
 
     @classmethod
     def build(cls, name: str, epoch, start_s: float, stop_s: float) -> "BodyTable":
-        jd1, jd2 = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
+        jd1, jd2 = parse_epoch(epoch)
         t = start_s + STEP_S * np.arange(int(np.ceil((stop_s - start_s) / STEP_S)) + 2)
         tt1, tt2 = utc_to_tt(jd1, jd2)
         r, v = de421_geocentric(name, tt1 + (np.asarray(tt2) + t / SECONDS_PER_DAY))
@@ -108,8 +108,7 @@ class BodyTable:
 
 def centuries_tt(epoch, t_s):
     """Julian centuries TT from J2000 at t_s seconds after a UTC epoch (for the analytic series)."""
-    jd1, jd2 = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
-    tt1, tt2 = utc_to_tt(jd1, jd2)
+    tt1, tt2 = utc_to_tt(*parse_epoch(epoch))
     return ((tt1 - J2000_JD) + tt2 + jnp.asarray(t_s) / SECONDS_PER_DAY) / 36525.0
 
 

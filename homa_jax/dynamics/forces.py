@@ -15,6 +15,13 @@ import jax.numpy as jnp
 
 from .._array import f64, norm
 from ..constants import EARTH, Body, body as lookup_body
+from ..earth_rotation import EarthRotation
+from ..frames import itrf_to_geodetic
+from ..time import parse_epoch
+from . import geopotential
+from .ephemeris import BodyTable, analytic_moon, analytic_sun, centuries_tt, third_body_acceleration
+from .nongravitational import (Drag, SolarRadiationPressure, drag_acceleration, exponential_density,
+                               harris_priester_density, srp_acceleration)
 
 C_KM_S = 299792.458  # speed of light (SI definition)
 
@@ -107,8 +114,6 @@ class ForceModel:
                 self._build_geopotential()
             else:
                 raise ValueError(f"gravity must be None, 'J2'..'J6' or (degree, order), got {self.gravity!r}")
-        from .nongravitational import Drag, SolarRadiationPressure
-
         if self.drag is not None and not isinstance(self.drag, Drag):
             raise TypeError(f"drag must be a homa_jax.dynamics.Drag(cd_area_over_mass_m2_kg, ...), got {self.drag!r}")
         if self.srp is not None and not isinstance(self.srp, SolarRadiationPressure):
@@ -116,7 +121,7 @@ class ForceModel:
                             f"got {self.srp!r}")
         if (self.drag is not None or self.srp is not None) and self.central.name != "earth":
             raise ValueError(f"drag and srp are modelled for the Earth, not {self.central.name}")
-        if self.third_bodies or self.srp is not None or (self.drag is not None and self.drag.density == "harris-priester"):
+        if self.third_bodies or self._needs_sun:
             self._build_third_bodies()
         for term in self.extra:
             if not callable(term):
@@ -125,23 +130,22 @@ class ForceModel:
     def _build_geopotential(self):
         """gravity=(degree, order): EIGEN-6S in the ITRF, which is turned by IAU 2006/2000A with IERS EOP
         (tables over `table_span_days` around the epoch, see homa_jax/earth_rotation.py)."""
-        from ..earth_rotation import EarthRotation
-        from ..time import parse_epoch
-        from .geopotential import eigen6s
-
         if self.central.name != "earth":
             raise ValueError(f"gravity=(degree, order) needs the Earth's field; the central body is {self.central.name}")
         if len(self.gravity) != 2 or not all(isinstance(k, int) and not isinstance(k, bool) for k in self.gravity):
             raise ValueError(f"gravity=(degree, order) must be two integers, got {self.gravity!r}")
         degree, order = self.gravity
         jd = parse_epoch(self.epoch)
-        object.__setattr__(self, "_field", eigen6s(degree, order, epoch_jd=sum(jd)))
+        object.__setattr__(self, "_field", geopotential.eigen6s(degree, order, epoch_jd=sum(jd)))
         start, stop = self.table_span_days
         object.__setattr__(self, "_rotation", EarthRotation.build(jd, start * 86400.0, stop * 86400.0))
 
-    def _build_third_bodies(self):
-        from .ephemeris import BodyTable
+    @property
+    def _needs_sun(self) -> bool:
+        """SRP and Harris-Priester drag need the Sun's position even when it is not a third body."""
+        return self.srp is not None or (self.drag is not None and self.drag.density == "harris-priester")
 
+    def _build_third_bodies(self):
         unknown = [b for b in self.third_bodies if b not in ("sun", "moon")]
         if unknown:
             raise ValueError(f"third_bodies: {unknown} not available; choose from 'sun', 'moon'")
@@ -151,22 +155,17 @@ class ForceModel:
             raise ValueError(f"ephemeris must be 'de421' or 'analytic', not {self.ephemeris!r}")
         if self.ephemeris == "de421":
             start, stop = self.table_span_days
-            needed = set(self.third_bodies) | ({"sun"} if self.srp is not None or self.drag is not None else set())
+            needed = set(self.third_bodies) | ({"sun"} if self._needs_sun else set())
             tables = {b: BodyTable.build(b, self.epoch, start * 86400.0, stop * 86400.0) for b in needed}
             object.__setattr__(self, "_bodies", tables)
 
     def body_position(self, name: str, t):
         """Geocentric GCRF position (km) of the Sun or the Moon at t seconds after the epoch."""
-        from .ephemeris import analytic_moon, analytic_sun, centuries_tt
-
         if self.ephemeris == "de421":
             return self._bodies[name].position(t)
         return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
 
     def drag_acceleration(self, t, state):
-        from ..frames import itrf_to_geodetic
-        from .nongravitational import drag_acceleration, exponential_density, harris_priester_density
-
         r = state[..., :3]
         r_fixed = jnp.einsum("...ij,...j->...i", self._rotation.matrix(t), r) if isinstance(self.gravity, tuple) else r
         altitude = itrf_to_geodetic(r_fixed)[2]  # the ellipsoid is symmetric about the pole: any longitude will do
@@ -182,11 +181,9 @@ class ForceModel:
 
     def geopotential_acceleration(self, t, state):
         """Acceleration of the full field (central term included) in GCRF: R^T a_ITRF(R r)."""
-        from .geopotential import acceleration
-
         R = self._rotation.matrix(t)
         r_itrf = jnp.einsum("...ij,...j->...i", R, state[..., :3])
-        return jnp.einsum("...ji,...j->...i", R, acceleration(r_itrf, self._field))
+        return jnp.einsum("...ji,...j->...i", R, geopotential.acceleration(r_itrf, self._field))
 
     def acceleration(self, t, state):
         """Total acceleration (..., 3) in km/s^2 at time t (s from the epoch)."""
@@ -199,15 +196,10 @@ class ForceModel:
         if self.zonal_degree:
             acc = acc + zonal_acceleration(state, mu, self.central.radius, self.central.zonal[: self.zonal_degree - 1])
         for name in self.third_bodies:
-            from .ephemeris import third_body_acceleration
-
-            body = lookup_body(name)
-            acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), body.mu)
+            acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), lookup_body(name).mu)
         if self.drag is not None:
             acc = acc + self.drag_acceleration(t, state)
         if self.srp is not None:
-            from .nongravitational import srp_acceleration
-
             acc = acc + srp_acceleration(state[..., :3], self.body_position("sun", t),
                                          self.srp.cr_area_over_mass_m2_kg, self.srp.shadow)
         if self.relativity:

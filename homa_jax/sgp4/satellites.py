@@ -13,6 +13,9 @@ from pathlib import Path
 import numpy as np
 from sgp4.api import WGS72, WGS72OLD, WGS84, Satrec, SatrecArray
 
+from ..constants import EARTH
+from ..elements import rv_to_coe
+from ..time import parse_epoch
 from .tle import TLE, TLEError, parse_tle, read_tle_text
 from .teme import teme_to_gcrf, teme_to_itrf
 
@@ -148,8 +151,6 @@ def propagate_with_codes(sats, minutes, *, since=None):
     """SGP4 positions (km), velocities (km/s) in TEME and error codes, shapes (n_sat, n_times, 3|3|-).
 
     `minutes` (scalar or 1-D): since each satellite's epoch (since=None) or since the UTC epoch `since`."""
-    from ..time import parse_epoch
-
     sats = _as_satellites(sats)
     minutes = np.atleast_1d(np.asarray(minutes, dtype=float))
     if minutes.ndim != 1:
@@ -205,8 +206,6 @@ def propagate(sats, minutes, *, since=None, on_error: str = "raise"):
 def absolute_times(sats: Satellites, minutes, since=None):
     """UTC two-part Julian dates of the propagation times: (n_sat, n_times), or (1, n_times) when all
     satellites share the times (`since` given), which broadcasts against (n_sat, n_times)."""
-    from ..time import parse_epoch
-
     minutes = np.atleast_1d(np.asarray(minutes, float))
     jd1, jd2 = sats.epochs_jd() if since is None else (np.array([v]) for v in parse_epoch(since))
     shape = (len(jd1), len(minutes))
@@ -233,8 +232,5 @@ def osculating_elements(sats, minutes, *, since=None, frame: str = "gcrf", mu: f
     """Osculating classical elements (n_sat, n_times, 6) [a km, e, i, raan, argp, nu rad] of SGP4 states.
 
     `mu` defaults to the Earth's (EGM96/WGS-84, as STK and the HOMA paper use for osculating elements)."""
-    from ..constants import EARTH
-    from ..elements import rv_to_coe
-
     x = states(sats, minutes, since=since, frame=frame, on_error=on_error)
     return np.asarray(rv_to_coe(x, EARTH.mu if mu is None else mu))

@@ -22,6 +22,8 @@ from __future__ import annotations
 import erfa
 import numpy as np
 
+from ..earth_rotation import tt_from_utc
+
 ARCSEC = np.pi / 648000.0
 EARTH_ROTATION_RAD_S = 7.292115146706979e-5  # Vallado 2013, Sec. 3.7 (nominal length of day)
 _GRID_DAYS = 1.0 / 32.0
@@ -34,12 +36,8 @@ def _rot3(angle):
     return np.stack([np.stack([c, s, z], -1), np.stack([-s, c, z], -1), np.stack([z, z, o], -1)], -2)
 
 
-def _tt(jd_utc1, jd_utc2):
-    return erfa.taitt(*erfa.utctai(jd_utc1, jd_utc2))
-
-
 def _teme_to_gcrf_exact(jd1, jd2):
-    tt1, tt2 = _tt(jd1, jd2)
+    tt1, tt2 = tt_from_utc(jd1, jd2)
     c = erfa.c2i06a(tt1, tt2)
     g = np.remainder(erfa.gmst82(jd1, jd2) - erfa.era00(jd1, jd2) + np.pi, 2 * np.pi) - np.pi
     return np.swapaxes(c, -1, -2) @ _rot3(g)
@@ -71,9 +69,10 @@ def teme_to_gcrf(r_teme_km, v_teme_km_s, jd_utc1, jd_utc2):
 def teme_to_itrf(r_teme_km, v_teme_km_s, jd_utc1, jd_utc2, *, dut1_s=0.0, xp_arcsec=0.0, yp_arcsec=0.0):
     """ITRF position (km) and velocity (km/s): r = W R3(GMST82) r_TEME, v = W (R3 v_TEME - omega x r_PEF)."""
     jd1, jd2 = np.asarray(jd_utc1, float), np.asarray(jd_utc2, float) + np.asarray(dut1_s) / 86400.0
-    r_pef = np.einsum("...ij,...j->...i", _rot3(erfa.gmst82(jd1, jd2)), r_teme_km)
-    v_pef = np.einsum("...ij,...j->...i", _rot3(erfa.gmst82(jd1, jd2)), v_teme_km_s)
+    to_pef = _rot3(erfa.gmst82(jd1, jd2))
+    r_pef = np.einsum("...ij,...j->...i", to_pef, r_teme_km)
+    v_pef = np.einsum("...ij,...j->...i", to_pef, v_teme_km_s)
     v_pef = v_pef - np.cross([0.0, 0.0, EARTH_ROTATION_RAD_S], r_pef)
-    sp = erfa.sp00(*_tt(jd_utc1, jd_utc2))
+    sp = erfa.sp00(*tt_from_utc(jd_utc1, jd_utc2))
     w = erfa.pom00(np.asarray(xp_arcsec) * ARCSEC, np.asarray(yp_arcsec) * ARCSEC, sp)
     return np.einsum("...ij,...j->...i", w, r_pef), np.einsum("...ij,...j->...i", w, v_pef)
