@@ -85,3 +85,41 @@ def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
     # a lane that runs out of steps says so and does not stop the other
     short = propagate_with_events(np.stack([circular, radial]), ts, hj.ForceModel(), max_steps=20)
     assert list(np.asarray(short.status)) == [MAX_STEPS, HIT]
+
+
+def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_each_lane():
+    """d(final state)/d(Cd A/m) through `propagate` (reverse mode) against central differences, and the batch
+    with one ballistic coefficient per lane (forward mode) against it; lanes do not feel each other's."""
+    x0 = np.asarray(hj.coe_to_rv(np.array([6778.0, 0.001, 0.9, 0.3, 0.5, 0.1]), MU))
+    model = hj.ForceModel(gravity="J2", drag=hj.Drag(0.01, density="exponential"), epoch="2024-01-01T00:00:00Z")
+    ts = np.array([0.0, 10800.0])
+
+    def final(b):
+        return hj.propagate(x0, ts, model, params={"cd_area_over_mass_m2_kg": b}, step_s=60.0)[-1]
+
+    b0, h = 0.01, 1e-4
+    jac = np.asarray(jax.jacrev(final)(b0))
+    fd = (np.asarray(final(b0 + h)) - np.asarray(final(b0 - h))) / (2 * h)
+    np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    # drag is small here, so its effect is nearly linear in B: B dx/dB ~ x(B) - x(0) (a check of size
+    # independent of the differentiation)
+    effect = np.asarray(final(b0)) - np.asarray(final(0.0))
+    np.testing.assert_allclose(b0 * jac[:3], effect[:3], rtol=0.02)
+
+    def batch_final(b):
+        return propagate_batch(np.stack([x0, x0]), 10800.0, model, step_s=60.0, save_every=180,
+                               params={"cd_area_over_mass_m2_kg": b}).states[:, -1]
+
+    jb = np.asarray(jax.jacfwd(batch_final)(jnp.array([b0, 2 * b0])))  # (lane, 6, lane)
+    np.testing.assert_allclose(jb[0, :, 0], jac, rtol=1e-7, atol=1e-9)
+    assert np.all(jb[0, :, 1] == 0.0) and np.all(jb[1, :, 0] == 0.0)
+
+
+def test_traced_parameters_the_model_cannot_use_are_refused():
+    import pytest
+
+    x0 = leo_population(1)
+    with pytest.raises(ValueError, match="unknown names"):
+        hj.propagate(x0, [0.0, 60.0], hj.ForceModel(drag=hj.Drag(0.01)), params={"cd": 1.0})
+    with pytest.raises(ValueError, match="has no drag"):
+        propagate_batch(x0, 60.0, hj.ForceModel(), params={"cd_area_over_mass_m2_kg": 0.01})

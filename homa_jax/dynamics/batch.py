@@ -52,9 +52,11 @@ def _rk8_step(f, t, y, h):
 
 
 def propagate_batch(states0, duration_s: float, model: ForceModel | None = None, *, step_s: float = 60.0,
-                    save_every: int = 1, min_radius_km: float | None = None) -> BatchResult:
+                    save_every: int = 1, min_radius_km: float | None = None, params: dict | None = None) -> BatchResult:
     """Propagate states0 (N, 6) for duration_s with fixed steps; outputs every `save_every` steps.
 
+    params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
+    coefficient per lane, say); the batch is differentiable with respect to them and to states0.
     duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
     model = ForceModel() if model is None else model
     y0 = f64(states0)
@@ -68,7 +70,8 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     n_steps = int(np.ceil(n_steps / save_every)) * save_every
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
-    return _compiled(model, float(h), n_steps // save_every, save_every, r_min)(y0)
+    params = {k: jnp.broadcast_to(f64(v), y0.shape[:1]) for k, v in model.check_params(params).items()}
+    return _compiled(model, float(h), n_steps // save_every, save_every, r_min)(y0, params)
 
 
 def _components_field(model: ForceModel):
@@ -109,14 +112,16 @@ def _components_field(model: ForceModel):
 def _compiled(model, h, n_out, save_every, r_min):
     fast = _components_field(model)
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
-    f, lanes_last = (fast, True) if fast is not None else (model.vector_field, False)
+    lanes_last = fast is not None
 
     def radius(y):
         r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
         return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
 
-    def step(carry, _):
+    def step(carry, params):
+        """One RK8 step of the whole population; params: the traced surface parameters, (N,) each."""
         t, y, status, event_t = carry
+        f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
         y_new = _rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
@@ -127,18 +132,18 @@ def _compiled(model, h, n_out, save_every, r_min):
         event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
         keep = (status == OK)[None, :] if lanes_last else (status == OK)[:, None]
-        return (t + h, jnp.where(keep, y_new, y), status, event_t), None
+        return t + h, jnp.where(keep, y_new, y), status, event_t
 
-    def chunk(carry, _):
-        carry, _ = lax.scan(step, carry, None, length=save_every)
+    def chunk(carry, params):
+        carry, _ = lax.scan(lambda c, _: (step(c, params), None), carry, None, length=save_every)
         return carry, carry[1]
 
     @jax.jit
-    def run(y0):
+    def run(y0, params):
         y = y0.T if lanes_last else y0
         status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
         carry0 = (jnp.asarray(0.0), y, status0, jnp.where(status0 == IMPACT, 0.0, jnp.inf))
-        (_, _, status, event_t), ys = lax.scan(chunk, carry0, None, length=n_out)
+        (_, _, status, event_t), ys = lax.scan(lambda c, _: chunk(c, params), carry0, None, length=n_out)
         ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * save_every * jnp.arange(n_out + 1), states, status, event_t)

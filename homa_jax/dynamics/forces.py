@@ -73,6 +73,9 @@ def relativity_acceleration(state, mu):
 
 _ZONAL_NAMES = {f"J{n}": n for n in range(2, 7)}
 
+# Physical parameters that may be traced (differentiated, or varied per lane) instead of fixed in the model
+PARAMETER_NAMES = ("cd_area_over_mass_m2_kg", "cr_area_over_mass_m2_kg")
+
 
 @dataclass(frozen=True)
 class ForceModel:
@@ -165,7 +168,24 @@ class ForceModel:
             return self._bodies[name].position(t)
         return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
 
-    def drag_acceleration(self, t, state):
+    def check_params(self, params) -> dict:
+        """The traced parameters `params` (a dict, or None) as a dict, refusing names the model cannot use.
+
+        "cd_area_over_mass_m2_kg" replaces the drag's Cd A/m and "cr_area_over_mass_m2_kg" the SRP's Cr A/m;
+        each value is a scalar or one value per lane, and gradients flow through it."""
+        params = {} if params is None else params
+        if not isinstance(params, dict):
+            raise TypeError(f"params must be a dict of {PARAMETER_NAMES}, got {type(params).__name__}")
+        unknown = sorted(set(params) - set(PARAMETER_NAMES))
+        if unknown:
+            raise ValueError(f"params: unknown names {unknown}; known: {list(PARAMETER_NAMES)}")
+        if "cd_area_over_mass_m2_kg" in params and self.drag is None:
+            raise ValueError("params: cd_area_over_mass_m2_kg given, but the model has no drag")
+        if "cr_area_over_mass_m2_kg" in params and self.srp is None:
+            raise ValueError("params: cr_area_over_mass_m2_kg given, but the model has no srp")
+        return params
+
+    def drag_acceleration(self, t, state, cd_area_over_mass_m2_kg=None):
         r = state[..., :3]
         r_fixed = jnp.einsum("...ij,...j->...i", self._rotation.matrix(t), r) if isinstance(self.gravity, tuple) else r
         altitude = itrf_to_geodetic(r_fixed)[2]  # the ellipsoid is symmetric about the pole: any longitude will do
@@ -173,7 +193,8 @@ class ForceModel:
             rho = exponential_density(altitude)
         else:
             rho = harris_priester_density(altitude, r, self.body_position("sun", t), self.drag.harris_priester_n)
-        return drag_acceleration(state, rho, self.drag.cd_area_over_mass_m2_kg, self.central.rotation_rate)
+        b = self.drag.cd_area_over_mass_m2_kg if cd_area_over_mass_m2_kg is None else cd_area_over_mass_m2_kg
+        return drag_acceleration(state, rho, b, self.central.rotation_rate)
 
     @property
     def zonal_degree(self) -> int:
@@ -185,9 +206,13 @@ class ForceModel:
         r_itrf = jnp.einsum("...ij,...j->...i", R, state[..., :3])
         return jnp.einsum("...ji,...j->...i", R, geopotential.acceleration(r_itrf, self._field))
 
-    def acceleration(self, t, state):
-        """Total acceleration (..., 3) in km/s^2 at time t (s from the epoch)."""
+    def acceleration(self, t, state, params=None):
+        """Total acceleration (..., 3) in km/s^2 at time t (s from the epoch).
+
+        params: traced values of the surface parameters (see `check_params`), e.g. to differentiate with
+        respect to the ballistic coefficient or to give each lane of a batch its own."""
         state = f64(state)
+        params = self.check_params(params)
         mu = self.central.mu
         if isinstance(self.gravity, tuple):
             acc = self.geopotential_acceleration(t, state)
@@ -198,10 +223,11 @@ class ForceModel:
         for name in self.third_bodies:
             acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), lookup_body(name).mu)
         if self.drag is not None:
-            acc = acc + self.drag_acceleration(t, state)
+            acc = acc + self.drag_acceleration(t, state, params.get("cd_area_over_mass_m2_kg"))
         if self.srp is not None:
             acc = acc + srp_acceleration(state[..., :3], self.body_position("sun", t),
-                                         self.srp.cr_area_over_mass_m2_kg, self.srp.shadow)
+                                         params.get("cr_area_over_mass_m2_kg", self.srp.cr_area_over_mass_m2_kg),
+                                         self.srp.shadow)
         if self.relativity:
             acc = acc + relativity_acceleration(state, mu)
         for term in self.extra:
@@ -209,5 +235,5 @@ class ForceModel:
         return acc
 
     def vector_field(self, t, y, args=None):
-        """diffrax-style vector field dy/dt = [v, a] for states (..., 6)."""
-        return jnp.concatenate([y[..., 3:], self.acceleration(t, y)], axis=-1)
+        """diffrax-style vector field dy/dt = [v, a] for states (..., 6); args: the traced `params`."""
+        return jnp.concatenate([y[..., 3:], self.acceleration(t, y, args)], axis=-1)

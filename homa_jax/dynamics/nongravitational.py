@@ -106,7 +106,7 @@ def drag_acceleration(state, density_kg_m3, cd_area_over_mass_m2_kg, omega_rad_s
     r, v = state[..., :3], state[..., 3:]
     v_rel = v - jnp.cross(jnp.array([0.0, 0.0, omega_rad_s]), r)
     speed = jnp.linalg.norm(v_rel, axis=-1, keepdims=True)
-    return -0.5 * (density_kg_m3 * cd_area_over_mass_m2_kg * 1e3)[..., None] * speed * v_rel
+    return -0.5 * (density_kg_m3 * jnp.asarray(cd_area_over_mass_m2_kg) * 1e3)[..., None] * speed * v_rel
 
 
 def sunlit_fraction(r_sat, r_sun, occulting_radius_km=EARTH.radius):
@@ -131,6 +131,6 @@ def srp_acceleration(r_sat, r_sun, cr_area_over_mass_m2_kg, shadow: bool = True)
     """km/s^2 away from the Sun: P (AU/d)^2 Cr A/m nu, with N/m^2 * m^2/kg = m/s^2 -> km/s^2."""
     d = r_sat - r_sun
     dn = jnp.linalg.norm(d, axis=-1, keepdims=True)
-    scale = SOLAR_PRESSURE_N_M2 * (AU_KM / dn) ** 2 * cr_area_over_mass_m2_kg * 1e-3
+    scale = SOLAR_PRESSURE_N_M2 * (AU_KM / dn) ** 2 * jnp.asarray(cr_area_over_mass_m2_kg)[..., None] * 1e-3
     nu = sunlit_fraction(r_sat, r_sun)[..., None] if shadow else 1.0
     return scale * nu * d / dn

@@ -21,8 +21,15 @@ from .solvers import get_solver
 DEFAULT_MODEL = ForceModel()
 
 
+def _lane_params(model, params, lead_shape):
+    """The traced parameters as one value per lane, (L,) with L = prod(lead_shape), for vmap."""
+    params = model.check_params(params)
+    n = int(np.prod(lead_shape, dtype=int))
+    return {k: jnp.broadcast_to(f64(v), lead_shape).reshape(n) for k, v in params.items()}
+
+
 @partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
-def _propagate(state0, ts, model, solver_name, rtol, atol, max_steps, step_s, throw):
+def _propagate(state0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw):
     solver = get_solver(solver_name)
     term = diffrax.ODETerm(model.vector_field)
     t1 = ts[-1]
@@ -33,19 +40,20 @@ def _propagate(state0, ts, model, solver_name, rtol, atol, max_steps, step_s, th
         controller = diffrax.ConstantStepSize()
         dt0 = jnp.sign(t1) * step_s
 
-    def one(y0):
-        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=t1, dt0=dt0, y0=y0,
+    def one(y0, args):
+        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=t1, dt0=dt0, y0=y0, args=args,
                                   saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
                                   max_steps=max_steps, throw=throw)
         return sol.ys
 
     flat = state0.reshape(-1, 6)
-    ys = jax.vmap(one)(flat)
+    ys = jax.vmap(one)(flat, _lane_params(model, params, state0.shape[:-1]))
     return ys.reshape(state0.shape[:-1] + ts.shape + (6,))
 
 
 def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dopri8", rtol: float = 1e-12,
-              atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True):
+              atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True,
+              params: dict | None = None):
     """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t = 0.
 
     model: a `ForceModel` (default: two-body about the Earth). solver: a name from `solver_names()`
@@ -53,6 +61,9 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
     ts must be monotonic and on one side of 0 (backward propagation: ts <= 0, decreasing).
     throw=True raises if a lane fails (max_steps, a NaN); throw=False fills that lane with inf instead,
     the right choice for large batches where one bad lane must not stop the others.
+    params: traced surface parameters, {"cd_area_over_mass_m2_kg": B, "cr_area_over_mass_m2_kg": C}, each a
+    scalar or one value per state; they replace the model's values, and `jax.grad` (reverse mode) gives
+    derivatives with respect to them, e.g. d(final state)/d(ballistic coefficient).
     """
     model = DEFAULT_MODEL if model is None else model
     if not isinstance(model, ForceModel):
@@ -75,8 +86,8 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
         raise ValueError(f"step_s must be positive, got {step_s}")
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
-    return _propagate(f64(state0), ts, model, solver.strip().lower(), float(rtol), float(atol), int(max_steps),
-                      None if step_s is None else float(step_s), bool(throw))
+    return _propagate(f64(state0), ts, model.check_params(params), model, solver.strip().lower(), float(rtol),
+                      float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw))
 
 
 class PropagationResult(NamedTuple):
@@ -90,7 +101,7 @@ STATUS_NAMES = {OK: "ok", IMPACT: "impact", MAX_STEPS: "max_steps", FAILED: "fai
 
 
 @partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "min_radius_km"))
-def _propagate_events(state0, ts, model, solver_name, rtol, atol, max_steps, min_radius_km):
+def _propagate_events(state0, ts, params, model, solver_name, rtol, atol, max_steps, min_radius_km):
     import optimistix as optx
 
     solver = get_solver(solver_name)
@@ -98,8 +109,8 @@ def _propagate_events(state0, ts, model, solver_name, rtol, atol, max_steps, min
     event = diffrax.Event(lambda t, y, args, **kw: jnp.sqrt(jnp.sum(y[:3] * y[:3])) - min_radius_km,
                           root_finder=optx.Newton(rtol=1e-12, atol=1e-9))
 
-    def one(y0):
-        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=ts[-1], dt0=None, y0=y0,
+    def one(y0, args):
+        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=ts[-1], dt0=None, y0=y0, args=args,
                                   saveat=diffrax.SaveAt(ts=ts, t1=True), event=event, max_steps=max_steps,
                                   stepsize_controller=diffrax.PIDController(rtol=rtol, atol=atol), throw=False)
         hit = sol.result == diffrax.RESULTS.event_occurred
@@ -114,21 +125,21 @@ def _propagate_events(state0, ts, model, solver_name, rtol, atol, max_steps, min
         ys = jnp.where(reached[:, None], sol.ys[:-1], last_y)
         return ys, status, jnp.where(hit, last_t, jnp.inf)
 
-    ys, status, t_event = jax.vmap(one)(state0.reshape(-1, 6))
+    ys, status, t_event = jax.vmap(one)(state0.reshape(-1, 6), _lane_params(model, params, state0.shape[:-1]))
     lead = state0.shape[:-1]
     return PropagationResult(ys.reshape(lead + ts.shape + (6,)), status.reshape(lead), t_event.reshape(lead))
 
 
 def propagate_with_events(state0, ts, model: ForceModel | None = None, *, min_radius_km: float | None = None,
                           solver: str = "dopri8", rtol: float = 1e-12, atol: float = 1e-12,
-                          max_steps: int = 100_000):
+                          max_steps: int = 100_000, params: dict | None = None):
     """Like `propagate`, with an impact event and a status per lane instead of an exception or NaN.
 
     A lane whose radius falls below `min_radius_km` (default: the central body's radius; e.g. radius +
     100 km for an altitude threshold) stops there: status IMPACT, `event_t_s` the event time (Newton
     root of |r|^2 - r_min^2), and its later outputs hold the state at the event. A lane that exhausts
     `max_steps` reports MAX_STEPS (its later outputs hold its last state); the other lanes are unaffected.
-    Forward propagation only (ts >= 0)."""
+    Forward propagation only (ts >= 0); params as in `propagate`."""
     model = DEFAULT_MODEL if model is None else model
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     ts_np = np.atleast_1d(np.asarray(ts, float))
@@ -137,5 +148,5 @@ def propagate_with_events(state0, ts, model: ForceModel | None = None, *, min_ra
     check_last_axis("state0", state0, 6)
     check_finite("state0", state0)
     get_solver(solver)
-    return _propagate_events(f64(state0), f64(ts_np), model, solver.strip().lower(), float(rtol), float(atol),
-                             int(max_steps), r_min)
+    return _propagate_events(f64(state0), f64(ts_np), model.check_params(params), model, solver.strip().lower(),
+                             float(rtol), float(atol), int(max_steps), r_min)
