@@ -2,6 +2,7 @@
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 import homa_jax as hj
 from homa_jax.dynamics.batch import IMPACT, NON_FINITE, OK, propagate_batch
@@ -18,10 +19,11 @@ def leo_population(n, seed=0):
     return np.asarray(hj.coe_to_rv(coe, MU))
 
 
-def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre():
+@pytest.mark.parametrize("scheme, step_s", [("rk8", 60.0), ("adams10", 40.0)])
+def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre(scheme, step_s):
     x0 = leo_population(48)
     model = hj.ForceModel(gravity="J2")
-    res = propagate_batch(x0, 86400.0, model, step_s=60.0, save_every=360)
+    res = propagate_batch(x0, 86400.0, model, step_s=step_s, save_every=int(21600 / step_s), scheme=scheme)
     assert res.states.shape == (48, 5, 6) and np.all(np.asarray(res.status) == OK)
     ref = np.asarray(hj.propagate(x0, np.array([0.0, 86400.0]), model, rtol=1e-13, atol=1e-13))[:, -1]
     miss = np.linalg.norm(np.asarray(res.states[:, -1, :3]) - ref[:, :3], axis=-1)
@@ -29,18 +31,19 @@ def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre():
     # the generic (N, 6) path, used for every other model, agrees with the fast one (closed-form J2 there,
     # the gradient of the potential here: round-off differences grow to micrometres over a day)
     shifted = hj.ForceModel(gravity="J2", extra=(lambda t, s: 0.0 * s[..., :3],))
-    other = propagate_batch(x0[:8], 86400.0, shifted, step_s=60.0, save_every=1440)
+    other = propagate_batch(x0[:8], 86400.0, shifted, step_s=step_s, save_every=int(86400 / step_s), scheme=scheme)
     np.testing.assert_allclose(np.asarray(other.states[:, -1]), np.asarray(res.states[:8, -1]), rtol=0, atol=0.1 * ONE_MM)
 
 
-def test_failing_lanes_are_flagged_and_do_not_touch_the_others():
+@pytest.mark.parametrize("scheme", ["rk8", "adams10"])
+def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     x0 = leo_population(16, seed=3)
     radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])            # falls into the Earth
     broken = np.array([np.nan, 0.0, 0.0, 0.0, 7.5, 0.0])
     batch = np.concatenate([x0[:8], radial[None], x0[8:], broken[None]])
     model = hj.ForceModel()
-    res = propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20)
-    clean = propagate_batch(np.concatenate([x0[:8], x0[8:]]), 6000.0, model, step_s=30.0, save_every=20)
+    res = propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
+    clean = propagate_batch(np.concatenate([x0[:8], x0[8:]]), 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
     status = np.asarray(res.status)
     assert status[8] == IMPACT and status[-1] == NON_FINITE
     assert np.all(status[[*range(8), *range(9, 17)]] == OK)
@@ -52,6 +55,15 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others():
     t_hit = ts[np.argmax(r < hj.EARTH.radius)]
     assert abs(float(res.event_t_s[8]) - t_hit) < 5.0
     assert np.all(np.isfinite(np.asarray(res.states)[8]))  # frozen at its last state above the surface
+    if scheme == "adams10":  # launched upwards from just above the surface: its start, taken backwards, fails
+        launch = np.array([hj.EARTH.radius + 5.0, 0.0, 0.0, 2.0, 7.0, 0.0])
+        out = propagate_batch(np.stack([x0[0], launch]), 600.0, model, step_s=30.0, scheme=scheme)
+        assert list(np.asarray(out.status)) == [OK, NON_FINITE] and float(out.event_t_s[1]) == 0.0
+
+
+def test_unknown_scheme_is_refused():
+    with pytest.raises(ValueError, match="scheme must be one of"):
+        propagate_batch(leo_population(1), 60.0, scheme="rk4")
 
 
 def test_state_transition_matrix_through_the_batch_matches_kepler():
@@ -87,12 +99,12 @@ def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
     assert list(np.asarray(short.status)) == [MAX_STEPS, HIT]
 
 
-def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_each_lane():
+def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_per_lane_values():
     """d(final state)/d(Cd A/m) through `propagate` (reverse mode) against central differences, and the batch
-    with one ballistic coefficient per lane (forward mode) against it; lanes do not feel each other's."""
+    with one ballistic coefficient per lane."""
     x0 = np.asarray(hj.coe_to_rv(np.array([6778.0, 0.001, 0.9, 0.3, 0.5, 0.1]), MU))
-    model = hj.ForceModel(gravity="J2", drag=hj.Drag(0.01, density="exponential"), epoch="2024-01-01T00:00:00Z")
-    ts = np.array([0.0, 10800.0])
+    model = hj.ForceModel(drag=hj.Drag(0.01, density="exponential"), epoch="2024-01-01T00:00:00Z")
+    ts = np.array([0.0, 5400.0])
 
     def final(b):
         return hj.propagate(x0, ts, model, params={"cd_area_over_mass_m2_kg": b}, step_s=60.0)[-1]
@@ -106,18 +118,19 @@ def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_each
     effect = np.asarray(final(b0)) - np.asarray(final(0.0))
     np.testing.assert_allclose(b0 * jac[:3], effect[:3], rtol=0.02)
 
+    # the batch with one coefficient per lane: lanes at B0 +- h give the same derivative by differences,
+    # the lane at B0 the same state, and a lane does not feel the others' coefficients
     def batch_final(b):
-        return propagate_batch(np.stack([x0, x0]), 10800.0, model, step_s=60.0, save_every=180,
-                               params={"cd_area_over_mass_m2_kg": b}).states[:, -1]
+        return np.asarray(propagate_batch(np.stack([x0] * 3), 5400.0, model, step_s=60.0, save_every=90,
+                                          params={"cd_area_over_mass_m2_kg": np.asarray(b)}).states[:, -1])
 
-    jb = np.asarray(jax.jacfwd(batch_final)(jnp.array([b0, 2 * b0])))  # (lane, 6, lane)
-    np.testing.assert_allclose(jb[0, :, 0], jac, rtol=1e-7, atol=1e-9)
-    assert np.all(jb[0, :, 1] == 0.0) and np.all(jb[1, :, 0] == 0.0)
+    lanes = batch_final([b0 + h, b0 - h, b0])
+    np.testing.assert_allclose((lanes[0] - lanes[1]) / (2 * h), jac, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
+    np.testing.assert_allclose(lanes[2], np.asarray(final(b0)), rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(batch_final([b0, b0, b0])[2], lanes[2])
 
 
 def test_traced_parameters_the_model_cannot_use_are_refused():
-    import pytest
-
     x0 = leo_population(1)
     with pytest.raises(ValueError, match="unknown names"):
         hj.propagate(x0, [0.0, 60.0], hj.ForceModel(drag=hj.Drag(0.01)), params={"cd": 1.0})

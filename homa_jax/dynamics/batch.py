@@ -7,6 +7,13 @@ orbits, each force evaluation is one vectorised call, and XLA fuses the stages o
 The scheme is Dormand & Prince's 8th-order method (the tableau of `diffrax.Dopri8`, 13 evaluations per
 step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../shared/REFERENCES.md).
 
+`scheme="adams10"` is the faster alternative for smooth orbits: Adams-Bashforth-Moulton of order 10 in
+PECE mode (two force evaluations per step instead of 13), its nine back values started by RK8 steps taken
+backwards from t = 0 (so that outputs fall on the same grid as RK8's). Multistep methods have a small
+stability region: keep step_s below about 1/100 of the shortest orbital period in the batch (45 s in LEO
+gives 0.7 mm after a day, benchmarks/propagation.py). A lane whose backward start goes non-finite or
+below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
+
 Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
 body's equatorial radius, i.e. impact) is frozen at its last state above it, with status IMPACT and
 the event time interpolated linearly in radius between the two steps; a lane whose state stops being
@@ -16,6 +23,7 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 """
 from __future__ import annotations
 
+from fractions import Fraction
 from functools import lru_cache
 from typing import NamedTuple
 
@@ -37,6 +45,27 @@ _A = [np.asarray(row) for row in _TABLEAU.a_lower[:12]]   # their coefficients
 _B = np.asarray(_TABLEAU.b_sol[:13])                      # weights (the 14th stage is first-same-as-last)
 
 
+ADAMS_ORDER = 10
+
+
+def _adams_weights(k: int):
+    """Adams-Bashforth (k steps) and Adams-Moulton (k nodes with the new point) weights, exact rationals
+    integrated from the Lagrange basis on nodes s = 1, 0, -1, ... (units of the step), as floats."""
+    def integral_0_1(nodes, j):  # int_0^1 prod_{i != j} (s - s_i) / (s_j - s_i) ds
+        poly = [Fraction(1)]
+        for i, si in enumerate(nodes):
+            if i != j:
+                d = Fraction(nodes[j] - si)
+                poly = [a + b for a, b in zip([Fraction(0)] + [c / d for c in poly], [-si * c / d for c in poly] + [0])]
+        return float(sum(c / (n + 1) for n, c in enumerate(poly)))
+
+    ab_nodes, am_nodes = [-j for j in range(k)], [1] + [-j for j in range(k - 1)]
+    return ([integral_0_1(ab_nodes, j) for j in range(k)], [integral_0_1(am_nodes, j) for j in range(k)])
+
+
+SCHEMES = ("rk8", "adams10")
+
+
 class BatchResult(NamedTuple):
     t_s: jax.Array           # (K,) output times
     states: jax.Array        # (N, K, 6) km, km/s
@@ -52,11 +81,14 @@ def _rk8_step(f, t, y, h):
 
 
 def propagate_batch(states0, duration_s: float, model: ForceModel | None = None, *, step_s: float = 60.0,
-                    save_every: int = 1, min_radius_km: float | None = None, params: dict | None = None) -> BatchResult:
+                    save_every: int = 1, min_radius_km: float | None = None, params: dict | None = None,
+                    scheme: str = "rk8") -> BatchResult:
     """Propagate states0 (N, 6) for duration_s with fixed steps; outputs every `save_every` steps.
 
     params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
     coefficient per lane, say); the batch is differentiable with respect to them and to states0.
+    scheme: "rk8" (default, self-starting, any step) or "adams10" (about 3x faster per orbit-day at the
+    same accuracy in LEO; mind its step limit, see the module docstring).
     duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
     model = ForceModel() if model is None else model
     y0 = f64(states0)
@@ -64,6 +96,8 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
         raise ValueError(f"states0 must have shape (N, 6), got {y0.shape}")
     if not duration_s > 0 or not step_s > 0:
         raise ValueError(f"duration_s and step_s must be positive, got {duration_s}, {step_s}")
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     if not (isinstance(save_every, int) and save_every >= 1):
         raise ValueError(f"save_every must be a positive integer, got {save_every}")
     n_steps = int(np.ceil(duration_s / step_s - 1e-9))
@@ -71,7 +105,7 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = {k: jnp.broadcast_to(f64(v), y0.shape[:1]) for k, v in model.check_params(params).items()}
-    return _compiled(model, float(h), n_steps // save_every, save_every, r_min)(y0, params)
+    return _compiled(model, float(h), n_steps // save_every, save_every, r_min, scheme)(y0, params)
 
 
 def _components_field(model: ForceModel):
@@ -109,20 +143,30 @@ def _components_field(model: ForceModel):
 
 
 @lru_cache(maxsize=64)
-def _compiled(model, h, n_out, save_every, r_min):
+def _compiled(model, h, n_out, save_every, r_min, scheme):
     fast = _components_field(model)
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
+    adams = scheme == "adams10"
+    k = ADAMS_ORDER if adams else 1  # steps per unrolled block: the Adams history rotates back in place
+    ab, am = _adams_weights(ADAMS_ORDER)
 
     def radius(y):
         r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
         return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
 
-    def step(carry, params):
-        """One RK8 step of the whole population; params: the traced surface parameters, (N,) each."""
-        t, y, status, event_t = carry
-        f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
-        y_new = _rk8_step(f, t, y, h)
+    def lane(mask):  # a per-lane mask broadcast against the state layout
+        return mask[None, :] if lanes_last else mask[:, None]
+
+    def step(carry, f):
+        """One step of the whole population; carry = (t, y, status, event_t, history of f, newest first)."""
+        t, y, status, event_t, history = carry
+        if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
+            y_pred = y + h * sum(w * d for w, d in zip(ab, history))
+            y_new = y + h * (am[0] * f(t + h, y_pred) + sum(w * d for w, d in zip(am[1:], history)))
+            history = (f(t + h, y_new),) + history[:-1]
+        else:
+            y_new = _rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
         finite = jnp.all(jnp.isfinite(y_new), axis=0 if lanes_last else -1)
@@ -131,19 +175,39 @@ def _compiled(model, h, n_out, save_every, r_min):
         frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
         event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
-        keep = (status == OK)[None, :] if lanes_last else (status == OK)[:, None]
-        return t + h, jnp.where(keep, y_new, y), status, event_t
+        return t + h, jnp.where(lane(status == OK), y_new, y), status, event_t, history
 
-    def chunk(carry, params):
-        carry, _ = lax.scan(lambda c, _: (step(c, params), None), carry, None, length=save_every)
+    def chunk(carry, f):
+        def block(c, _):
+            for _ in range(k):
+                c = step(c, f)
+            return c, None
+
+        carry, _ = lax.scan(block, carry, None, length=save_every // k)
+        for _ in range(save_every % k):
+            carry = step(carry, f)
         return carry, carry[1]
+
+    def start(y, f, status):
+        """Back values f(t_0), f(t_-1), ... for Adams, from RK8 steps backwards; lanes that fail there are
+        flagged NON_FINITE."""
+        if not adams:
+            return (), status
+        history, yb, bad = [f(0.0, y)], y, jnp.zeros_like(status, dtype=bool)
+        for j in range(1, ADAMS_ORDER):
+            yb = _rk8_step(f, -(j - 1) * h, yb, -h)
+            history.append(f(-j * h, yb))
+            bad = bad | ~jnp.all(jnp.isfinite(yb), axis=0 if lanes_last else -1) | (radius(yb) < r_min)
+        return tuple(history), jnp.where(bad & (status == OK), NON_FINITE, status)
 
     @jax.jit
     def run(y0, params):
+        f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
         y = y0.T if lanes_last else y0
         status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
-        carry0 = (jnp.asarray(0.0), y, status0, jnp.where(status0 == IMPACT, 0.0, jnp.inf))
-        (_, _, status, event_t), ys = lax.scan(lambda c, _: chunk(c, params), carry0, None, length=n_out)
+        history, status0 = start(y, f, status0)
+        carry0 = (jnp.asarray(0.0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
+        (_, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f), carry0, None, length=n_out)
         ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * save_every * jnp.arange(n_out + 1), states, status, event_t)
