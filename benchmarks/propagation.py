@@ -1,6 +1,7 @@
 """Benchmark: batched propagation of LEO populations (two-body + J2, one day) against peers, one run.
 
-Side by side: homa_jax `propagate_batch` (fixed-step RK8 over the population), heyoka's batch mode
+Side by side: homa_jax `propagate_batch` (fixed steps over the population: RK8, and Adams-Bashforth-Moulton
+order 10), heyoka's batch mode
 (`taylor_adaptive_batch`, SIMD lanes, one core), scipy's DOP853 in a Python loop, and a naive
 `jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
@@ -78,11 +79,12 @@ def scipy_run(x0, rtol):
     return out, time.perf_counter() - t0
 
 
-def homa_batch(x0, step, model=None):
+def homa_batch(x0, step, model=None, scheme="rk8", repeat=2):
     model = model or hj.ForceModel(gravity="J2")
-    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=int(DAY / step)))
+    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=int(DAY / step),
+                                                           scheme=scheme))
     res = run()
-    return np.asarray(res.states[:, -1]), best_of(run, repeat=2), res
+    return np.asarray(res.states[:, -1]), best_of(run, repeat=repeat), res
 
 
 def diffrax_vmap(x0, rtol):
@@ -103,18 +105,23 @@ def main(n_large=10_000):
     ref, _ = heyoka_run(ref_x, 1e-15)
     # settings for about 1 mm at one day, chosen against the reference
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
+    step_ad = max(s for s in (30.0, 36.0, 40.0, 43.2, 45.0, 48.0)
+                  if miss_mm(homa_batch(ref_x, s, scheme="adams10")[0], ref) <= 1.0)
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
     tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
-    print(f"settings for <= 1 mm after one day: homa_jax step {step:.0f} s, heyoka tol {tol_hy:g}, "
+    print(f"settings for <= 1 mm after one day: homa_jax rk8 step {step:.0f} s, adams10 step {step_ad:g} s, "
+          f"heyoka tol {tol_hy:g}, "
           f"scipy rtol {tol_sp:g}, diffrax rtol {tol_dx:g}")
 
     rows = []
     for n in (1024, n_large):
         x0 = population(n)
         _, t_h, _ = homa_batch(x0, step)
+        _, t_ad, _ = homa_batch(x0, step_ad, scheme="adams10")
         _, t_hy = heyoka_run(x0, tol_hy)
-        rows.append((n, "homa_jax propagate_batch (2 cores)", n / t_h))
+        rows.append((n, "homa_jax propagate_batch rk8 (2 cores)", n / t_h))
+        rows.append((n, "homa_jax propagate_batch adams10 (2 cores)", n / t_ad))
         rows.append((n, "heyoka taylor_adaptive_batch (1 core)", n / t_hy))
         if n == 1024:
             _, t_dx = diffrax_vmap(x0, tol_dx)
@@ -124,18 +131,26 @@ def main(n_large=10_000):
     print("\n| orbits | method | orbit-days/s |\n|---|---|---:|")
     for n, label, rate in rows:
         print(f"| {n} | {label} | {rate:,.0f} |")
-    by = {(n, label.split()[0]): rate for n, label, rate in rows}
+    by = {(n, label.split()[0] + (" " + label.split()[2] if label.startswith("homa") else "")): rate
+          for n, label, rate in rows}
     for n in (1024, n_large):
-        print(f"homa_jax / heyoka at {n}: {by[(n, 'homa_jax')] / by[(n, 'heyoka')]:.2f}")
-    print(f"homa_jax / scipy at 1024: {by[(1024, 'homa_jax')] / by[(1024, 'scipy')]:.0f}x; "
-          f"homa_jax / diffrax vmap: {by[(1024, 'homa_jax')] / by[(1024, 'diffrax')]:.1f}x")
+        for scheme in ("rk8", "adams10"):
+            print(f"homa_jax {scheme} / heyoka at {n}: {by[(n, 'homa_jax ' + scheme)] / by[(n, 'heyoka')]:.2f}")
+    for scheme in ("rk8", "adams10"):
+        h = by[(1024, "homa_jax " + scheme)]
+        print(f"homa_jax {scheme} at 1024: {h / by[(1024, 'scipy')]:.0f}x scipy, {h / by[(1024, 'diffrax')]:.1f}x diffrax vmap")
 
     bad = population(1024, radial=10)
     _, t_clean, _ = homa_batch(population(1024), step)
     _, t_bad, res = homa_batch(bad, step)
     status = np.asarray(res.status)
-    print(f"pathological batch (10 near-radial lanes of 1024): {t_bad:.3f} s vs clean {t_clean:.3f} s "
+    print(f"pathological batch (10 near-radial lanes of 1024), rk8: {t_bad:.3f} s vs clean {t_clean:.3f} s "
           f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == 1).sum())}")
+    _, t_clean, _ = homa_batch(population(1024), step_ad, scheme="adams10")
+    _, t_bad, res = homa_batch(bad, step_ad, scheme="adams10")
+    status = np.asarray(res.status)
+    print(f"pathological batch, adams10: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
+          f"lanes flagged impact: {int((status == 1).sum())}, non-finite: {int((status == 2).sum())}")
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
     t_dclean = time.perf_counter() - t
@@ -152,7 +167,7 @@ def main(n_large=10_000):
     full = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
                          table_span_days=(-0.1, 1.1))
     x0 = population(1024)
-    _, t_full, _ = homa_batch(x0, 60.0, full)
+    _, t_full, _ = homa_batch(x0, 60.0, full, repeat=1)
     print(f"20x20 + Sun + Moon, 1024 orbits, 60 s steps: {1024 / t_full:,.0f} orbit-days/s")
     f = jax.jit(lambda x: hj.propagate_batch(x, DAY, hj.ForceModel(gravity="J2"), step_s=step,
                                              save_every=int(DAY / step)).states)

@@ -47,14 +47,22 @@ def test_zonal_field_equals_the_zonal_fast_path():
 
 
 def test_acceleration_is_the_gradient_of_the_potential_and_harmonic():
+    """The closed-form acceleration against autodiff and finite differences of the potential; its own
+    Jacobian (autodiff through the recursion) against the potential's Hessian, whose trace vanishes."""
     f = gp.eigen6s(70)
     a = np.asarray(jax.jit(lambda r: gp.acceleration(r, f))(POINTS))
     pot = jax.jit(lambda r: gp.potential(r, f))
     h = 1e-3  # km
     fd = np.stack([(pot(POINTS + h * e) - pot(POINTS - h * e)) / (2 * h) for e in np.eye(3)], -1)
     np.testing.assert_allclose(a, fd, rtol=0, atol=1e-8 * np.abs(a).max())
-    hess = jax.vmap(jax.hessian(lambda x: gp.potential(x, gp.eigen6s(30))))(POINTS)
-    laplacian = np.trace(np.asarray(hess), axis1=-2, axis2=-1)
+    f30 = gp.eigen6s(30)
+    a30 = np.asarray(gp.acceleration(POINTS, f30))
+    grad = np.asarray(jax.grad(lambda r: jnp.sum(gp.potential(r, f30)))(POINTS))
+    np.testing.assert_allclose(a30, grad, rtol=0, atol=1e-14 * np.abs(a30).max())
+    hess = np.asarray(jax.vmap(jax.hessian(lambda x: gp.potential(x, f30)))(POINTS))
+    jac = np.asarray(jax.vmap(jax.jacfwd(lambda x: gp.acceleration(x, f30)))(POINTS))
+    np.testing.assert_allclose(jac, hess, rtol=0, atol=1e-13 * np.abs(hess).max())
+    laplacian = np.trace(hess, axis1=-2, axis2=-1)
     assert np.all(np.abs(laplacian) < 1e-12 * np.abs(hess).max())  # outside the masses: Laplace
 
 

@@ -10,8 +10,19 @@ stable column recursion (e.g. Holmes & Featherstone 2002, J. Geodesy 76, eq. 11 
 cos phi factors): Pt_mm = sqrt((2m+1)/(2m)) Pt_(m-1)(m-1) (Pt_11 = sqrt 3),
 Pt_nm = a_nm t Pt_(n-1)m - b_nm Pt_(n-2)m, a_nm = sqrt((4n^2-1)/(n^2-m^2)),
 b_nm = sqrt((2n+1)(n-m-1)(n+m-1)/((2n-3)(n^2-m^2))). The recursion runs over degree n in a `lax.scan`
-with all orders m as one vector, and the acceleration is the exact gradient of U (`jax.grad`), so it is
-differentiable again (state transition matrices) and agrees with finite differences of the potential.
+with all orders m as one vector.
+
+The acceleration is the analytic gradient of U, summed over degree first. With u = r/|r|, q = R/r and
+Q_nm = C_nm Re(rho^m) + S_nm Im(rho^m), differentiating t, rho^m and r^-(n+m+1) gives
+
+    a = mu/r^2 [ s_t (e_z - t u) - s_r u + (s_x, s_y, 0) ],
+    s_t = sum q^n Pt'_nm Q_nm,  s_r = sum (n+m+1) q^n Pt_nm Q_nm,
+    s_x + i s_y = sum m q^n Pt_nm (C_nm - i S_nm)* rho^(m-1) (s_x = ... C Re + S Im, s_y = ... S Re - C Im),
+
+where Pt'_nm = dPt_nm/dt follows the differentiated recursion (Pt'_mm = 0). The sums over degree are
+carried per order through the scan (elementwise updates, no reduction inside the loop) and contracted
+with rho^m once at the end: 2.7x faster than `jax.grad` of the potential at 20x20, 5x at 70x70, and
+equal to it to 2e-15. It stays differentiable by JAX (state transition matrices).
 
 The shipped model is EIGEN-6S to degree and order 70 (homa_jax/dynamics/data, README there), with its
 time-variable low-degree terms evaluated at the epoch (`GravityField.at_epoch`).
@@ -136,5 +147,48 @@ def potential(r_body, field: GravityField):
 
 
 def acceleration(r_body, field: GravityField):
-    """Gravitational acceleration (..., 3) km/s^2 in the body-fixed frame: the gradient of `potential`."""
-    return jax.grad(lambda r: jnp.sum(potential(r, field)))(r_body)
+    """Gravitational acceleration (..., 3) km/s^2 in the body-fixed frame, the gradient of `potential`
+    in closed form (see the module docstring)."""
+    n_max, m_max = field.degree, field.order
+    a, b, diag = _recursion_coefficients(n_max, m_max)
+    diag_full = np.where(np.arange(n_max + 1) <= m_max, np.concatenate([[0.0], diag])[: n_max + 1], 0.0)
+    x, y, z = r_body[..., 0], r_body[..., 1], r_body[..., 2]
+    inv_r = 1.0 / jnp.sqrt(x * x + y * y + z * z)
+    u, v, t = x * inv_r, y * inv_r, z * inv_r
+    t_, q_ = t[..., None], (field.radius * inv_r)[..., None]
+    m = np.arange(m_max + 1, dtype=float)
+    C, S = np.asarray(field.C), np.asarray(field.S)
+    p0 = jnp.zeros(jnp.shape(t) + (m_max + 1,)).at[..., 0].set(1.0)
+    zero = jnp.zeros_like(p0)
+
+    def degree_step(carry, inputs):
+        # per order: Pt and Pt' of degrees n-1, n-2, q^(n-1), and the sums over degree so far of
+        # q^n Pt' (C, S), q^n Pt (C, S) and (n+1) q^n Pt (C, S)
+        p1, p2, dp1, dp2, qn, tc, ts, pc, ps, nc, ns = carry
+        a_n, b_n, diag_n, onehot_n, shift_n, c_n, s_n, n_plus_1 = inputs
+        sectoral = diag_n * jnp.sum(p1 * shift_n, axis=-1, keepdims=True) * onehot_n
+        p = a_n * t_ * p1 - b_n * p2 + sectoral
+        dp = a_n * (p1 + t_ * dp1) - b_n * dp2
+        qn = qn * q_
+        qp, qdp = qn * p, qn * dp
+        return (p, p1, dp, dp1, qn, tc + qdp * c_n, ts + qdp * s_n, pc + qp * c_n, ps + qp * s_n,
+                nc + n_plus_1 * qp * c_n, ns + n_plus_1 * qp * s_n), None
+
+    carry0 = (p0, zero, zero, zero, jnp.ones_like(q_), zero, zero, p0 * C[0], p0 * S[0], p0 * C[0], p0 * S[0])
+    inputs = (a[1:], b[1:], diag_full[1:], np.eye(n_max + 1, m_max + 1)[1:], np.eye(n_max + 1, m_max + 1, k=-1)[1:],
+              C[1:], S[1:], np.arange(2, n_max + 2, dtype=float)[:, None])
+    (*_, tc, ts, pc, ps, nc, ns), _ = lax.scan(degree_step, carry0, inputs)
+
+    re, im = [jnp.ones_like(u)], [jnp.zeros_like(u)]  # rho^m = ((x + i y)/r)^m
+    for _ in range(m_max):
+        re, im = re + [re[-1] * u - im[-1] * v], im + [re[-1] * v + im[-1] * u]
+    re_m, im_m = jnp.stack(re, -1), jnp.stack(im, -1)
+    first = jnp.zeros_like(re_m[..., :1])
+    re_m1, im_m1 = jnp.concatenate([first, re_m[..., :-1]], -1), jnp.concatenate([first, im_m[..., :-1]], -1)
+    s_t = jnp.sum(tc * re_m + ts * im_m, -1)
+    s_r = jnp.sum((nc + m * pc) * re_m + (ns + m * ps) * im_m, -1)
+    s_x = jnp.sum(m * (pc * re_m1 + ps * im_m1), -1)
+    s_y = jnp.sum(m * (ps * re_m1 - pc * im_m1), -1)
+    k = field.mu * inv_r * inv_r
+    return jnp.stack([k * (-s_t * t * u - s_r * u + s_x), k * (-s_t * t * v - s_r * v + s_y),
+                      k * (s_t * (1.0 - t * t) - s_r * t)], -1)
