@@ -80,7 +80,7 @@ def test_figures_save_png(tmp_path):
     assert (tmp_path / "a.png").exists() and fig is not None
 
 
-@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-46]_*.py")))
+@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-468]_*.py")))
 def test_examples_run(script, tmp_path):
     r = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path)], capture_output=True,
                        text=True, timeout=300)
