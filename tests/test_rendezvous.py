@@ -21,10 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def small_problem():
-    # coplanar-ish LEO to a slightly higher, slightly inclined orbit: easy, so that small budgets solve it
+    # coplanar-ish LEO to a slightly higher, slightly inclined orbit: easy, so that small budgets solve it;
+    # zero-revolution final arcs keep its compilation short (Table 1's test covers multi-revolution arcs)
     chaser = get_case("iss").state()
     target = hj.coe_to_rv(np.array([7400.0, 0.01, np.radians(52.0), np.radians(2.0), 0.0, np.radians(40.0)]), MU)
-    return RendezvousProblem(chaser, target, impulses=3, horizon_s=30000.0, dv_max_km_s=1.0, max_revs=1)
+    return RendezvousProblem(chaser, target, impulses=3, horizon_s=30000.0, dv_max_km_s=1.0, max_revs=0)
 
 
 def test_table1_plan_is_feasible_and_verified():
@@ -148,6 +149,7 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
     scenario.write_text(textwrap.dedent("""
         impulses = 3
         horizon_s = 30000.0
+        max_revs = 0
         [chaser]
         case = "iss"
         [target]
