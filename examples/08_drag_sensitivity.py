@@ -39,7 +39,6 @@ bs = np.linspace(0.0, 2 * B0, 32)
 batch = hj.propagate_batch(np.repeat(x0[None], len(bs), 0), DURATION_S, model, step_s=STEP_S,
                            save_every=int(DURATION_S / STEP_S), params={"cd_area_over_mass_m2_kg": bs})
 drift = (np.asarray(batch.states[:, -1, :3]) - nominal[:3]) @ along
-k = int(np.argmin(np.abs(bs - B0)))
 print(f"batch of {len(bs)} coefficients: along-track drift from {drift[0]:+.2f} km (B = 0) to {drift[-1]:+.2f} km "
       f"(B = {bs[-1]:.3f}); status {sorted(set(np.asarray(batch.status).tolist()))}")
 

@@ -11,7 +11,7 @@ step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../s
 PECE mode (two force evaluations per step instead of 13), its nine back values started by RK8 steps taken
 backwards from t = 0 (so that outputs fall on the same grid as RK8's). Multistep methods have a small
 stability region: keep step_s below about 1/100 of the shortest orbital period in the batch (45 s in LEO
-gives 0.7 mm after a day, benchmarks/propagation.py). A lane whose backward start goes non-finite or
+gives about 1 mm after a day and 40 s 0.3 mm, benchmarks/propagation.py; at 60 s order 12 already diverges). A lane whose backward start goes non-finite or
 below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
 
 Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
@@ -87,8 +87,8 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
 
     params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
     coefficient per lane, say); the batch is differentiable with respect to them and to states0.
-    scheme: "rk8" (default, self-starting, any step) or "adams10" (about 3x faster per orbit-day at the
-    same accuracy in LEO; mind its step limit, see the module docstring).
+    scheme: "rk8" (default, self-starting, any step) or "adams10" (at 1 mm per day in LEO: about 2x faster
+    than rk8 for 10,000 orbits, 1.3x for 1,024; mind its step limit, see the module docstring).
     duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
     model = ForceModel() if model is None else model
     y0 = f64(states0)

@@ -17,7 +17,8 @@ Q_nm = C_nm Re(rho^m) + S_nm Im(rho^m), differentiating t, rho^m and r^-(n+m+1) 
 
     a = mu/r^2 [ s_t (e_z - t u) - s_r u + (s_x, s_y, 0) ],
     s_t = sum q^n Pt'_nm Q_nm,  s_r = sum (n+m+1) q^n Pt_nm Q_nm,
-    s_x + i s_y = sum m q^n Pt_nm (C_nm - i S_nm)* rho^(m-1) (s_x = ... C Re + S Im, s_y = ... S Re - C Im),
+    s_x = sum m q^n Pt_nm (C_nm Re rho^(m-1) + S_nm Im rho^(m-1)),
+    s_y = sum m q^n Pt_nm (S_nm Re rho^(m-1) - C_nm Im rho^(m-1)),
 
 where Pt'_nm = dPt_nm/dt follows the differentiated recursion (Pt'_mm = 0). The sums over degree are
 carried per order through the scan (elementwise updates, no reduction inside the loop) and contracted
