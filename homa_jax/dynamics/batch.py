@@ -87,8 +87,8 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
 
     params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
     coefficient per lane, say); the batch is differentiable with respect to them and to states0.
-    scheme: "rk8" (default, self-starting, any step) or "adams10" (at 1 mm per day in LEO: about 2x faster
-    than rk8 for 10,000 orbits, 1.3x for 1,024; mind its step limit, see the module docstring).
+    scheme: "rk8" (default, self-starting, any step) or "adams10" (at 1 mm per day in LEO: about 2.5x faster
+    than rk8 for 1,024 orbits, 1.3x for 10,000; mind its step limit, see the module docstring).
     duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
     model = ForceModel() if model is None else model
     y0 = f64(states0)
@@ -148,8 +148,8 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
     adams = scheme == "adams10"
-    k = ADAMS_ORDER if adams else 1  # steps per unrolled block: the Adams history rotates back in place
     ab, am = _adams_weights(ADAMS_ORDER)
+    weights = jnp.asarray(np.stack([ab, am[1:] + [0.0]]))  # predictor and corrector weights, newest first
 
     def radius(y):
         r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
@@ -159,12 +159,15 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         return mask[None, :] if lanes_last else mask[:, None]
 
     def step(carry, f):
-        """One step of the whole population; carry = (t, y, status, event_t, history of f, newest first)."""
-        t, y, status, event_t, history = carry
+        """One step of the whole population; carry = (t, i, y, status, event_t, history). For Adams the
+        history is a ring (K, ...) of f: step i writes slot i mod K, so nothing is shifted or copied."""
+        t, i, y, status, event_t, history = carry
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
-            y_pred = y + h * sum(w * d for w, d in zip(ab, history))
-            y_new = y + h * (am[0] * f(t + h, y_pred) + sum(w * d for w, d in zip(am[1:], history)))
-            history = (f(t + h, y_new),) + history[:-1]
+            age = jnp.mod(i - 1 - jnp.arange(ADAMS_ORDER), ADAMS_ORDER)  # slot -> steps since it was written
+            sums = jnp.tensordot(weights[:, age], history, axes=1)     # both sums in one pass over the ring
+            y_pred = y + h * sums[0]
+            y_new = y + h * (am[0] * f(t + h, y_pred) + sums[1])
+            history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), jnp.mod(i, ADAMS_ORDER), 0)
         else:
             y_new = _rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
@@ -175,18 +178,11 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
         event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
-        return t + h, jnp.where(lane(status == OK), y_new, y), status, event_t, history
+        return t + h, i + 1, jnp.where(lane(status == OK), y_new, y), status, event_t, history
 
     def chunk(carry, f):
-        def block(c, _):
-            for _ in range(k):
-                c = step(c, f)
-            return c, None
-
-        carry, _ = lax.scan(block, carry, None, length=save_every // k)
-        for _ in range(save_every % k):
-            carry = step(carry, f)
-        return carry, carry[1]
+        carry, _ = lax.scan(lambda c, _: (step(c, f), None), carry, None, length=save_every)
+        return carry, carry[2]
 
     def start(y, f, status):
         """Back values f(t_0), f(t_-1), ... for Adams, from RK8 steps backwards; lanes that fail there are
@@ -198,7 +194,8 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             yb = _rk8_step(f, -(j - 1) * h, yb, -h)
             history.append(f(-j * h, yb))
             bad = bad | ~jnp.all(jnp.isfinite(yb), axis=0 if lanes_last else -1) | (radius(yb) < r_min)
-        return tuple(history), jnp.where(bad & (status == OK), NON_FINITE, status)
+        # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
+        return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
 
     @jax.jit
     def run(y0, params):
@@ -206,8 +203,8 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         y = y0.T if lanes_last else y0
         status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
         history, status0 = start(y, f, status0)
-        carry0 = (jnp.asarray(0.0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
-        (_, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f), carry0, None, length=n_out)
+        carry0 = (jnp.asarray(0.0), jnp.asarray(0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
+        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f), carry0, None, length=n_out)
         ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * save_every * jnp.arange(n_out + 1), states, status, event_t)
