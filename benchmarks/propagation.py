@@ -7,7 +7,8 @@ order 10), heyoka's batch mode
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
 lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun + Moon model on 1,024
 orbits, and the compiled memory of homa_jax's batch.
-Run: python benchmarks/propagation.py [N_LARGE]   (default 10000)
+Run: python benchmarks/propagation.py [N_LARGE] [--table-only]   (default 10000; --table-only stops after
+the J2 throughput table)
 """
 from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
 
@@ -99,7 +100,7 @@ def miss_mm(a, b):
     return np.linalg.norm(a[:, :3] - b[:, :3], axis=-1).max() / ONE_MM
 
 
-def main(n_large=10_000):
+def main(n_large=10_000, table_only=False):
     print(f"# {machine()}")
     ref_x = population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
@@ -139,6 +140,8 @@ def main(n_large=10_000):
     for scheme in ("rk8", "adams10"):
         h = by[(1024, "homa_jax " + scheme)]
         print(f"homa_jax {scheme} at 1024: {h / by[(1024, 'scipy')]:.0f}x scipy, {h / by[(1024, 'diffrax')]:.1f}x diffrax vmap")
+    if table_only:
+        return
 
     bad = population(1024, radial=10)
     _, t_clean, _ = homa_batch(population(1024), step)
@@ -178,4 +181,5 @@ def main(n_large=10_000):
 
 
 if __name__ == "__main__":
-    main(*(int(a) for a in sys.argv[1:2]))
+    numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
+    main(*numbers[:1], table_only="--table-only" in sys.argv)
