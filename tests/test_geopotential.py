@@ -135,7 +135,31 @@ def test_sun_and_moon_tables_and_the_analytic_fallback_against_de421():
         assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < max_deg
         assert np.abs(np.linalg.norm(approx, axis=-1) / np.linalg.norm(exact, axis=-1) - 1).max() < 2e-3
     with pytest.raises(ValueError, match="choose from 'sun', 'moon'"):
-        hj.ForceModel(third_bodies=("jupiter",))
+        hj.ForceModel(third_bodies=("pluto",))
+
+
+def test_planets_from_de421_lie_on_their_known_orbits_and_need_de421():
+    """Geocentric planet positions minus the geocentric Sun are heliocentric: over two years Venus stays
+    within its perihelion and aphelion (0.718-0.728 AU) and Jupiter within its own (4.95-5.46 AU)."""
+    from homa_jax.dynamics import ephemeris as E
+
+    au = 149597870.7
+    jd = 2460371.0 + np.arange(0.0, 730.0, 15.0)
+    sun, _ = E.de421_geocentric("sun", jd)
+    for name, (lo, hi) in (("venus", (0.718, 0.729)), ("jupiter", (4.95, 5.46))):
+        r, _ = E.de421_geocentric(name, jd)
+        d = np.linalg.norm(r - sun, axis=-1) / au
+        assert lo < d.min() and d.max() < hi, (name, d.min(), d.max())
+    model = hj.ForceModel(third_bodies=("sun", "moon", "jupiter"), epoch="2024-03-01T00:00:00Z",
+                          table_span_days=(0.0, 1.0))
+    x = jnp.array([7000.0, 0.0, 0.0, 0.0, 7.5, 0.0])
+    base = hj.ForceModel(third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z", table_span_days=(0.0, 1.0))
+    tide = np.linalg.norm(np.asarray(model.acceleration(0.0, x) - base.acceleration(0.0, x)))
+    rj = np.linalg.norm(np.asarray(model.body_position("jupiter", 0.0)))
+    # the tidal pull on a LEO lies between 1 and 2 times mu_J r / d^3, depending on the geometry
+    assert 0.9 < tide / (hj.JUPITER.mu * 7000.0 / rj**3) < 2.1
+    with pytest.raises(ValueError, match="planets need ephemeris='de421'"):
+        hj.ForceModel(third_bodies=("mars",), ephemeris="analytic")
 
 
 def test_harris_priester_density_matches_orekit_and_shadow_is_continuous():

@@ -58,8 +58,12 @@ def analytic_moon(t_centuries_tt):
     return _ecliptic_to_equatorial(lon, lat, r)
 
 
+PLANETS = ("mercury", "venus", "mars", "jupiter", "saturn", "uranus", "neptune")  # DE421 system barycentres
+
+
 def de421_geocentric(name: str, jd_tt):
-    """Geocentric position (..., 3) km and velocity km/s of 'sun' or 'moon' from DE421 at TT Julian dates."""
+    """Geocentric position (..., 3) km and velocity km/s of 'sun', 'moon' or a planet (its system's
+    barycentre, e.g. Jupiter with its moons) from DE421 at TT Julian dates."""
     import de421
     from jplephem import Ephemeris
 
@@ -68,13 +72,13 @@ def de421_geocentric(name: str, jd_tt):
     moon_p, moon_v = eph.position_and_velocity("moon", jd)  # geocentric in DE421's layout
     if name == "moon":
         p, v = moon_p, moon_v
-    elif name == "sun":
+    elif name == "sun" or name in PLANETS:  # solar-system barycentric in DE421
         emb_p, emb_v = eph.position_and_velocity("earthmoon", jd)
-        sun_p, sun_v = eph.position_and_velocity("sun", jd)
+        body_p, body_v = eph.position_and_velocity(name, jd)
         share = 1.0 / (1.0 + eph.EMRAT)  # Earth = EMB - Moon / (1 + EMRAT)
-        p, v = sun_p - (emb_p - share * moon_p), sun_v - (emb_v - share * moon_v)
+        p, v = body_p - (emb_p - share * moon_p), body_v - (emb_v - share * moon_v)
     else:
-        raise ValueError(f"third body {name!r}: 'sun' and 'moon' are tabulated")
+        raise ValueError(f"third body {name!r}: 'sun', 'moon' and {', '.join(PLANETS)} are tabulated")
     return np.moveaxis(p, 0, -1), np.moveaxis(v, 0, -1) / SECONDS_PER_DAY
 
 

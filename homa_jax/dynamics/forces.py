@@ -19,7 +19,7 @@ from ..earth_rotation import EarthRotation
 from ..frames import itrf_to_geodetic
 from ..time import parse_epoch
 from . import geopotential
-from .ephemeris import BodyTable, analytic_moon, analytic_sun, centuries_tt, third_body_acceleration
+from .ephemeris import PLANETS, BodyTable, analytic_moon, analytic_sun, centuries_tt, third_body_acceleration
 from .nongravitational import (Drag, SolarRadiationPressure, drag_acceleration, exponential_density,
                                harris_priester_density, srp_acceleration)
 
@@ -86,7 +86,8 @@ class ForceModel:
     the inertial z axis), or (degree, order) up to (70, 70): the EIGEN-6S field in the precise ITRF
     (its own mu and radius; Earth orientation tables over `table_span_days` around the epoch);
     relativity: add the Schwarzschild term; extra: user terms `f(t, state) -> (..., 3)` km/s^2.
-    third_bodies: ("sun", "moon") with the indirect term, positions from `ephemeris`; drag: a `Drag`
+    third_bodies: any of "sun", "moon" and the planets "mercury".."neptune" (their systems' barycentres,
+    DE421 only), with the indirect term, positions from `ephemeris`; drag: a `Drag`
     (Harris-Priester or exponential density, co-rotating atmosphere); srp: a `SolarRadiationPressure`
     (conical shadow). Frozen and hashable, so that a model is a static jit argument (its tables are
     built once, when it is made).
@@ -149,13 +150,17 @@ class ForceModel:
         return self.srp is not None or (self.drag is not None and self.drag.density == "harris-priester")
 
     def _build_third_bodies(self):
-        unknown = [b for b in self.third_bodies if b not in ("sun", "moon")]
+        unknown = [b for b in self.third_bodies if b not in ("sun", "moon") + PLANETS]
         if unknown:
-            raise ValueError(f"third_bodies: {unknown} not available; choose from 'sun', 'moon'")
+            raise ValueError(f"third_bodies: {unknown} not available; choose from 'sun', 'moon', {', '.join(PLANETS)}")
         if self.central.name != "earth":
             raise ValueError(f"third_bodies need the Earth as central body, not {self.central.name}")
         if self.ephemeris not in ("de421", "analytic"):
             raise ValueError(f"ephemeris must be 'de421' or 'analytic', not {self.ephemeris!r}")
+        planets = [b for b in self.third_bodies if b in PLANETS]
+        if planets and self.ephemeris != "de421":
+            raise ValueError(f"third_bodies {planets}: planets need ephemeris='de421' (the analytic series "
+                             "cover the Sun and the Moon only)")
         if self.ephemeris == "de421":
             start, stop = self.table_span_days
             needed = set(self.third_bodies) | ({"sun"} if self._needs_sun else set())
@@ -163,7 +168,7 @@ class ForceModel:
             object.__setattr__(self, "_bodies", tables)
 
     def body_position(self, name: str, t):
-        """Geocentric GCRF position (km) of the Sun or the Moon at t seconds after the epoch."""
+        """Geocentric GCRF position (km) of the Sun, the Moon or a planet at t seconds after the epoch."""
         if self.ephemeris == "de421":
             return self._bodies[name].position(t)
         return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
