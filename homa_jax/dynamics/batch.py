@@ -11,8 +11,8 @@ step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../s
 PECE mode (two force evaluations per step instead of 13), its nine back values started by RK8 steps taken
 backwards from t = 0 (so that outputs fall on the same grid as RK8's). Multistep methods have a small
 stability region: keep step_s below about 1/100 of the shortest orbital period in the batch (45 s in LEO
-gives about 1 mm after a day and 40 s 0.3 mm, benchmarks/propagation.py; at 60 s order 12 already diverges). A lane whose backward start goes non-finite or
-below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
+gives about 1 mm after a day and 40 s 0.3 mm, benchmarks/propagation.py). A lane whose backward start goes
+non-finite or below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
 
 Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
 body's equatorial radius, i.e. impact) is frozen at its last state above it, with status IMPACT and
@@ -104,7 +104,7 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     n_steps = int(np.ceil(n_steps / save_every)) * save_every
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
-    params = {k: jnp.broadcast_to(f64(v), y0.shape[:1]) for k, v in model.check_params(params).items()}
+    params = model.params_per_lane(params, y0.shape[:1])
     return _compiled(model, float(h), n_steps // save_every, save_every, r_min, scheme)(y0, params)
 
 
@@ -155,6 +155,9 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
         return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
 
+    def all_finite(y):  # per lane
+        return jnp.all(jnp.isfinite(y), axis=0 if lanes_last else -1)
+
     def lane(mask):  # a per-lane mask broadcast against the state layout
         return mask[None, :] if lanes_last else mask[:, None]
 
@@ -172,7 +175,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             y_new = _rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
-        finite = jnp.all(jnp.isfinite(y_new), axis=0 if lanes_last else -1)
+        finite = all_finite(y_new)
         hit = active & finite & (r_new < r_min)
         blown = active & ~finite
         frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
@@ -193,7 +196,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         for j in range(1, ADAMS_ORDER):
             yb = _rk8_step(f, -(j - 1) * h, yb, -h)
             history.append(f(-j * h, yb))
-            bad = bad | ~jnp.all(jnp.isfinite(yb), axis=0 if lanes_last else -1) | (radius(yb) < r_min)
+            bad = bad | ~all_finite(yb) | (radius(yb) < r_min)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
         return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
 

@@ -190,6 +190,10 @@ class ForceModel:
             raise ValueError("params: cr_area_over_mass_m2_kg given, but the model has no srp")
         return params
 
+    def params_per_lane(self, params, lead_shape) -> dict:
+        """The checked traced parameters, each broadcast to one value per lane (shape `lead_shape`)."""
+        return {k: jnp.broadcast_to(f64(v), lead_shape) for k, v in self.check_params(params).items()}
+
     def drag_acceleration(self, t, state, cd_area_over_mass_m2_kg=None):
         r = state[..., :3]
         r_fixed = jnp.einsum("...ij,...j->...i", self._rotation.matrix(t), r) if isinstance(self.gravity, tuple) else r

@@ -22,10 +22,8 @@ DEFAULT_MODEL = ForceModel()
 
 
 def _lane_params(model, params, lead_shape):
-    """The traced parameters as one value per lane, (L,) with L = prod(lead_shape), for vmap."""
-    params = model.check_params(params)
-    n = int(np.prod(lead_shape, dtype=int))
-    return {k: jnp.broadcast_to(f64(v), lead_shape).reshape(n) for k, v in params.items()}
+    """The traced parameters flattened to one value per lane, (L,) with L = prod(lead_shape), for vmap."""
+    return {k: v.reshape(-1) for k, v in model.params_per_lane(params, lead_shape).items()}
 
 
 @partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
