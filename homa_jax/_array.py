@@ -36,28 +36,24 @@ def check_finite(name: str, x):
         raise ValueError(f"{name} contains NaN or inf: {np.asarray(x)!r}")
 
 
-def implicit_root(residual, solve, has_aux: bool = False):
+def implicit_root(residual, solve):
     """A scalar root `x(p)` of `residual(x, *p) = 0` whose derivatives come from the implicit function theorem.
 
     `solve(*p)` finds the root numerically (any iteration: it is never differentiated);
     dx = -(dF/dp . dp) / (dF/dx). Works elementwise on arrays of any shape, forward and reverse mode.
-    With has_aux, `solve` returns (x, aux) and so does the root; aux (e.g. a converged flag) carries
-    no derivative. `solve` must return a finite x in every lane: the derivative rule is evaluated
-    everywhere, and a NaN there would poison gradients even where it is masked out afterwards.
+    `solve` must return a finite x in every lane: the derivative rule is evaluated everywhere, and a NaN
+    there would poison gradients even where it is masked out afterwards.
     """
 
     @jax.custom_jvp
     def root(*params):
-        return solve(*params) if has_aux else (solve(*params), None)
+        return solve(*params)
 
     @root.defjvp
     def root_jvp(primals, tangents):
-        x, aux = root(*primals)
+        x = root(*primals)
         _, dres_dp = jax.jvp(lambda *p: residual(x, *p), primals, tangents)
         _, dres_dx = jax.jvp(lambda x_: residual(x_, *primals), (x,), (jnp.ones_like(x),))
-        aux_tangent = jax.tree_util.tree_map(lambda a: np.zeros(np.shape(a), dtype=jax.dtypes.float0), aux)
-        return (x, aux), (-dres_dp / dres_dx, aux_tangent)
+        return x, -dres_dp / dres_dx
 
-    if has_aux:
-        return root
-    return lambda *params: root(*params)[0]
+    return root

@@ -119,6 +119,62 @@ def test_gradients_against_central_differences(revs, branch, prograde):
         np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
 
 
+def _near_parabolic_tof(r1, r2, mu, factor):
+    """tof that puts the 0-revolution solution at factor x the parabolic time (x near 1: Battin's series)."""
+    r1n, r2n, c = np.linalg.norm(r1, axis=-1), np.linalg.norm(r2, axis=-1), np.linalg.norm(r2 - r1, axis=-1)
+    s = 0.5 * (r1n + r2n + c)
+    lam = np.sqrt(1 - c / s) * np.sign(np.cross(r1, r2)[..., 2])
+    return factor * 2.0 / 3.0 * (1 - lam**3) / np.sqrt(2 * mu / s**3)
+
+
+@pytest.mark.parametrize("revs, branch", [(0, "left"), (2, "left")])
+def test_gradients_on_many_geometries_including_mu(revs, branch):
+    # 24 random geometries each, prograde: transfer angles above and below 180 degrees (lambda of both
+    # signs), and for 0 revs hyperbolic, near-parabolic (Battin's series) and elliptic times of flight
+    rng = np.random.default_rng(7 + revs)
+    n = 24
+    d = rng.normal(size=(2, n, 3))
+    r1 = d[0] / np.linalg.norm(d[0], axis=-1, keepdims=True) * rng.uniform(6600, 45000, (n, 1))
+    r2 = d[1] / np.linalg.norm(d[1], axis=-1, keepdims=True) * rng.uniform(6600, 45000, (n, 1))
+    if revs == 0:
+        tof = _near_parabolic_tof(r1, r2, MU, np.repeat([0.5, 0.99, 1.01, 3.0], n // 4))
+    else:
+        tof = 86400.0 * (0.6 + revs) * rng.uniform(1.0, 2.0, n)
+    args = (r1, r2, tof, MU * np.ones(n))
+    assert len(np.unique(np.sign(np.cross(r1, r2)[:, 2]))) == 2
+
+    def v(a, b, t, m):
+        return jnp.concatenate(hj.lambert(a, b, t, m, revs=revs, branch=branch))
+
+    batch = jax.jit(jax.vmap(v))
+    jf = jax.jit(jax.vmap(jax.jacfwd(v, argnums=(0, 1, 2, 3))))(*args)
+    jr = jax.jit(jax.vmap(jax.jacrev(v, argnums=(0, 1, 2, 3))))(*args)
+    keep = np.all(np.isfinite(np.asarray(batch(*args))), axis=-1)
+    assert keep.sum() >= n // 2
+    # central differences: 3 + 3 + 1 + 1 perturbed copies of every argument, both signs, in one batch
+    steps = [(0, j, 1e-2) for j in range(3)] + [(1, j, 1e-2) for j in range(3)] + [(2, None, 1e-6), (3, None, 1e-6)]
+    shifted = []
+    for sgn in (1.0, -1.0):
+        for k, j, h in steps:
+            a = [np.copy(x) for x in args]
+            if j is None:
+                a[k] = a[k] * (1 + sgn * h)
+            else:
+                a[k][:, j] += sgn * h
+            shifted.append(a)
+    f = np.asarray(batch(*(np.concatenate([a[k] for a in shifted]) for k in range(4))))
+    f = f.reshape(2, len(steps), n, -1)
+    for k in range(4):
+        fwd, rev = np.asarray(jf[k]), np.asarray(jr[k])
+        np.testing.assert_allclose(fwd[keep], rev[keep], rtol=1e-9, atol=1e-12 * np.abs(fwd[keep]).max())
+        cols = [(f[0, m] - f[1, m]) / (2 * (h if j is not None else h * args[k][:, None]))
+                for m, (kk, j, h) in enumerate(steps) if kk == k]
+        fd = np.stack(cols, -1) if k < 2 else cols[0]
+        fwd, fd = fwd[keep].reshape(keep.sum(), -1), fd[keep].reshape(keep.sum(), -1)
+        err = np.abs(fwd - fd).max(axis=1) / np.abs(fwd).max(axis=1)
+        assert np.all(err <= 1e-6), (k, err)
+
+
 def test_degenerate_and_impossible_inputs():
     r1 = np.array([7000.0, 0, 0])
     _, _, ok = hj.lambert_with_status(r1, -2 * r1, 5000.0, MU)  # 180 degrees: plane undefined
@@ -161,6 +217,33 @@ def test_vmap_shapes_and_broadcasting():
     np.testing.assert_allclose(v1b, v1[0], rtol=1e-14)
     v1a, _, ok, revs, right = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
     assert v1a.shape == (4, 5, 5, 3) and ok.shape == (4, 5, 5) and list(revs) == [0, 1, 1, 2, 2]
+
+
+@pytest.mark.parametrize("revs", [0, 2])
+def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, monkeypatch, revs):
+    # large batches are solved in blocks, and the last Householder steps run on the gathered lanes still
+    # moving (or, when too many move, on the whole batch): every path must give the same solution
+    from homa_jax.lambert import izzo
+
+    d = pykep_reference
+    r1, r2, tof = d["r1"][:1001], d["r2"][:1001], d["tof"][:1001] * (1 + 3 * revs)
+
+    def solve():
+        return [np.asarray(a) for a in jax.jit(lambda a, b, t: hj.lambert_with_status(a, b, t, MU, revs=revs))(r1, r2, tof)]
+
+    plain = solve()
+    assert plain[2].sum() > 500
+    # blocks of 92 lanes (the last padded); then only 8 lanes gathered, fewer than move (20-30 here)
+    for block, fraction, least in ((100, 1 / 8, 64), (10**9, 0.0, 8)):
+        monkeypatch.setattr(izzo, "_BLOCK", block)
+        monkeypatch.setattr(izzo, "_TAIL_FRACTION", fraction)
+        monkeypatch.setattr(izzo, "_TAIL_MIN", least)
+        other = solve()
+        np.testing.assert_array_equal(other[2], plain[2])
+        for a, b in zip(other[:2], plain[:2]):  # the same to rounding (different fusions, different blocks)
+            ok = plain[2]
+            assert np.all(np.isnan(a[~ok])) and np.all(np.isnan(b[~ok]))
+            assert np.max(np.linalg.norm(a - b, axis=-1)[ok] / np.linalg.norm(b, axis=-1)[ok]) < 1e-14
 
 
 def test_float32_inputs_are_promoted():

@@ -10,23 +10,31 @@ Householder's third-order iteration from the paper's initial guesses, with the m
 its corrected form x0 = exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 (poliastro issue 1362). For revs >= 1 a
 solution exists only when T >= T_min(revs); T_min is found by Halley's iteration on dT/dx = 0.
 
-Derivatives: x(lambda, T) is differentiated with the implicit function theorem on T(x, lambda) - T* = 0
-(`implicit_root`), so forward and reverse mode are exact wherever the solver converged.
+Derivatives: x(lambda, T) is differentiated with the implicit function theorem on T(x, lambda) - T* = 0,
+with closed-form partial derivatives (see `_x_solver`), so forward and reverse mode are exact wherever
+the solver converged.
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import lru_cache, partial
 
+import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
-
-from .._array import implicit_root
 
 # Battin's series where |S1| < 0.1 (18 terms reach 2e-15 there); Lancaster's form is within 1.4e-14
 # of the series for 0.1 < |S1| < 0.25 (checked on a 3000 x 3000 grid of x and lambda)
 _SERIES_S1 = 0.1
 _SERIES_TERMS = 18
 _MAX_HOUSEHOLDER = 20
+# Householder steps on the whole batch (revs = 0, revs >= 1), then the tail on the lanes still moving
+_FULL_STEPS = (2, 3)
+_TAIL_FRACTION = 1 / 8
+_TAIL_MIN = 64
+# Batches above this many lanes are solved block by block (lax.map): the intermediates of a block stay in
+# the CPU caches instead of streaming through memory, 1.3x faster at 10^6 lanes
+_BLOCK = 65536
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
 _X_STOP = (1e-5, 1e-8)
@@ -62,7 +70,8 @@ def _tof_lancaster(x, lam, y, revs):
     w = jnp.sqrt(jnp.abs((1.0 - z) * (1.0 + z)))
     one_plus_z = jnp.where(ell & (1.0 + z > 0), 1.0 + z, 1e-300)
     psi = jnp.where(ell, 2.0 * jnp.arctan(w / one_plus_z), jnp.log1p(jnp.where(ell, 0.0, z - 1.0 + w)))
-    return ((psi + revs * jnp.pi) / jnp.sqrt(jnp.abs(safe)) - x + lam * y) / safe
+    inv = 1.0 / safe
+    return ((psi + revs * jnp.pi) * jnp.sqrt(jnp.abs(inv)) - x + lam * y) * inv
 
 
 def time_of_flight(x, lam, revs: int = 0):
@@ -79,50 +88,91 @@ def time_of_flight(x, lam, revs: int = 0):
 def _tof_derivatives(x, T, lam):
     """dT/dx, d2T/dx2, d3T/dx3 from T itself (Izzo 2015, eq. 22); singular only exactly at x = 1."""
     one_minus_x2 = 1.0 - x * x
-    d = jnp.where(jnp.abs(one_minus_x2) > 1e-14, one_minus_x2, 1e-14)
+    inv_d = 1.0 / jnp.where(jnp.abs(one_minus_x2) > 1e-14, one_minus_x2, 1e-14)
     y = _y(x, lam)
-    y = jnp.where(y > 0, y, 1e-300)
+    inv_y = 1.0 / jnp.where(y > 0, y, 1e-300)  # one division for y, y^3 and y^5
+    inv_y2 = inv_y * inv_y
     l2, l3 = lam * lam, lam**3
-    dT = (3.0 * T * x - 2.0 + 2.0 * l3 * x / y) / d
-    d2T = (3.0 * T + 5.0 * x * dT + 2.0 * (1.0 - l2) * l3 / y**3) / d
-    d3T = (7.0 * x * d2T + 8.0 * dT - 6.0 * (1.0 - l2) * l2 * l3 * x / y**5) / d
+    dT = (3.0 * T * x - 2.0 + 2.0 * l3 * x * inv_y) * inv_d
+    d2T = (3.0 * T + 5.0 * x * dT + 2.0 * (1.0 - l2) * l3 * inv_y * inv_y2) * inv_d
+    d3T = (7.0 * x * d2T + 8.0 * dT - 6.0 * (1.0 - l2) * l2 * l3 * x * inv_y * inv_y2 * inv_y2) * inv_d
     return dT, d2T, d3T
 
 
-def _householder(x0, lam, T_target, revs):
-    """Householder iterations until every lane's step is below its stop tolerance; returns (x, converged).
-
-    A lane counts as converged when its last step was such a small root step; a step cut short by the
-    domain edge never counts, which catches lanes pinned there with no root."""
-    stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
-
+def _householder_step(x, lam, T_target, revs):
+    """One Householder step; returns (x_new, dx), with dx = inf where the step was not a root step
+    (not finite, or cut short by the domain edge: that catches lanes pinned there with no root)."""
     upper = 1.0 - 1e-15 if revs > 0 else jnp.inf  # multi-revolution solutions are ellipses: x < 1
+    T = time_of_flight(x, lam, revs)
+    f = T - T_target
+    d1, d2, d3 = _tof_derivatives(x, T, lam)
+    num = f * (d1 * d1 - 0.5 * f * d2)
+    den = d1 * (d1 * d1 - f * d2) + d3 * f * f / 6.0
+    dx = num / den
+    x_new = jnp.clip(x - dx, -1.0 + 1e-15, upper)
+    root_step = jnp.isfinite(dx) & (x_new == x - dx)
+    return jnp.where(jnp.isfinite(x_new), x_new, x), jnp.where(root_step, dx, jnp.inf)
 
+
+def _tail_loop(lam, T_target, revs, stop):
+    """(body, cond) of a while loop over (i, x, dx) that steps the lanes whose last step was not below
+    `stop`; settled lanes keep their value bit for bit."""
     def cond(carry):
         i, _, dx = carry
-        return (i < _MAX_HOUSEHOLDER) & jnp.any(jnp.abs(dx) > stop)
+        return (i < _MAX_HOUSEHOLDER) & jnp.any(~(jnp.abs(dx) <= stop))
 
     def body(carry):
-        i, x, _ = carry
-        T = time_of_flight(x, lam, revs)
-        f = T - T_target
-        d1, d2, d3 = _tof_derivatives(x, T, lam)
-        num = f * (d1 * d1 - 0.5 * f * d2)
-        den = d1 * (d1 * d1 - f * d2) + d3 * f * f / 6.0
-        dx = jnp.where(den != 0, num / jnp.where(den != 0, den, 1.0), jnp.inf)
-        dx = jnp.where(jnp.isfinite(dx), dx, jnp.inf)
-        x_new = jnp.clip(x - jnp.where(jnp.isfinite(dx), dx, 0.0), -1.0 + 1e-15, upper)
-        # a step cut by the domain edge is not a root step: report it as large
-        dx = jnp.where(x_new == x - dx, dx, jnp.inf)
-        return i + 1, x_new, dx
+        i, x, dx = carry
+        x_new, dx_new = _householder_step(x, lam, T_target, revs)
+        done = jnp.abs(dx) <= stop
+        return i + 1, jnp.where(done, x, x_new), jnp.where(done, dx, dx_new)
+    return body, cond
 
-    _, x, dx = lax.while_loop(cond, body, (0, x0, jnp.full_like(x0, jnp.inf)))
-    return x, jnp.abs(dx) <= stop
+
+def _householder(x0, lam, T_target, revs):
+    """Householder iterations until every lane's last step is below its stop tolerance; (x, converged).
+
+    From Izzo's guesses _FULL_STEPS[revs > 0] steps settle all but a few per cent of the lanes, so those
+    steps run on the whole batch and the rest only on the lanes still moving, gathered into a block of
+    _TAIL_FRACTION of the batch: the batch pays about one pass less than iterating everyone until the
+    slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
+    batch finishes them (never entered in practice; under vmap it costs nothing while not entered)."""
+    stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
+    x, dx = x0, jnp.full_like(x0, jnp.inf)
+    for _ in range(_FULL_STEPS[revs > 0]):
+        x, dx = _householder_step(x, lam, T_target, revs)
+    n = x.size
+    k = min(n, max(_TAIL_MIN, int(n * _TAIL_FRACTION)))
+    if k == n:  # a small batch (or one candidate's arcs under vmap): no gathering
+        body, cond = _tail_loop(lam, T_target, revs, stop)
+        _, x, dx = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], x, dx))
+        return x, jnp.abs(dx) <= stop
+    shape = x.shape
+    x, dx, lam_f, T_f = (a.reshape(-1) for a in (x, dx, lam, T_target))
+    moving = ~(jnp.abs(dx) <= stop)
+    # indices of the moving lanes, in order, padded with n (out of range: dropped when scattering back);
+    # an int32 cumulative sum and one scatter cost 2/3 of jnp.nonzero on the CPU
+    slot = jnp.cumsum(moving.astype(jnp.int32)) - 1
+    idx = jnp.full((k,), n, jnp.int32).at[jnp.where(moving, slot, k)].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+    take = lambda a: a.at[idx].get(mode="fill", fill_value=0.5)
+    xs, dxs, lam_s, T_s = take(x), take(dx), take(lam_f), take(T_f)
+    dxs = jnp.where(idx < n, dxs, 0.0)
+
+    body, cond = _tail_loop(lam_s, T_s, revs, stop)
+    _, xs, dxs = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], xs, dxs))
+    x = x.at[idx].set(xs, mode="drop")
+    dx = dx.at[idx].set(dxs, mode="drop")
+    overflow = jnp.sum(moving) > k
+    body, cond = _tail_loop(lam_f, T_f, revs, stop)
+    _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[revs > 0], x, dx))
+    return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
 
 def _initial_guess(lam, T, revs, right_branch):
     if revs == 0:
-        T0 = jnp.arccos(lam) + lam * jnp.sqrt(1.0 - lam * lam)
+        # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2), with arccos(l) = 2 atan(sqrt((1 - l) / (1 + l))):
+        # atan costs less than half of arccos on the CPU
+        T0 = 2.0 * jnp.arctan(jnp.sqrt((1.0 - lam) / (1.0 + lam))) + lam * jnp.sqrt((1.0 - lam) * (1.0 + lam))
         T1 = 2.0 / 3.0 * (1.0 - lam**3)
         # long: (T0/T)^(2/3) - 1; middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1; one log, one exp
         log_ratio = jnp.log(T / T0)
@@ -151,17 +201,44 @@ def minimum_time_of_flight(lam, revs: int):
     return x, time_of_flight(x, lam, revs)
 
 
+def _dtof_dx(x, T, lam, revs):
+    """dT/dx at fixed lambda: Izzo's eq. 22 from T itself, or, where Battin's series is used (around the
+    parabola x = 1, where eq. 22 divides 0 by 0), the derivative of the series, a polynomial."""
+    d1 = _tof_derivatives(x, T, lam)[0]
+    if revs > 0:
+        return d1
+    y = _y(x, lam)
+    eta = y - lam * x
+    use_series = jnp.abs(0.5 * (1.0 - lam - x * eta)) < _SERIES_S1
+    _, d_series = jax.jvp(lambda x_: _tof_series(x_, lam, _y(x_, lam)), (x,), (jnp.ones_like(x),))
+    return jnp.where(use_series, d_series, d1)
+
+
 @lru_cache(maxsize=None)
 def _x_solver(revs: int, right_branch: bool):
-    """(x, converged)(lambda, T) for one (revs, branch); x differentiable by the implicit function theorem."""
+    """(x, converged)(lambda, T) for one (revs, branch); x is differentiated by the implicit function
+    theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
+    dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
+    sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
+    operations instead of a pass through T. The solver itself is never differentiated."""
 
-    def residual(x, lam, T):
-        return time_of_flight(x, lam, revs) - T
-
+    @jax.custom_jvp
     def solve(lam, T):
         return _householder(_initial_guess(lam, T, revs, right_branch), lam, T, revs)
 
-    return implicit_root(residual, solve, has_aux=True)
+    @solve.defjvp
+    def solve_jvp(primals, tangents):
+        lam, T = primals
+        dlam, dT = tangents
+        x, converged = solve(lam, T)
+        y = _y(x, lam)
+        dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
+        dtdx = _dtof_dx(x, T, lam, revs)  # at the root T(x) = T*, so T* stands in for T(x)
+        dtdx = jnp.where(dtdx != 0, dtdx, 1.0)
+        dx = (dT - dtdlam * dlam) / dtdx
+        return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
+
+    return solve
 
 
 def _norm3(x, y, z):
@@ -173,19 +250,12 @@ def _cross3(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
-def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_branch: bool = False):
-    """Core solver: returns (v1, v2, ok) for arrays r1, r2 (..., 3), tof (...), broadcast together.
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
-    ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
-    r1 or r2 zero, a transfer angle of exactly 0 or 180 degrees (transfer plane undefined), revs
-    too high for the time of flight, or no convergence.
 
-    Vectors are handled as separate component arrays: on the CPU that is faster than reductions over
-    a trailing axis of 3. The tangential directions are formed as ih x ir (not as combinations of r1
-    and r2), which keeps them exactly perpendicular to ir near 180 degrees, where ih itself is poorly
-    determined: an error in ih then only tilts the plane instead of leaking into the radial velocity."""
-    r1, r2 = jnp.broadcast_arrays(r1, r2)
-    tof = jnp.broadcast_to(tof, r1.shape[:-1])
+def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
+    """(v1, v2, ok) and the scalars the derivative rule needs; see `lambert_izzo`."""
     p1 = tuple(r1[..., k] for k in range(3))
     p2 = tuple(r2[..., k] for k in range(3))
     r1n, r2n = _norm3(*p1), _norm3(*p2)
@@ -193,8 +263,9 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
     s = 0.5 * (r1n + r2n + c)
     good_r = (r1n > 0) & (r2n > 0)
     r1n_s, r2n_s = jnp.where(good_r, r1n, 1.0), jnp.where(good_r, r2n, 1.0)
-    ir1 = tuple(a / r1n_s for a in p1)
-    ir2 = tuple(b / r2n_s for b in p2)
+    inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions cost more than products
+    ir1 = tuple(a * inv_r1 for a in p1)
+    ir2 = tuple(b * inv_r2 for b in p2)
     h = _cross3(ir1, ir2)
     sin_theta = _norm3(*h)  # of the shorter way round, in [0, 1]
     planar = sin_theta > 1e-12  # below this the transfer plane is undefined (0 or 180 degrees)
@@ -220,14 +291,120 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
 
     y = _y(x, lam_s)
     gamma = jnp.sqrt(mu * s_safe / 2.0)
-    rho = (r1n_s - r2n_s) / jnp.where(c > 0, c, 1.0)
+    c_s = jnp.where(c > 0, c, 1.0)
+    rho = (r1n_s - r2n_s) / c_s
     sigma = jnp.sqrt(jnp.clip(1.0 - rho * rho, 0.0, 1.0))
-    vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) / r1n_s
-    vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) / r2n_s
-    vt = gamma * sigma * (y + lam_s * x)
-    ih = tuple(k / jnp.where(planar, sin_theta, 1.0) for k in h)
+    vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) * inv_r1
+    vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) * inv_r2
+    vt = sign * gamma * sigma * (y + lam_s * x)
+    sin_s = jnp.where(planar, sin_theta, 1.0)
+    inv_sin = 1.0 / sin_s
+    ih = tuple(k * inv_sin for k in h)
     it1, it2 = _cross3(ih, ir1), _cross3(ih, ir2)
-    vt1, vt2 = sign * vt / r1n_s, sign * vt / r2n_s
+    vt1, vt2 = vt * inv_r1, vt * inv_r2
     v1 = jnp.stack([jnp.where(ok, vr1 * a + vt1 * t, jnp.nan) for a, t in zip(ir1, it1)], axis=-1)
     v2 = jnp.stack([jnp.where(ok, vr2 * b + vt2 * t, jnp.nan) for b, t in zip(ir2, it2)], axis=-1)
-    return v1, v2, ok
+    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign, ok=ok,
+                   cos=_dot3(ir1, ir2), sin=sin_s, ir1=ir1, ir2=ir2, ih=ih)
+    return (v1, v2, ok), scalars
+
+
+def _velocity_coefficients(x, lam, r1n, r2n, c, cos_t, sin_t, mu, sign):
+    """(a1, b1, a2, b2) with v1 = a1 r1 + b1 r2 and v2 = a2 r1 + b2 r2: the solution as scalar functions of
+    the scalars of the geometry, so that its derivative needs no vector algebra. It uses the in-plane
+    tangents ih x ir1 = (ir2 - cos(theta) ir1) / sin(theta), ih x ir2 = (cos(theta) ir2 - ir1) / sin(theta)."""
+    s = 0.5 * (r1n + r2n + c)
+    y = _y(x, lam)
+    gamma = jnp.sqrt(mu * s / 2.0)
+    rho = (r1n - r2n) / c
+    sigma = jnp.sqrt(jnp.maximum(1.0 - rho * rho, 0.0))
+    vr1 = gamma * ((lam * y - x) - rho * (lam * y + x)) / r1n
+    vr2 = -gamma * ((lam * y - x) + rho * (lam * y + x)) / r2n
+    vt = sign * gamma * sigma * (y + lam * x)
+    vt1, vt2 = vt / r1n, vt / r2n
+    cot, csc = cos_t / sin_t, 1.0 / sin_t
+    return (vr1 - vt1 * cot) / r1n, vt1 * csc / r2n, -vt2 * csc / r1n, (vr2 + vt2 * cot) / r2n
+
+
+def _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch):
+    """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
+    (the last padded with copies of the first lane, dropped afterwards)."""
+    shape = tof.shape
+    n = tof.size
+    if n <= _BLOCK:
+        return _solve(r1, r2, tof, mu, revs, prograde, right_branch)
+    blocks = -(-n // _BLOCK)
+    size = -(-n // blocks)
+    pad = blocks * size - n
+    mu_lanes = jnp.ndim(mu) > 0
+    lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)] + ([jnp.broadcast_to(mu, shape).reshape(n)] if mu_lanes else [])
+    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, size) + a.shape[1:])
+             for a in lanes]
+
+    def one_block(args):
+        a, b, t = args[:3]
+        return _solve(a, b, t, args[3] if mu_lanes else mu, revs, prograde, right_branch)
+
+    out = lax.map(one_block, lanes)
+    return jax.tree_util.tree_map(lambda a: a.reshape((blocks * size,) + a.shape[2:])[:n].reshape(shape + a.shape[2:]), out)
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(4, 5, 6))
+def _lambert(r1, r2, tof, mu, revs, prograde, right_branch):
+    return _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch)[0]
+
+
+@_lambert.defjvp
+def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
+    """Derivative of the solution through a handful of scalars per lane: the implicit function theorem
+    gives dx from dlambda and dT (closed-form partials, as in `_x_solver`), and the velocities follow from
+    `_velocity_coefficients`; the vector geometry of the forward pass is never differentiated."""
+    r1, r2, tof, mu = primals
+    dr1, dr2, dtof, dmu = tangents
+    (v1, v2, ok), q = _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch)
+    p1 = tuple(r1[..., k] for k in range(3))
+    p2 = tuple(r2[..., k] for k in range(3))
+    d1 = tuple(dr1[..., k] for k in range(3))
+    d2 = tuple(dr2[..., k] for k in range(3))
+    x, lam, T, r1n, r2n, c, s = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s"))
+    dr1n, dr2n = _dot3(q["ir1"], d1), _dot3(q["ir2"], d2)
+    dc = _dot3(tuple(b - a for a, b in zip(p1, p2)), tuple(b - a for a, b in zip(d1, d2))) / c
+    ds = 0.5 * (dr1n + dr2n + dc)
+    # lambda^2 = 1 - c/s and T = sqrt(2 mu / s^3) tof
+    dlam = -(dc - c / s * ds) / (2.0 * s * lam)
+    tof_s = jnp.where(q["ok"], tof, 1.0)
+    dT = T * (0.5 * dmu / mu - 1.5 * ds / s + dtof / tof_s)
+    y = _y(x, lam)
+    dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
+    dtdx = _dtof_dx(x, T, lam, revs)  # at the root T(x) = T*, so T* stands in for T(x)
+    dx = (dT - dtdlam * dlam) / jnp.where(dtdx != 0, dtdx, 1.0)
+    # cos and sin of the transfer angle from r1 . r2 and |r1 x r2| (whose gradient is r2 x ih, ih x r1)
+    rr = r1n * r2n
+    drr = dr1n * r2n + r1n * dr2n
+    dcos = (_dot3(d1, p2) + _dot3(p1, d2)) / rr - q["cos"] * drr / rr
+    dsin = (_dot3(_cross3(p2, q["ih"]), d1) + _dot3(_cross3(q["ih"], p1), d2)) / rr - q["sin"] * drr / rr
+    coefficients = partial(_velocity_coefficients, sign=q["sign"])
+    (a1, b1, a2, b2), (da1, db1, da2, db2) = jax.jvp(
+        coefficients, (x, lam, r1n, r2n, c, q["cos"], q["sin"], mu), (dx, dlam, dr1n, dr2n, dc, dcos, dsin, dmu))
+    dv1 = jnp.stack([jnp.where(ok, da1 * a + a1 * da + db1 * b + b1 * db, 0.0)
+                     for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
+    dv2 = jnp.stack([jnp.where(ok, da2 * a + a2 * da + db2 * b + b2 * db, 0.0)
+                     for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
+    return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
+
+
+def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_branch: bool = False):
+    """Core solver: returns (v1, v2, ok) for arrays r1, r2 (..., 3), tof (...), broadcast together.
+
+    ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
+    r1 or r2 zero, a transfer angle of exactly 0 or 180 degrees (transfer plane undefined), revs
+    too high for the time of flight, or no convergence. Derivatives with respect to r1, r2, tof and mu
+    (forward and reverse mode) are exact where ok; they are zero where not.
+
+    Vectors are handled as separate component arrays: on the CPU that is faster than reductions over
+    a trailing axis of 3. The tangential directions are formed as ih x ir (not as combinations of r1
+    and r2), which keeps them exactly perpendicular to ir near 180 degrees, where ih itself is poorly
+    determined: an error in ih then only tilts the plane instead of leaking into the radial velocity."""
+    r1, r2 = jnp.broadcast_arrays(r1, r2)
+    tof = jnp.broadcast_to(tof, r1.shape[:-1])
+    return _lambert(r1, r2, tof, mu, revs, prograde, right_branch)
