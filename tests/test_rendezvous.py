@@ -102,13 +102,28 @@ def test_sharded_over_two_devices_gives_the_same_answer():
                   progress=False)
         one = rendezvous(small_problem(), devices=jax.devices()[:1], **kw)
         two = rendezvous(small_problem(), devices=jax.devices(), **kw)
-        print(json.dumps({"same": bool(np.array_equal(one.x, two.x)), "dv": [one.total_dv, two.total_dv]}))
+        # a Lambert batch sharded over the devices (explicit sharding: no blocks, no gathering across shards)
+        import homa_jax as hj
+        from jax.sharding import NamedSharding, PartitionSpec as P
+        mesh = jax.make_mesh((2,), ("batch",))
+        rng = np.random.default_rng(0)
+        r1, r2 = rng.uniform(-3e4, 3e4, (2, 70000, 3))
+        tof = rng.uniform(3e3, 3e4, 70000)
+        put = lambda x: jax.device_put(x, NamedSharding(mesh, P("batch", *([None] * (x.ndim - 1)))))
+        f = jax.jit(lambda a, b, t: hj.lambert(a, b, t, 398600.4418)[0])
+        v, v_sh = np.asarray(f(r1, r2, tof)), np.asarray(f(put(r1), put(r2), put(tof)))
+        assert np.array_equal(np.isnan(v), np.isnan(v_sh))
+        # the same to rounding, which the worst-conditioned of these random geometries amplifies to ~2e-14
+        lam = float(np.nanmax(np.linalg.norm(v - v_sh, axis=-1) / np.linalg.norm(v, axis=-1)))
+        print(json.dumps({"same": bool(np.array_equal(one.x, two.x)), "dv": [one.total_dv, two.total_dv],
+                          "lambert": lam}))
     """ % str(Path(__file__).parent))
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
     assert out["same"], out
+    assert out["lambert"] < 1e-12, out
 
 
 @pytest.mark.parametrize("change, message", [

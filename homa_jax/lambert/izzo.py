@@ -143,7 +143,7 @@ def _householder(x0, lam, T_target, revs):
         x, dx = _householder_step(x, lam, T_target, revs)
     n = x.size
     k = min(n, max(_TAIL_MIN, int(n * _TAIL_FRACTION)))
-    if k == n:  # a small batch (or one candidate's arcs under vmap): no gathering
+    if k == n or _explicitly_sharded(x):  # a small batch, one candidate's arcs under vmap, or shards: no gathering
         body, cond = _tail_loop(lam, T_target, revs, stop)
         _, x, dx = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], x, dx))
         return x, jnp.abs(dx) <= stop
@@ -326,12 +326,17 @@ def _velocity_coefficients(x, lam, r1n, r2n, c, cos_t, sin_t, mu, sign):
     return (vr1 - vt1 * cot) / r1n, vt1 * csc / r2n, -vt2 * csc / r1n, (vr2 + vt2 * cot) / r2n
 
 
+def _explicitly_sharded(a):
+    spec = getattr(getattr(jax.typeof(a), "sharding", None), "spec", None)
+    return spec is not None and any(axis is not None for axis in spec)
+
+
 def _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch):
     """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
     (the last padded with copies of the first lane, dropped afterwards)."""
     shape = tof.shape
     n = tof.size
-    if n <= _BLOCK:
+    if n <= _BLOCK or _explicitly_sharded(tof):  # blocks would cut across the shards of the batch
         return _solve(r1, r2, tof, mu, revs, prograde, right_branch)
     blocks = -(-n // _BLOCK)
     size = -(-n // blocks)
