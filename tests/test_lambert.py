@@ -119,6 +119,21 @@ def test_gradients_against_central_differences(revs, branch, prograde):
         np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
 
 
+def test_psi_is_arccos_and_arccosh_to_the_last_bits():
+    # the solver's own arccos / arccosh (one polynomial for both) against NumPy's, over the whole range
+    # the time-of-flight formula meets, including the ends z -> -1, z -> 1 and z >> 1
+    from homa_jax.lambert.izzo import _psi
+
+    rng = np.random.default_rng(3)
+    ell_z = np.concatenate([rng.uniform(-1, 1, 20000), 1 - 10 ** rng.uniform(-12, 0, 5000),
+                            -1 + 10 ** rng.uniform(-12, 0, 5000)])
+    hyp_z = np.concatenate([1 + 10 ** rng.uniform(-12, 0, 10000), 10 ** rng.uniform(0, 8, 10000)])
+    for z, ell, ref in ((ell_z, True, np.arccos(ell_z)), (hyp_z, False, np.arccosh(hyp_z))):
+        w = np.sqrt(np.abs((1 - z) * (1 + z)))
+        got = np.asarray(_psi(jnp.asarray(z), jnp.asarray(w), ell))
+        assert np.max(np.abs(got - ref) / ref) < 1e-15
+
+
 def _near_parabolic_tof(r1, r2, mu, factor):
     """tof that puts the 0-revolution solution at factor x the parabolic time (x near 1: Battin's series)."""
     r1n, r2n, c = np.linalg.norm(r1, axis=-1), np.linalg.norm(r2, axis=-1), np.linalg.norm(r2 - r1, axis=-1)

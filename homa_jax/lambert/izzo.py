@@ -10,9 +10,11 @@ Householder's third-order iteration from the paper's initial guesses, with the m
 its corrected form x0 = exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 (poliastro issue 1362). For revs >= 1 a
 solution exists only when T >= T_min(revs); T_min is found by Halley's iteration on dT/dx = 0.
 
-Derivatives: x(lambda, T) is differentiated with the implicit function theorem on T(x, lambda) - T* = 0,
-with closed-form partial derivatives (see `_x_solver`), so forward and reverse mode are exact wherever
-the solver converged.
+Derivatives: one rule for the whole solver (`_lambert_jvp`): the implicit function theorem on
+T(x, lambda) - T* = 0 with closed-form partial derivatives, then the velocities as scalar coefficients
+of r1 and r2, so forward and reverse mode are exact wherever the solver converged and the iterations
+are never differentiated. `_x_solver` carries the same theorem, so that the rule itself can be
+differentiated (second derivatives).
 """
 from __future__ import annotations
 
@@ -57,19 +59,54 @@ def _tof_series(x, lam, y):
     return 0.5 * (eta**3 * (4.0 / 3.0) * total + 4.0 * lam * eta)
 
 
+# S(w) = sum_k w^k / (2k + 1), so that atan(t) = t S(-t^2) and atanh(t) = t S(t^2), as a polynomial of
+# degree 11 on -tan(pi/8)^2 <= w <= ((sqrt 2 - 1)/(sqrt 2 + 1))^2, the range the reductions in `_psi` leave;
+# least-squares fit at 200 Chebyshev nodes in 40-digit arithmetic (mpmath), within 2e-17 of S there
+_S_POLY = (1.0, 0.33333333333333337, 0.19999999999986268, 0.14285714285489604, 0.1111111113905867,
+           0.09090909951688965, 0.07692302173913729, 0.06666053016201537, 0.05870329711993791,
+           0.05143322067301683, 0.04075271342320986, 0.020877815447283225)
+_TAN_PI_8, _TAN_3PI_8 = np.sqrt(2.0) - 1.0, np.sqrt(2.0) + 1.0
+
+
+def _psi(z, w, ell):
+    """arccos(z) where ell, else arccosh(z), given w = sqrt|1 - z^2|; within 5e-16 relative of both.
+
+    A third of the cost of arctan and log1p on the CPU, and one polynomial serves both, so a batch mixing
+    ellipses and hyperbolas evaluates it once: arccos z = 2 atan(u) with u = w / (1 + z), reduced by
+    atan(u) = pi/4 + atan((u - 1)/(u + 1)) or pi/2 - atan(1/u); arccosh z = log(z + w) = e ln 2 +
+    2 atanh((m - 1)/(m + 1)) with z + w = m 2^e, m in [1/sqrt 2, sqrt 2), or 2 atanh(u) below sqrt 2.
+    Every case is one division num / den."""
+    zp = 1.0 + z
+    small = w <= _TAN_PI_8 * zp
+    large = w > _TAN_3PI_8 * zp
+    m, e = jnp.frexp(z + w)
+    up = m < np.sqrt(0.5)
+    m = jnp.where(up, 2.0 * m, m)
+    e = jnp.where(up, e - 1, e).astype(z.dtype)
+    hyp_small = z + w < np.sqrt(2.0)
+    use_u = jnp.where(ell, small, hyp_small)
+    num = jnp.where(use_u, w, jnp.where(ell, jnp.where(large, -zp, w - zp), m - 1.0))
+    den = jnp.where(use_u, zp, jnp.where(ell, jnp.where(large, w, w + zp), m + 1.0))
+    t = num / jnp.where(den != 0, den, 1.0)
+    t2 = t * t
+    arg = jnp.where(ell, -t2, t2)
+    series = _S_POLY[-1]
+    for c in _S_POLY[-2::-1]:
+        series = series * arg + c
+    offset = jnp.where(ell, jnp.where(small, 0.0, jnp.where(large, np.pi / 2, np.pi / 4)),
+                       jnp.where(hyp_small, 0.0, 0.5 * np.log(2.0) * e))
+    return 2.0 * (offset + t * series)
+
+
 def _tof_lancaster(x, lam, y, revs):
     """Lancaster's closed form T = [(psi + M pi)/sqrt|1 - x^2| - x + lambda y] / (1 - x^2).
 
-    cos(psi) = x y + lambda (1 - x^2) on ellipses, cosh(psi) = the same on hyperbolas; psi is taken
-    as 2 atan(w / (1 + z)) or log1p(z - 1 + w) with w = sqrt|1 - z^2|, which cost about half of
-    arccos and arccosh on the CPU and keep full precision near z = 1."""
+    cos(psi) = x y + lambda (1 - x^2) on ellipses, cosh(psi) = the same on hyperbolas (`_psi`)."""
     one_minus_x2 = 1.0 - x * x
     safe = jnp.where(jnp.abs(one_minus_x2) > 1e-12, one_minus_x2, 1e-12)
-    ell = safe > 0
     z = x * y + lam * safe
     w = jnp.sqrt(jnp.abs((1.0 - z) * (1.0 + z)))
-    one_plus_z = jnp.where(ell & (1.0 + z > 0), 1.0 + z, 1e-300)
-    psi = jnp.where(ell, 2.0 * jnp.arctan(w / one_plus_z), jnp.log1p(jnp.where(ell, 0.0, z - 1.0 + w)))
+    psi = _psi(z, w, safe > 0)
     inv = 1.0 / safe
     return ((psi + revs * jnp.pi) * jnp.sqrt(jnp.abs(inv)) - x + lam * y) * inv
 
@@ -109,9 +146,9 @@ def _householder_step(x, lam, T_target, revs):
     num = f * (d1 * d1 - 0.5 * f * d2)
     den = d1 * (d1 * d1 - f * d2) + d3 * f * f / 6.0
     dx = num / den
-    x_new = jnp.clip(x - dx, -1.0 + 1e-15, upper)
-    root_step = jnp.isfinite(dx) & (x_new == x - dx)
-    return jnp.where(jnp.isfinite(x_new), x_new, x), jnp.where(root_step, dx, jnp.inf)
+    finite = jnp.isfinite(dx)
+    x_new = jnp.where(finite, jnp.clip(x - dx, -1.0 + 1e-15, upper), x)
+    return x_new, jnp.where(finite & (x_new == x - dx), dx, jnp.inf)
 
 
 def _tail_loop(lam, T_target, revs, stop):
@@ -170,9 +207,9 @@ def _householder(x0, lam, T_target, revs):
 
 def _initial_guess(lam, T, revs, right_branch):
     if revs == 0:
-        # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2), with arccos(l) = 2 atan(sqrt((1 - l) / (1 + l))):
-        # atan costs less than half of arccos on the CPU
-        T0 = 2.0 * jnp.arctan(jnp.sqrt((1.0 - lam) / (1.0 + lam))) + lam * jnp.sqrt((1.0 - lam) * (1.0 + lam))
+        # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2)
+        w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
+        T0 = _psi(lam, w, True) + lam * w
         T1 = 2.0 / 3.0 * (1.0 - lam**3)
         # long: (T0/T)^(2/3) - 1; middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1; one log, one exp
         log_ratio = jnp.log(T / T0)
