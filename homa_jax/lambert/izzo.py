@@ -152,16 +152,19 @@ def _householder_step(x, lam, T_target, revs):
 
 
 def _tail_loop(lam, T_target, revs, stop):
-    """(body, cond) of a while loop over (i, x, dx) that steps the lanes whose last step was not below
-    `stop`; settled lanes keep their value bit for bit."""
+    """(body, cond) of a while loop over (i, x, dx) that steps every lane for the first _FULL_STEPS
+    steps, then only the lanes whose last step was not below `stop` (settled lanes keep their value
+    bit for bit)."""
+    full = _FULL_STEPS[revs > 0]
+
     def cond(carry):
         i, _, dx = carry
-        return (i < _MAX_HOUSEHOLDER) & jnp.any(~(jnp.abs(dx) <= stop))
+        return (i < _MAX_HOUSEHOLDER) & ((i < full) | jnp.any(~(jnp.abs(dx) <= stop)))
 
     def body(carry):
         i, x, dx = carry
         x_new, dx_new = _householder_step(x, lam, T_target, revs)
-        done = jnp.abs(dx) <= stop
+        done = (jnp.abs(dx) <= stop) & (i >= full)
         return i + 1, jnp.where(done, x, x_new), jnp.where(done, dx, dx_new)
     return body, cond
 
@@ -176,14 +179,14 @@ def _householder(x0, lam, T_target, revs):
     batch finishes them (never entered in practice; under vmap it costs nothing while not entered)."""
     stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
     x, dx = x0, jnp.full_like(x0, jnp.inf)
-    for _ in range(_FULL_STEPS[revs > 0]):
-        x, dx = _householder_step(x, lam, T_target, revs)
     n = x.size
     k = min(n, max(_TAIL_MIN, int(n * _TAIL_FRACTION)))
-    if k == n or _explicitly_sharded(x):  # a small batch, one candidate's arcs under vmap, or shards: no gathering
-        body, cond = _tail_loop(lam, T_target, revs, stop)
-        _, x, dx = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], x, dx))
+    if k == n or _explicitly_sharded(x):  # a small batch, one candidate's arcs under vmap, or shards:
+        body, cond = _tail_loop(lam, T_target, revs, stop)  # no gathering, and one copy of the step to compile
+        _, x, dx = lax.while_loop(cond, body, (0, x, dx))
         return x, jnp.abs(dx) <= stop
+    for _ in range(_FULL_STEPS[revs > 0]):  # unrolled: 8 % faster than a fori_loop
+        x, dx = _householder_step(x, lam, T_target, revs)
     shape = x.shape
     x, dx, lam_f, T_f = (a.reshape(-1) for a in (x, dx, lam, T_target))
     moving = ~(jnp.abs(dx) <= stop)
