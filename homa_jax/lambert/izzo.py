@@ -254,6 +254,15 @@ def _dtof_dx(x, T, lam, revs):
     return jnp.where(use_series, d_series, d1)
 
 
+def _root_tangent(x, lam, T, dlam, dT, revs):
+    """dx of the root of T(x, lambda) = T* (implicit function theorem): (dT* - dT/dlambda dlambda) / (dT/dx),
+    with dT/dlambda = -2 lambda^2 / y and dT/dx from `_dtof_dx` (T* stands in for T(x) at the root)."""
+    y = _y(x, lam)
+    dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
+    dtdx = _dtof_dx(x, T, lam, revs)
+    return (dT - dtdlam * dlam) / jnp.where(dtdx != 0, dtdx, 1.0)
+
+
 @lru_cache(maxsize=None)
 def _x_solver(revs: int, right_branch: bool):
     """(x, converged)(lambda, T) for one (revs, branch); x is differentiated by the implicit function
@@ -271,11 +280,7 @@ def _x_solver(revs: int, right_branch: bool):
         lam, T = primals
         dlam, dT = tangents
         x, converged = solve(lam, T)
-        y = _y(x, lam)
-        dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
-        dtdx = _dtof_dx(x, T, lam, revs)  # at the root T(x) = T*, so T* stands in for T(x)
-        dtdx = jnp.where(dtdx != 0, dtdx, 1.0)
-        dx = (dT - dtdlam * dlam) / dtdx
+        dx = _root_tangent(x, lam, T, dlam, dT, revs)
         return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
 
     return solve
@@ -344,7 +349,7 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
     vt1, vt2 = vt * inv_r1, vt * inv_r2
     v1 = jnp.stack([jnp.where(ok, vr1 * a + vt1 * t, jnp.nan) for a, t in zip(ir1, it1)], axis=-1)
     v2 = jnp.stack([jnp.where(ok, vr2 * b + vt2 * t, jnp.nan) for b, t in zip(ir2, it2)], axis=-1)
-    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign, ok=ok,
+    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign,
                    cos=_dot3(ir1, ir2), sin=sin_s, ir1=ir1, ir2=ir2, ih=ih)
     return (v1, v2, ok), scalars
 
@@ -402,7 +407,7 @@ def _lambert(r1, r2, tof, mu, revs, prograde, right_branch):
 @_lambert.defjvp
 def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
     """Derivative of the solution through a handful of scalars per lane: the implicit function theorem
-    gives dx from dlambda and dT (closed-form partials, as in `_x_solver`), and the velocities follow from
+    gives dx from dlambda and dT (`_root_tangent`, as in `_x_solver`), and the velocities follow from
     `_velocity_coefficients`; the vector geometry of the forward pass is never differentiated."""
     r1, r2, tof, mu = primals
     dr1, dr2, dtof, dmu = tangents
@@ -417,12 +422,9 @@ def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
     ds = 0.5 * (dr1n + dr2n + dc)
     # lambda^2 = 1 - c/s and T = sqrt(2 mu / s^3) tof
     dlam = -(dc - c / s * ds) / (2.0 * s * lam)
-    tof_s = jnp.where(q["ok"], tof, 1.0)
+    tof_s = jnp.where(ok, tof, 1.0)
     dT = T * (0.5 * dmu / mu - 1.5 * ds / s + dtof / tof_s)
-    y = _y(x, lam)
-    dtdlam = -2.0 * lam * lam / jnp.where(y > 0, y, 1.0)
-    dtdx = _dtof_dx(x, T, lam, revs)  # at the root T(x) = T*, so T* stands in for T(x)
-    dx = (dT - dtdlam * dlam) / jnp.where(dtdx != 0, dtdx, 1.0)
+    dx = _root_tangent(x, lam, T, dlam, dT, revs)
     # cos and sin of the transfer angle from r1 . r2 and |r1 x r2| (whose gradient is r2 x ih, ih x r1)
     rr = r1n * r2n
     drr = dr1n * r2n + r1n * dr2n
