@@ -18,6 +18,7 @@ differentiated (second derivatives).
 """
 from __future__ import annotations
 
+import math
 from functools import lru_cache, partial
 
 import jax
@@ -25,10 +26,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-# Battin's series where |S1| < 0.1 (18 terms reach 2e-15 there); Lancaster's form is within 1.4e-14
-# of the series for 0.1 < |S1| < 0.25 (checked on a 3000 x 3000 grid of x and lambda)
+# Battin's series where |S1| < 0.1; Lancaster's form is within 1.4e-14 of the series for 0.1 < |S1| < 0.25
+# (checked on a 3000 x 3000 grid of x and lambda)
 _SERIES_S1 = 0.1
-_SERIES_TERMS = 18
+# 2F1(3, 1; 5/2; S1) on |S1| <= 0.1 as a polynomial of degree 12 (instead of 18 terms of the series):
+# least-squares fit at 200 Chebyshev nodes in 40-digit arithmetic (mpmath), within 8e-17 relative there
+_Q_POLY = (1.0, 1.1999999999999915, 1.3714285714285381, 1.523809523833436, 1.662337662390937,
+           1.790209771107418, 1.909557077640812, 2.021890533676451, 2.1283080438813364, 2.228561187154101,
+           2.325258299229419, 2.5058576748173977, 2.6052198653108287)
 _MAX_HOUSEHOLDER = 20
 # Householder steps on the whole batch (revs = 0, revs >= 1), then the tail on the lanes still moving
 _FULL_STEPS = (2, 3)
@@ -37,10 +42,12 @@ _TAIL_MIN = 64
 # Batches above this many lanes are solved block by block (lax.map): the intermediates of a block stay in
 # the CPU caches instead of streaming through memory, 1.3x faster at 10^6 lanes
 _BLOCK = 65536
+_SPLIT = 2
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
 _X_STOP = (1e-5, 1e-8)
-_HALLEY_TMIN = 12
+# T_min: after a Halley step below _HALLEY_STOP the cubic iteration leaves x within 1e-20 of the minimum
+_HALLEY_TMIN, _HALLEY_STOP = 12, 1e-9
 
 
 def _y(x, lam):
@@ -52,10 +59,7 @@ def _tof_series(x, lam, y):
     eta = y - lam * x
     s1 = 0.5 * (1.0 - lam - x * eta)
     s1 = jnp.clip(s1, -_SERIES_S1, _SERIES_S1)  # the other branch is used outside; keeps this one finite
-    term, total = jnp.ones_like(x), jnp.zeros_like(x)
-    for k in range(_SERIES_TERMS):
-        total = total + term
-        term = term * ((3.0 + k) / (2.5 + k)) * s1
+    total = _horner(_Q_POLY, s1)
     return 0.5 * (eta**3 * (4.0 / 3.0) * total + 4.0 * lam * eta)
 
 
@@ -66,6 +70,37 @@ _S_POLY = (1.0, 0.33333333333333337, 0.19999999999986268, 0.14285714285489604, 0
            0.09090909951688965, 0.07692302173913729, 0.06666053016201537, 0.05870329711993791,
            0.05143322067301683, 0.04075271342320986, 0.020877815447283225)
 _TAN_PI_8, _TAN_3PI_8 = np.sqrt(2.0) - 1.0, np.sqrt(2.0) + 1.0
+
+
+def _horner(coefficients, z):
+    """sum_k coefficients[k] z^k."""
+    total = coefficients[-1]
+    for c in coefficients[-2::-1]:
+        total = total * z + c
+    return total
+
+
+def _mantissa_exponent(z):
+    """(m, e) with z = m 2^e, m in [1/sqrt 2, sqrt 2), e as a float: the reduction for logarithms."""
+    m, e = jnp.frexp(z)
+    up = m < np.sqrt(0.5)
+    return jnp.where(up, 2.0 * m, m), jnp.where(up, e - 1, e).astype(z.dtype)
+
+
+def _log2_guess(z):
+    """log2(z) for z > 0, within 1e-9: enough for an initial guess, at a third of the cost of jnp.log
+    (log m = 2 atanh(t), t = (m - 1)/(m + 1), |t| <= 0.172, five terms of the series)."""
+    m, e = _mantissa_exponent(z)
+    t = (m - 1.0) / (m + 1.0)
+    return e + (2.0 / np.log(2.0)) * t * _horner((1.0, 1 / 3, 1 / 5, 1 / 7, 1 / 9), t * t)
+
+
+def _exp2_guess(u):
+    """2^u within 2e-10 relative (|u| <= 1000): 2^n times the Taylor series of 2^f, f = u - n in [-1/2, 1/2]."""
+    n = jnp.round(jnp.clip(u, -1000.0, 1000.0))
+    f = (u - n) * np.log(2.0)
+    scale = lax.bitcast_convert_type((n.astype(jnp.int64) + 1023) << 52, u.dtype)
+    return scale * _horner(tuple(1.0 / math.factorial(k) for k in range(9)), f)
 
 
 def _psi(z, w, ell):
@@ -79,20 +114,14 @@ def _psi(z, w, ell):
     zp = 1.0 + z
     small = w <= _TAN_PI_8 * zp
     large = w > _TAN_3PI_8 * zp
-    m, e = jnp.frexp(z + w)
-    up = m < np.sqrt(0.5)
-    m = jnp.where(up, 2.0 * m, m)
-    e = jnp.where(up, e - 1, e).astype(z.dtype)
+    m, e = _mantissa_exponent(z + w)
     hyp_small = z + w < np.sqrt(2.0)
     use_u = jnp.where(ell, small, hyp_small)
     num = jnp.where(use_u, w, jnp.where(ell, jnp.where(large, -zp, w - zp), m - 1.0))
     den = jnp.where(use_u, zp, jnp.where(ell, jnp.where(large, w, w + zp), m + 1.0))
     t = num / jnp.where(den != 0, den, 1.0)
     t2 = t * t
-    arg = jnp.where(ell, -t2, t2)
-    series = _S_POLY[-1]
-    for c in _S_POLY[-2::-1]:
-        series = series * arg + c
+    series = _horner(_S_POLY, jnp.where(ell, -t2, t2))
     offset = jnp.where(ell, jnp.where(small, 0.0, jnp.where(large, np.pi / 2, np.pi / 4)),
                        jnp.where(hyp_small, 0.0, 0.5 * np.log(2.0) * e))
     return 2.0 * (offset + t * series)
@@ -214,12 +243,14 @@ def _initial_guess(lam, T, revs, right_branch):
         w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
         T0 = _psi(lam, w, True) + lam * w
         T1 = 2.0 / 3.0 * (1.0 - lam**3)
-        # long: (T0/T)^(2/3) - 1; middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1; one log, one exp
-        log_ratio = jnp.log(T / T0)
-        log_t1 = jnp.log(jnp.where(T1 != T0, T1 / T0, 2.0))
-        exponent = jnp.where(T >= T0, -2.0 / 3.0 * log_ratio, jnp.log(2.0) * log_ratio / log_t1)
-        x_smooth = jnp.exp(exponent) - 1.0
-        x_short = 2.5 * T1 / T * (T1 - T) / jnp.where(1.0 - lam**5 != 0, 1.0 - lam**5, 1e-300) + 1.0
+        # long: (T0/T)^(2/3) - 1; middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 = 2^(L / L1) - 1
+        # with L = log2(T/T0), L1 = log2(T1/T0); short (T < T1, so lambda < 1): 5/2 T1 (T1 - T) / (T (1 - lambda^5)) + 1
+        inv_t0 = 1.0 / T0
+        L = _log2_guess(T * inv_t0)
+        L1 = _log2_guess(jnp.where(T1 != T0, T1 * inv_t0, 2.0))
+        x_smooth = _exp2_guess(jnp.where(T >= T0, -2.0 / 3.0 * L, L / L1)) - 1.0
+        one_minus_l5 = 1.0 - lam**5
+        x_short = 2.5 * T1 * (T1 - T) / (T * jnp.where(one_minus_l5 != 0, one_minus_l5, 1.0)) + 1.0
         return jnp.where(T < T1, x_short, x_smooth)
     if right_branch:
         q = (8.0 * T / (revs * jnp.pi)) ** (2.0 / 3.0)
@@ -228,16 +259,28 @@ def _initial_guess(lam, T, revs, right_branch):
     return (q - 1.0) / (q + 1.0)
 
 
-def minimum_time_of_flight(lam, revs: int):
-    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1 (Halley on dT/dx = 0)."""
-    def body(_, x):
+def minimum_time_of_flight(lam, revs: int, needed=None):
+    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1: Halley's iteration on dT/dx = 0
+    from x = 0, until every step is below _HALLEY_STOP (at most _HALLEY_TMIN steps). Lanes where `needed`
+    is False are not iterated: their x stays 0."""
+    needed = jnp.ones(jnp.shape(lam), bool) if needed is None else needed
+
+    def cond(carry):
+        i, _, step = carry
+        return (i < _HALLEY_TMIN) & jnp.any(needed & ~(jnp.abs(step) <= _HALLEY_STOP))
+
+    def body(carry):
+        i, x, _ = carry
         T = time_of_flight(x, lam, revs)
         d1, d2, d3 = _tof_derivatives(x, T, lam)
         den = 2.0 * d2 * d2 - d1 * d3
         step = jnp.where(den != 0, 2.0 * d1 * d2 / jnp.where(den != 0, den, 1.0), 0.0)
-        return jnp.clip(x - jnp.where(jnp.isfinite(step), step, 0.0), -1.0 + 1e-12, 1.0 - 1e-12)
+        x_new = jnp.clip(x - jnp.where(jnp.isfinite(step), step, 0.0), -1.0 + 1e-12, 1.0 - 1e-12)
+        x_new = jnp.where(needed, x_new, x)
+        return i + 1, x_new, x_new - x
 
-    x = lax.fori_loop(0, _HALLEY_TMIN, body, jnp.zeros_like(lam))
+    zero = jnp.zeros_like(lam)
+    _, x, _ = lax.while_loop(cond, body, (0, zero, jnp.full_like(lam, jnp.inf)))
     return x, time_of_flight(x, lam, revs)
 
 
@@ -300,24 +343,25 @@ def _dot3(a, b):
 
 
 def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
-    """(v1, v2, ok) and the scalars the derivative rule needs; see `lambert_izzo`."""
-    p1 = tuple(r1[..., k] for k in range(3))
-    p2 = tuple(r2[..., k] for k in range(3))
+    """(v1, v2, ok) and the scalars the derivative rule needs; see `lambert_izzo`.
+
+    Written on the raw components of r1 and r2 and a few scalars per lane, without normalised vectors:
+    XLA keeps each expensive intermediate with several users in memory, so the fewer of them, the fewer
+    passes over memory."""
+    p1, p2 = _components(r1), _components(r2)
     r1n, r2n = _norm3(*p1), _norm3(*p2)
     c = _norm3(*(b - a for a, b in zip(p1, p2)))
     s = 0.5 * (r1n + r2n + c)
     good_r = (r1n > 0) & (r2n > 0)
     r1n_s, r2n_s = jnp.where(good_r, r1n, 1.0), jnp.where(good_r, r2n, 1.0)
-    inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions cost more than products
-    ir1 = tuple(a * inv_r1 for a in p1)
-    ir2 = tuple(b * inv_r2 for b in p2)
-    h = _cross3(ir1, ir2)
-    sin_theta = _norm3(*h)  # of the shorter way round, in [0, 1]
-    planar = sin_theta > 1e-12  # below this the transfer plane is undefined (0 or 180 degrees)
+    h = _cross3(p1, p2)
+    hn = _norm3(*h)  # r1 r2 sin(theta), theta the shorter way round
+    planar = hn > 1e-12 * r1n_s * r2n_s  # below this the transfer plane is undefined (0 or 180 degrees)
     s_safe = jnp.where(good_r & (s > 0), s, 1.0)
-    # lambda = sqrt(r1 r2) cos(theta/2) / s, with cos(theta/2) = |ir1 + ir2| / 2: unlike 1 - c/s this keeps
-    # full relative precision near 180 degrees, where v1 is most sensitive to lambda
-    lam = jnp.clip(jnp.sqrt(r1n_s * r2n_s) * _norm3(*(a + b for a, b in zip(ir1, ir2))) / (2.0 * s_safe), 0.0, 1.0)
+    # lambda = sqrt(r1 r2) cos(theta/2) / s = |r2 r1_vec + r1 r2_vec| / (2 s sqrt(r1 r2)): unlike 1 - c/s this
+    # keeps full relative precision near 180 degrees, where v1 is most sensitive to lambda
+    bisector = _norm3(*(a * r2n_s + b * r1n_s for a, b in zip(p1, p2)))
+    lam = jnp.clip(bisector / (2.0 * s_safe * jnp.sqrt(r1n_s * r2n_s)), 0.0, 1.0)
     # transfer angle > 180 deg for the asked direction of motion: negative lambda, reversed tangents
     flip = (h[2] < 0) if prograde else (h[2] >= 0)
     sign = jnp.where(flip, -1.0, 1.0)
@@ -327,7 +371,8 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
     T = jnp.sqrt(2.0 * mu / s_safe**3) * jnp.where(valid_tof, tof, 1.0)
     ok = good_r & planar & valid_tof
     if revs > 0:
-        _, t_min = minimum_time_of_flight(lam, revs)
+        # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
+        t_min = minimum_time_of_flight(lam, revs, needed=T < time_of_flight(jnp.zeros_like(lam), lam, revs))[1]
         ok = ok & (T >= t_min)
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
     x, converged = _x_solver(revs, right_branch)(lam_s, T_s)
@@ -337,20 +382,22 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
     y = _y(x, lam_s)
     gamma = jnp.sqrt(mu * s_safe / 2.0)
     c_s = jnp.where(c > 0, c, 1.0)
+    inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions cost more than products
     rho = (r1n_s - r2n_s) / c_s
     sigma = jnp.sqrt(jnp.clip(1.0 - rho * rho, 0.0, 1.0))
     vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) * inv_r1
     vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) * inv_r2
     vt = sign * gamma * sigma * (y + lam_s * x)
-    sin_s = jnp.where(planar, sin_theta, 1.0)
-    inv_sin = 1.0 / sin_s
-    ih = tuple(k * inv_sin for k in h)
-    it1, it2 = _cross3(ih, ir1), _cross3(ih, ir2)
-    vt1, vt2 = vt * inv_r1, vt * inv_r2
-    v1 = jnp.stack([jnp.where(ok, vr1 * a + vt1 * t, jnp.nan) for a, t in zip(ir1, it1)], axis=-1)
-    v2 = jnp.stack([jnp.where(ok, vr2 * b + vt2 * t, jnp.nan) for b, t in zip(ir2, it2)], axis=-1)
-    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign,
-                   cos=_dot3(ir1, ir2), sin=sin_s, ir1=ir1, ir2=ir2, ih=ih)
+    hn_s = jnp.where(planar, hn, 1.0)
+    # v = vr ir + vt (ih x ir) = (vr / r) r_vec + vt / (r^2 |h|) (h x r_vec), h = r1_vec x r2_vec: the tangent as a
+    # cross product with r_vec stays exactly perpendicular to it near 180 degrees, where h is poorly determined
+    # (an error in h then only tilts the plane instead of leaking into the radial velocity)
+    vt_h = vt / hn_s
+    a1, b1 = jnp.where(ok, vr1 * inv_r1, jnp.nan), jnp.where(ok, vt_h * inv_r1 * inv_r1, jnp.nan)
+    a2, b2 = jnp.where(ok, vr2 * inv_r2, jnp.nan), jnp.where(ok, vt_h * inv_r2 * inv_r2, jnp.nan)
+    v1 = jnp.stack([a1 * a + b1 * t for a, t in zip(p1, _cross3(h, p1))], axis=-1)
+    v2 = jnp.stack([a2 * b + b2 * t for b, t in zip(p2, _cross3(h, p2))], axis=-1)
+    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign, hn=hn_s)
     return (v1, v2, ok), scalars
 
 
@@ -371,6 +418,10 @@ def _velocity_coefficients(x, lam, r1n, r2n, c, cos_t, sin_t, mu, sign):
     return (vr1 - vt1 * cot) / r1n, vt1 * csc / r2n, -vt2 * csc / r1n, (vr2 + vt2 * cot) / r2n
 
 
+def _components(r):
+    return tuple(r[..., k] for k in range(3))
+
+
 def _explicitly_sharded(a):
     spec = getattr(getattr(jax.typeof(a), "sharding", None), "spec", None)
     return spec is not None and any(axis is not None for axis in spec)
@@ -388,15 +439,20 @@ def _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch):
     pad = blocks * size - n
     mu_lanes = jnp.ndim(mu) > 0
     lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)] + ([jnp.broadcast_to(mu, shape).reshape(n)] if mu_lanes else [])
-    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, size) + a.shape[1:])
+    size = -(-size // _SPLIT) * _SPLIT
+    pad = blocks * size - n
+    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, _SPLIT, size // _SPLIT) + a.shape[1:])
              for a in lanes]
 
     def one_block(args):
-        a, b, t = args[:3]
-        return _solve(a, b, t, args[3] if mu_lanes else mu, revs, prograde, right_branch)
+        halves = []
+        for h in range(_SPLIT):
+            a, b, t = (arg[h] for arg in args[:3])
+            halves.append(_solve(a, b, t, args[3][h] if mu_lanes else mu, revs, prograde, right_branch))
+        return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *halves)
 
     out = lax.map(one_block, lanes)
-    return jax.tree_util.tree_map(lambda a: a.reshape((blocks * size,) + a.shape[2:])[:n].reshape(shape + a.shape[2:]), out)
+    return jax.tree_util.tree_map(lambda a: a.reshape((blocks * size,) + a.shape[3:])[:n].reshape(shape + a.shape[3:]), out)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(4, 5, 6))
@@ -412,12 +468,12 @@ def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
     r1, r2, tof, mu = primals
     dr1, dr2, dtof, dmu = tangents
     (v1, v2, ok), q = _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch)
-    p1 = tuple(r1[..., k] for k in range(3))
-    p2 = tuple(r2[..., k] for k in range(3))
-    d1 = tuple(dr1[..., k] for k in range(3))
-    d2 = tuple(dr2[..., k] for k in range(3))
-    x, lam, T, r1n, r2n, c, s = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s"))
-    dr1n, dr2n = _dot3(q["ir1"], d1), _dot3(q["ir2"], d2)
+    p1, p2, d1, d2 = (_components(a) for a in (r1, r2, dr1, dr2))
+    x, lam, T, r1n, r2n, c, s, hn = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn"))
+    rr = r1n * r2n
+    cos_t, sin_t = _dot3(p1, p2) / rr, hn / rr
+    ih = tuple(k / hn for k in _cross3(p1, p2))
+    dr1n, dr2n = _dot3(p1, d1) / r1n, _dot3(p2, d2) / r2n
     dc = _dot3(tuple(b - a for a, b in zip(p1, p2)), tuple(b - a for a, b in zip(d1, d2))) / c
     ds = 0.5 * (dr1n + dr2n + dc)
     # lambda^2 = 1 - c/s and T = sqrt(2 mu / s^3) tof
@@ -426,13 +482,12 @@ def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
     dT = T * (0.5 * dmu / mu - 1.5 * ds / s + dtof / tof_s)
     dx = _root_tangent(x, lam, T, dlam, dT, revs)
     # cos and sin of the transfer angle from r1 . r2 and |r1 x r2| (whose gradient is r2 x ih, ih x r1)
-    rr = r1n * r2n
     drr = dr1n * r2n + r1n * dr2n
-    dcos = (_dot3(d1, p2) + _dot3(p1, d2)) / rr - q["cos"] * drr / rr
-    dsin = (_dot3(_cross3(p2, q["ih"]), d1) + _dot3(_cross3(q["ih"], p1), d2)) / rr - q["sin"] * drr / rr
+    dcos = (_dot3(d1, p2) + _dot3(p1, d2)) / rr - cos_t * drr / rr
+    dsin = (_dot3(_cross3(p2, ih), d1) + _dot3(_cross3(ih, p1), d2)) / rr - sin_t * drr / rr
     coefficients = partial(_velocity_coefficients, sign=q["sign"])
     (a1, b1, a2, b2), (da1, db1, da2, db2) = jax.jvp(
-        coefficients, (x, lam, r1n, r2n, c, q["cos"], q["sin"], mu), (dx, dlam, dr1n, dr2n, dc, dcos, dsin, dmu))
+        coefficients, (x, lam, r1n, r2n, c, cos_t, sin_t, mu), (dx, dlam, dr1n, dr2n, dc, dcos, dsin, dmu))
     dv1 = jnp.stack([jnp.where(ok, da1 * a + a1 * da + db1 * b + b1 * db, 0.0)
                      for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
     dv2 = jnp.stack([jnp.where(ok, da2 * a + a2 * da + db2 * b + b2 * db, 0.0)
@@ -449,9 +504,10 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
     (forward and reverse mode) are exact where ok; they are zero where not.
 
     Vectors are handled as separate component arrays: on the CPU that is faster than reductions over
-    a trailing axis of 3. The tangential directions are formed as ih x ir (not as combinations of r1
-    and r2), which keeps them exactly perpendicular to ir near 180 degrees, where ih itself is poorly
-    determined: an error in ih then only tilts the plane instead of leaking into the radial velocity."""
+    a trailing axis of 3. The tangential directions are formed as h x r with h = r1 x r2 (not as
+    combinations of r1 and r2), which keeps them exactly perpendicular to r near 180 degrees, where h
+    itself is poorly determined: an error in h then only tilts the plane instead of leaking into the
+    radial velocity."""
     r1, r2 = jnp.broadcast_arrays(r1, r2)
     tof = jnp.broadcast_to(tof, r1.shape[:-1])
     return _lambert(r1, r2, tof, mu, revs, prograde, right_branch)
