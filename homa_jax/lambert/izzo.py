@@ -379,41 +379,40 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
     ok = ok & converged & jnp.isfinite(x)
     x = jnp.where(ok, x, 0.0)
 
-    y = _y(x, lam_s)
-    gamma = jnp.sqrt(mu * s_safe / 2.0)
     c_s = jnp.where(c > 0, c, 1.0)
+    wr1, wr2, vt = _speeds(x, lam_s, r1n_s, r2n_s, c_s, s_safe, mu, sign)
     inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions cost more than products
-    rho = (r1n_s - r2n_s) / c_s
-    sigma = jnp.sqrt(jnp.clip(1.0 - rho * rho, 0.0, 1.0))
-    vr1 = gamma * ((lam_s * y - x) - rho * (lam_s * y + x)) * inv_r1
-    vr2 = -gamma * ((lam_s * y - x) + rho * (lam_s * y + x)) * inv_r2
-    vt = sign * gamma * sigma * (y + lam_s * x)
+    inv_r1_2, inv_r2_2 = inv_r1 * inv_r1, inv_r2 * inv_r2
     hn_s = jnp.where(planar, hn, 1.0)
     # v = vr ir + vt (ih x ir) = (vr / r) r_vec + vt / (r^2 |h|) (h x r_vec), h = r1_vec x r2_vec: the tangent as a
     # cross product with r_vec stays exactly perpendicular to it near 180 degrees, where h is poorly determined
     # (an error in h then only tilts the plane instead of leaking into the radial velocity)
     vt_h = vt / hn_s
-    a1, b1 = jnp.where(ok, vr1 * inv_r1, jnp.nan), jnp.where(ok, vt_h * inv_r1 * inv_r1, jnp.nan)
-    a2, b2 = jnp.where(ok, vr2 * inv_r2, jnp.nan), jnp.where(ok, vt_h * inv_r2 * inv_r2, jnp.nan)
+    a1, b1 = jnp.where(ok, wr1 * inv_r1_2, jnp.nan), jnp.where(ok, vt_h * inv_r1_2, jnp.nan)
+    a2, b2 = jnp.where(ok, wr2 * inv_r2_2, jnp.nan), jnp.where(ok, vt_h * inv_r2_2, jnp.nan)
     v1 = jnp.stack([a1 * a + b1 * t for a, t in zip(p1, _cross3(h, p1))], axis=-1)
     v2 = jnp.stack([a2 * b + b2 * t for b, t in zip(p2, _cross3(h, p2))], axis=-1)
     scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign, hn=hn_s)
     return (v1, v2, ok), scalars
 
 
-def _velocity_coefficients(x, lam, r1n, r2n, c, cos_t, sin_t, mu, sign):
-    """(a1, b1, a2, b2) with v1 = a1 r1 + b1 r2 and v2 = a2 r1 + b2 r2: the solution as scalar functions of
-    the scalars of the geometry, so that its derivative needs no vector algebra. It uses the in-plane
-    tangents ih x ir1 = (ir2 - cos(theta) ir1) / sin(theta), ih x ir2 = (cos(theta) ir2 - ir1) / sin(theta)."""
-    s = 0.5 * (r1n + r2n + c)
+def _speeds(x, lam, r1n, r2n, c, s, mu, sign):
+    """(r1 vr1, r2 vr2, vt) from the root x: Izzo's radial speeds at r1 and r2 times the radii, and the
+    transverse speeds times the radii (vt1 = vt / r1, vt2 = vt / r2)."""
     y = _y(x, lam)
     gamma = jnp.sqrt(mu * s / 2.0)
     rho = (r1n - r2n) / c
     sigma = jnp.sqrt(jnp.maximum(1.0 - rho * rho, 0.0))
-    vr1 = gamma * ((lam * y - x) - rho * (lam * y + x)) / r1n
-    vr2 = -gamma * ((lam * y - x) + rho * (lam * y + x)) / r2n
-    vt = sign * gamma * sigma * (y + lam * x)
-    vt1, vt2 = vt / r1n, vt / r2n
+    radial, skew = lam * y - x, rho * (lam * y + x)
+    return gamma * (radial - skew), -gamma * (radial + skew), sign * gamma * sigma * (y + lam * x)
+
+
+def _velocity_coefficients(x, lam, r1n, r2n, c, cos_t, sin_t, mu, sign):
+    """(a1, b1, a2, b2) with v1 = a1 r1 + b1 r2 and v2 = a2 r1 + b2 r2: the solution as scalar functions of
+    the scalars of the geometry, so that its derivative needs no vector algebra. It uses the in-plane
+    tangents ih x ir1 = (ir2 - cos(theta) ir1) / sin(theta), ih x ir2 = (cos(theta) ir2 - ir1) / sin(theta)."""
+    wr1, wr2, vt = _speeds(x, lam, r1n, r2n, c, 0.5 * (r1n + r2n + c), mu, sign)
+    vr1, vr2, vt1, vt2 = wr1 / r1n, wr2 / r2n, vt / r1n, vt / r2n
     cot, csc = cos_t / sin_t, 1.0 / sin_t
     return (vr1 - vt1 * cot) / r1n, vt1 * csc / r2n, -vt2 * csc / r1n, (vr2 + vt2 * cot) / r2n
 
