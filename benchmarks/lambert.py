@@ -31,15 +31,18 @@ def problems(n, seed=1):
     return r1, r2, t_min_energy * rng.uniform(0.3, 3.0, n)
 
 
-def time_jax(f, *args, repeat=3):
+def time_jax(f, *args, repeat=3, min_seconds=0.3):
+    """Best of at least `repeat` calls, and of as many as fit in `min_seconds` (small batches take well
+    under a millisecond, where a few calls are at the mercy of this shared machine)."""
     import jax
 
     jax.block_until_ready(f(*args))
-    best = float("inf")
-    for _ in range(repeat):
+    best, runs, start = float("inf"), 0, time.perf_counter()
+    while runs < repeat or time.perf_counter() - start < min_seconds:
         t = time.perf_counter()
         jax.block_until_ready(f(*args))
         best = min(best, time.perf_counter() - t)
+        runs += 1
     return best
 
 

@@ -1,3 +1,4 @@
+import math
 from pathlib import Path
 
 import jax
@@ -132,6 +133,58 @@ def test_psi_is_arccos_and_arccosh_to_the_last_bits():
         w = np.sqrt(np.abs((1 - z) * (1 + z)))
         got = np.asarray(_psi(jnp.asarray(z), jnp.asarray(w), ell))
         assert np.max(np.abs(got - ref) / ref) < 1e-15
+
+
+def test_battin_polynomial_is_the_hypergeometric_series():
+    # the fitted polynomial for 2F1(3, 1; 5/2; S1) against the series itself, summed term by term to 60
+    # terms in Python floats (|S1| <= 0.1: the terms fall below 1e-60)
+    from homa_jax.lambert.izzo import _Q_POLY, _SERIES_S1, _horner
+
+    s1 = np.linspace(-_SERIES_S1, _SERIES_S1, 2001)
+    ref = []
+    for s in s1:
+        term, terms = 1.0, []
+        for k in range(60):
+            terms.append(term)
+            term *= (3.0 + k) / (2.5 + k) * s
+        ref.append(math.fsum(terms))
+    got = np.asarray(_horner(_Q_POLY, jnp.asarray(s1)))
+    assert np.max(np.abs(got / np.array(ref) - 1)) < 4e-16
+
+
+@pytest.mark.parametrize("revs", [1, 2, 3])
+def test_minimum_time_of_flight_is_the_minimum(revs):
+    # against a brute-force minimum over a grid of x, for lambda over (-1, 1) and densely near -1, where
+    # Halley's first step from x = 0 used to overshoot to the edge (and the solver then saw no solution)
+    from homa_jax.lambert.izzo import minimum_time_of_flight, time_of_flight
+
+    lam = np.concatenate([np.linspace(-0.9999, 0.9999, 120), np.linspace(-0.9999, -0.98, 80)])
+    x_grid = np.linspace(-0.999, 0.999, 4001)
+    t_grid = np.asarray(time_of_flight(jnp.asarray(x_grid)[None, :], jnp.asarray(lam)[:, None], revs)).min(axis=1)
+    _, t_min = minimum_time_of_flight(jnp.asarray(lam), revs)
+    t_min = np.asarray(t_min)
+    assert np.all(t_min <= t_grid * (1 + 1e-13))  # at least as low as every grid point
+    assert np.all(t_min >= t_grid * (1 - 1e-6))  # and the grid (spacing 5e-4) comes within 1e-6 of it
+
+
+def test_multirev_with_lambda_near_minus_one_is_solved():
+    # r2 1.15 degrees behind r1: a 358.85-degree prograde transfer, lambda = -0.990. pykep finds both
+    # 1-revolution solutions at 1.02 T_min; both must exist here and land on r2
+    from homa_jax.lambert.izzo import minimum_time_of_flight
+
+    mu, r = 398600.4418, 7000.0
+    d = np.radians(-1.15)
+    r1, r2 = np.array([r, 0.0, 0.0]), r * np.array([np.cos(d), np.sin(d), 0.0])
+    c = np.linalg.norm(r2 - r1)
+    s = (2 * r + c) / 2
+    lam = -np.sqrt(1 - c / s)
+    assert -0.991 < lam < -0.989
+    tof = 1.02 * float(minimum_time_of_flight(jnp.asarray(lam), 1)[1]) / np.sqrt(2 * mu / s**3)
+    for branch in ("left", "right"):
+        v1, _, ok = hj.lambert_with_status(r1, r2, tof, mu, revs=1, branch=branch)
+        assert bool(ok), branch
+        landed = np.asarray(hj.kepler(np.concatenate([r1, np.asarray(v1)]), tof, mu))[:3]
+        assert np.linalg.norm(landed - r2) < 1e-9 * r
 
 
 def _near_parabolic_tof(r1, r2, mu, factor):

@@ -46,8 +46,9 @@ _SPLIT = 2
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
 _X_STOP = (1e-5, 1e-8)
-# T_min: after a Halley step below _HALLEY_STOP the cubic iteration leaves x within 1e-20 of the minimum
-_HALLEY_TMIN, _HALLEY_STOP = 12, 1e-9
+# T_min: after a Halley step below _HALLEY_STOP the cubic iteration leaves x within 1e-20 of the minimum;
+# at most _HALLEY_TMIN steps (plain, bracketed: room for the bisection steps)
+_HALLEY_TMIN, _HALLEY_STOP = (12, 40), 1e-9
 
 
 def _y(x, lam):
@@ -237,7 +238,7 @@ def _householder(x0, lam, T_target, revs):
     return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
 
-def _initial_guess(lam, T, revs, right_branch):
+def _initial_guess(lam, T, revs, right):
     if revs == 0:
         # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2)
         w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
@@ -252,35 +253,51 @@ def _initial_guess(lam, T, revs, right_branch):
         one_minus_l5 = 1.0 - lam**5
         x_short = 2.5 * T1 * (T1 - T) / (T * jnp.where(one_minus_l5 != 0, one_minus_l5, 1.0)) + 1.0
         return jnp.where(T < T1, x_short, x_smooth)
-    if right_branch:
-        q = (8.0 * T / (revs * jnp.pi)) ** (2.0 / 3.0)
-    else:
-        q = ((revs * jnp.pi + jnp.pi) / (8.0 * T)) ** (2.0 / 3.0)
+    q = jnp.where(right, 8.0 * T / (revs * jnp.pi), (revs * jnp.pi + jnp.pi) / (8.0 * T)) ** (2.0 / 3.0)
     return (q - 1.0) / (q + 1.0)
 
 
-def minimum_time_of_flight(lam, revs: int, needed=None):
-    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1: Halley's iteration on dT/dx = 0
-    from x = 0, until every step is below _HALLEY_STOP (at most _HALLEY_TMIN steps). Lanes where `needed`
-    is False are not iterated: their x stays 0."""
-    needed = jnp.ones(jnp.shape(lam), bool) if needed is None else needed
+def _halley_tmin(lam, revs, lanes, bracketed):
+    """(x, last step) of the minimum of T for `revs` >= 1, on `lanes` (others stay at x = 0): Halley's
+    iteration on dT/dx = 0 from x = 0 until every step is below _HALLEY_STOP (at most _HALLEY_TMIN steps).
 
+    bracketed: T -> inf at both ends x -> -1, 1, so dT/dx changes sign once, at the minimum; each step then
+    narrows a bracket [lo, hi] of it, and a Halley step that would leave the bracket is replaced by bisection."""
     def cond(carry):
-        i, _, step = carry
-        return (i < _HALLEY_TMIN) & jnp.any(needed & ~(jnp.abs(step) <= _HALLEY_STOP))
+        i, *_, step = carry
+        return (i < _HALLEY_TMIN[bracketed]) & jnp.any(lanes & ~(jnp.abs(step) <= _HALLEY_STOP))
 
     def body(carry):
-        i, x, _ = carry
+        i, x, lo, hi, _ = carry
         T = time_of_flight(x, lam, revs)
         d1, d2, d3 = _tof_derivatives(x, T, lam)
         den = 2.0 * d2 * d2 - d1 * d3
-        step = jnp.where(den != 0, 2.0 * d1 * d2 / jnp.where(den != 0, den, 1.0), 0.0)
-        x_new = jnp.clip(x - jnp.where(jnp.isfinite(step), step, 0.0), -1.0 + 1e-12, 1.0 - 1e-12)
-        x_new = jnp.where(needed, x_new, x)
-        return i + 1, x_new, x_new - x
+        x_halley = x - 2.0 * d1 * d2 / jnp.where(den != 0, den, 1.0)
+        if bracketed:
+            lo, hi = jnp.where(d1 < 0, x, lo), jnp.where(d1 < 0, hi, x)
+            inside = (den != 0) & (x_halley >= lo) & (x_halley <= hi)  # False where not finite
+            x_new = jnp.where(inside, x_halley, 0.5 * (lo + hi))
+        else:
+            x_new = jnp.clip(jnp.where((den != 0) & jnp.isfinite(x_halley), x_halley, x), lo, hi)
+        x_new = jnp.where(lanes, x_new, x)
+        return i + 1, x_new, lo, hi, x_new - x
 
-    zero = jnp.zeros_like(lam)
-    _, x, _ = lax.while_loop(cond, body, (0, zero, jnp.full_like(lam, jnp.inf)))
+    edge = jnp.full_like(lam, 1.0 - 1e-12)
+    _, x, _, _, step = lax.while_loop(cond, body, (0, jnp.zeros_like(lam), -edge, edge, jnp.full_like(lam, jnp.inf)))
+    return x, step
+
+
+def minimum_time_of_flight(lam, revs: int, needed=None):
+    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1, by Halley's iteration on
+    dT/dx = 0 from x = 0. Lanes where `needed` is False are not iterated: their x stays 0.
+
+    For lambda near -1 Halley's steps from 0 can overshoot to the edge of the domain: the lanes that end
+    there or have not converged are solved again with a bracketed iteration (`_halley_tmin`), a loop that
+    costs nothing while no lane needs it."""
+    needed = jnp.ones(jnp.shape(lam), bool) if needed is None else needed
+    x, step = _halley_tmin(lam, revs, needed, bracketed=False)
+    retry = needed & ((jnp.abs(x) > 1.0 - 1e-9) | ~(jnp.abs(step) <= _HALLEY_STOP))
+    x = jnp.where(retry, _halley_tmin(lam, revs, retry, bracketed=True)[0], x)
     return x, time_of_flight(x, lam, revs)
 
 
@@ -307,22 +324,22 @@ def _root_tangent(x, lam, T, dlam, dT, revs):
 
 
 @lru_cache(maxsize=None)
-def _x_solver(revs: int, right_branch: bool):
-    """(x, converged)(lambda, T) for one (revs, branch); x is differentiated by the implicit function
+def _x_solver(revs: int):
+    """(x, converged)(lambda, T, right) for `revs` revolutions (right: the branch, per lane); x is differentiated by the implicit function
     theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
     dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
     sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
     operations instead of a pass through T. The solver itself is never differentiated."""
 
     @jax.custom_jvp
-    def solve(lam, T):
-        return _householder(_initial_guess(lam, T, revs, right_branch), lam, T, revs)
+    def solve(lam, T, right):
+        return _householder(_initial_guess(lam, T, revs, right), lam, T, revs)
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
-        lam, T = primals
-        dlam, dT = tangents
-        x, converged = solve(lam, T)
+        lam, T, right = primals
+        dlam, dT, _ = tangents
+        x, converged = solve(lam, T, right)
         dx = _root_tangent(x, lam, T, dlam, dT, revs)
         return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
 
@@ -342,7 +359,7 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
+def _solve(r1, r2, tof, mu, prograde, right, revs):
     """(v1, v2, ok) and the scalars the derivative rule needs; see `lambert_izzo`.
 
     Written on the raw components of r1 and r2 and a few scalars per lane, without normalised vectors:
@@ -363,7 +380,7 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
     bisector = _norm3(*(a * r2n_s + b * r1n_s for a, b in zip(p1, p2)))
     lam = jnp.clip(bisector / (2.0 * s_safe * jnp.sqrt(r1n_s * r2n_s)), 0.0, 1.0)
     # transfer angle > 180 deg for the asked direction of motion: negative lambda, reversed tangents
-    flip = (h[2] < 0) if prograde else (h[2] >= 0)
+    flip = jnp.where(prograde, h[2] < 0, h[2] >= 0)
     sign = jnp.where(flip, -1.0, 1.0)
     lam = sign * lam
 
@@ -375,7 +392,7 @@ def _solve(r1, r2, tof, mu, revs, prograde, right_branch):
         t_min = minimum_time_of_flight(lam, revs, needed=T < time_of_flight(jnp.zeros_like(lam), lam, revs))[1]
         ok = ok & (T >= t_min)
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
-    x, converged = _x_solver(revs, right_branch)(lam_s, T_s)
+    x, converged = _x_solver(revs)(lam_s, T_s, right)
     ok = ok & converged & jnp.isfinite(x)
     x = jnp.where(ok, x, 0.0)
 
@@ -426,18 +443,20 @@ def _explicitly_sharded(a):
     return spec is not None and any(axis is not None for axis in spec)
 
 
-def _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch):
+def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs):
     """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
     (the last padded with copies of the first lane, dropped afterwards)."""
     shape = tof.shape
     n = tof.size
     if n <= _BLOCK or _explicitly_sharded(tof):  # blocks would cut across the shards of the batch
-        return _solve(r1, r2, tof, mu, revs, prograde, right_branch)
+        return _solve(r1, r2, tof, mu, prograde, right, revs)
     blocks = -(-n // _BLOCK)
     size = -(-n // blocks)
     pad = blocks * size - n
-    mu_lanes = jnp.ndim(mu) > 0
-    lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)] + ([jnp.broadcast_to(mu, shape).reshape(n)] if mu_lanes else [])
+    params = (mu, prograde, right)  # each a scalar or one value per lane
+    per_lane = [jnp.ndim(a) > 0 for a in params]
+    lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)]
+    lanes += [jnp.broadcast_to(a, shape).reshape(n) for a, lane in zip(params, per_lane) if lane]
     size = -(-size // _SPLIT) * _SPLIT
     pad = blocks * size - n
     lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, _SPLIT, size // _SPLIT) + a.shape[1:])
@@ -446,27 +465,28 @@ def _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch):
     def one_block(args):
         halves = []
         for h in range(_SPLIT):
-            a, b, t = (arg[h] for arg in args[:3])
-            halves.append(_solve(a, b, t, args[3][h] if mu_lanes else mu, revs, prograde, right_branch))
+            given = iter(arg[h] for arg in args[3:])
+            mu_h, prograde_h, right_h = (next(given) if lane else a for a, lane in zip(params, per_lane))
+            halves.append(_solve(*(arg[h] for arg in args[:3]), mu_h, prograde_h, right_h, revs))
         return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *halves)
 
     out = lax.map(one_block, lanes)
     return jax.tree_util.tree_map(lambda a: a.reshape((blocks * size,) + a.shape[3:])[:n].reshape(shape + a.shape[3:]), out)
 
 
-@partial(jax.custom_jvp, nondiff_argnums=(4, 5, 6))
-def _lambert(r1, r2, tof, mu, revs, prograde, right_branch):
-    return _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch)[0]
+@partial(jax.custom_jvp, nondiff_argnums=(6,))
+def _lambert(r1, r2, tof, mu, prograde, right, revs):
+    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)[0]
 
 
 @_lambert.defjvp
-def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
+def _lambert_jvp(revs, primals, tangents):
     """Derivative of the solution through a handful of scalars per lane: the implicit function theorem
     gives dx from dlambda and dT (`_root_tangent`, as in `_x_solver`), and the velocities follow from
     `_velocity_coefficients`; the vector geometry of the forward pass is never differentiated."""
-    r1, r2, tof, mu = primals
-    dr1, dr2, dtof, dmu = tangents
-    (v1, v2, ok), q = _solve_in_blocks(r1, r2, tof, mu, revs, prograde, right_branch)
+    r1, r2, tof, mu, prograde, right = primals
+    dr1, dr2, dtof, dmu, _, _ = tangents
+    (v1, v2, ok), q = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)
     p1, p2, d1, d2 = (_components(a) for a in (r1, r2, dr1, dr2))
     x, lam, T, r1n, r2n, c, s, hn = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn"))
     rr = r1n * r2n
@@ -494,8 +514,12 @@ def _lambert_jvp(revs, prograde, right_branch, primals, tangents):
     return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
 
 
-def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_branch: bool = False):
+def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False):
     """Core solver: returns (v1, v2, ok) for arrays r1, r2 (..., 3), tof (...), broadcast together.
+
+    revs is static; prograde and right_branch are bools, or bool arrays that broadcast against the batch
+    shape (one direction and branch per lane: several options of a transfer in one call, which compiles
+    the solver once instead of once per option).
 
     ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
     r1 or r2 zero, a transfer angle of exactly 0 or 180 degrees (transfer plane undefined), revs
@@ -508,5 +532,8 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, right_br
     itself is poorly determined: an error in h then only tilts the plane instead of leaking into the
     radial velocity."""
     r1, r2 = jnp.broadcast_arrays(r1, r2)
-    tof = jnp.broadcast_to(tof, r1.shape[:-1])
-    return _lambert(r1, r2, tof, mu, revs, prograde, right_branch)
+    batch = r1.shape[:-1]
+    tof = jnp.broadcast_to(tof, batch)
+    flags = (jnp.asarray(f, bool) for f in (prograde, right_branch))
+    prograde, right = (f if f.ndim == 0 else jnp.broadcast_to(f, batch) for f in flags)
+    return _lambert(r1, r2, tof, mu, prograde, right, revs)

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import lax
 
 from .._array import f64, norm
 from ..constants import EARTH, Body
@@ -182,58 +183,57 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
     state = kepler(jnp.asarray(problem.chaser_state0), times[0], mu)
-    before, dvs, perigee_short = [], [], []
-    for k in range(n - 2):  # free burns 1..N-2, each followed by a coast to the next burn
-        before.append(state)
-        dv = _rtn_to_inertial(state, dv_free[k])
-        dvs.append(dv)
+
+    def burn_and_coast(state, burn):  # a free burn (1..N-2), then the coast to the next burn
+        dv_rtn, dt = burn
+        dv = _rtn_to_inertial(state, dv_rtn)
         after = state.at[3:].add(dv)
-        dt = times[k + 1] - times[k]
         rp, passes = _passes_perigee_radius(after, dt, mu)
-        perigee_short.append(jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
-        state = kepler(after, dt, mu)
-    before.append(state)
+        return kepler(after, dt, mu), (state, dv, jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
+
+    # a scan, not a Python loop: one copy of Kepler's solver to compile instead of one per coast
+    state, (before, dvs, perigee_short) = lax.scan(burn_and_coast, state, (dv_free, jnp.diff(times)[: n - 2]))
     target_final = kepler(jnp.asarray(problem.target_state0), times[-1], mu)
     tof = times[-1] - times[-2]
     r1, r2 = state[:3], target_final[:3]
-    options = [(0, False)] + [(m, right) for m in range(1, problem.max_revs + 1) for right in (False, True)]
+    # every option of the final arc, (revs, right branch, prograde), in one Lambert call per revs with one
+    # lane per (branch, direction): the solver is compiled once per revs instead of once per option
+    groups = [(0, [(False, True), (False, False)])]
+    groups += [(m, [(right, pro) for right in (False, True) for pro in (True, False)]) for m in range(1, problem.max_revs + 1)]
     costs, v1s, v2s, penalties = [], [], [], []
-    for m, right in options:
-        for prograde in (True, False):
-            v1, v2, ok = lambert_izzo(r1, r2, tof, mu, m, prograde, right)
-            # zero (not NaN) where there is no solution: a NaN would poison the gradient through the mask
-            v1, v2 = jnp.where(ok, v1, 0.0), jnp.where(ok, v2, 0.0)
-            d1 = norm(v1 - state[3:])
-            d2 = norm(target_final[3:] - v2)
-            arc_state = jnp.concatenate([r1, v1])
-            rp, passes = _passes_perigee_radius(arc_state, tof, mu)
-            passes = passes | (m > 0)
-            pen_r = jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0)
-            pen_v = jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s)
-            cost = d1 + d2 + weight * (pen_v + pen_r / 1000.0)
-            costs.append(jnp.where(ok, cost, _INVALID_DV))
-            v1s.append(v1)
-            v2s.append(v2)
-            penalties.append(jnp.where(ok, pen_r, 0.0))
-    costs = jnp.stack(costs)
+    for m, lanes in groups:
+        right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
+        r1_lanes = jnp.broadcast_to(r1, (len(lanes), 3))
+        v1, v2, ok = lambert_izzo(r1_lanes, r2, tof, mu, m, prograde, right)
+        # zero (not NaN) where there is no solution: a NaN would poison the gradient through the mask
+        v1, v2 = jnp.where(ok[:, None], v1, 0.0), jnp.where(ok[:, None], v2, 0.0)
+        d1 = norm(v1 - state[3:])
+        d2 = norm(target_final[3:] - v2)
+        rp, passes = _passes_perigee_radius(jnp.concatenate([r1_lanes, v1], axis=-1), tof, mu)
+        passes = passes | (m > 0)
+        pen_r = jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0)
+        pen_v = jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s)
+        cost = d1 + d2 + weight * (pen_v + pen_r / 1000.0)
+        costs.append(jnp.where(ok, cost, _INVALID_DV))
+        v1s.append(v1)
+        v2s.append(v2)
+        penalties.append(jnp.where(ok, pen_r, 0.0))
+    costs = jnp.concatenate(costs)
     best = jnp.argmin(costs)
-    v1, v2 = jnp.stack(v1s)[best], jnp.stack(v2s)[best]
-    dvs.append(v1 - state[3:])
-    dvs.append(target_final[3:] - v2)
-    before.append(jnp.concatenate([r2, v2]))
-    dv = jnp.stack(dvs)
+    v1, v2 = jnp.concatenate(v1s)[best], jnp.concatenate(v2s)[best]
+    dv = jnp.concatenate([dvs, jnp.stack([v1 - state[3:], target_final[3:] - v2])])
     dv_norm = norm(dv)
     total = jnp.sum(dv_norm)
     limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    perigee_violation = jnp.max(jnp.stack(perigee_short + [jnp.stack(penalties)[best]]))  # coasts and final arc
+    perigee_violation = jnp.max(jnp.append(perigee_short, jnp.concatenate(penalties)[best]))  # coasts and final arc
     fitness = total + weight * (limit_violation + perigee_violation / 1000.0)
     fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
-    option_revs = jnp.array([m for m, _ in options for _ in (0, 1)])
-    option_right = jnp.array([r for _, r in options for _ in (0, 1)])
-    option_prograde = jnp.array([p for _ in options for p in (True, False)])
+    option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
+    option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
+    option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
     return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
                 limit_violation=limit_violation, perigee_violation=perigee_violation,
-                states_before=jnp.stack(before), final_revs=option_revs[best], final_right=option_right[best],
+                states_before=jnp.concatenate([before, jnp.stack([state, jnp.concatenate([r2, v2])])]), final_revs=option_revs[best], final_right=option_right[best],
                 final_prograde=option_prograde[best])
 
 
