@@ -42,6 +42,8 @@ _TAIL_MIN = 64
 # Batches above this many lanes are solved block by block (lax.map): the intermediates of a block stay in
 # the CPU caches instead of streaming through memory, 1.3x faster at 10^6 lanes
 _BLOCK = 65536
+# each block as _SPLIT independent halves: XLA's CPU runtime runs independent operations side by side
+# (few single operations are split across threads), so both cores stay busy: 1.1x at 10^6 lanes
 _SPLIT = 2
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
@@ -325,8 +327,8 @@ def _root_tangent(x, lam, T, dlam, dT, revs):
 
 @lru_cache(maxsize=None)
 def _x_solver(revs: int):
-    """(x, converged)(lambda, T, right) for `revs` revolutions (right: the branch, per lane); x is differentiated by the implicit function
-    theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
+    """(x, converged)(lambda, T, right) for `revs` revolutions (right: the branch, per lane); x is
+    differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
     dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
     sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
     operations instead of a pass through T. The solver itself is never differentiated."""
@@ -444,21 +446,20 @@ def _explicitly_sharded(a):
 
 
 def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs):
-    """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
-    (the last padded with copies of the first lane, dropped afterwards)."""
+    """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK,
+    each solved as _SPLIT independent parts (the batch padded with copies of its first lane, dropped
+    afterwards)."""
     shape = tof.shape
     n = tof.size
     if n <= _BLOCK or _explicitly_sharded(tof):  # blocks would cut across the shards of the batch
         return _solve(r1, r2, tof, mu, prograde, right, revs)
     blocks = -(-n // _BLOCK)
-    size = -(-n // blocks)
+    size = -(-n // (blocks * _SPLIT)) * _SPLIT
     pad = blocks * size - n
     params = (mu, prograde, right)  # each a scalar or one value per lane
     per_lane = [jnp.ndim(a) > 0 for a in params]
     lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)]
     lanes += [jnp.broadcast_to(a, shape).reshape(n) for a, lane in zip(params, per_lane) if lane]
-    size = -(-size // _SPLIT) * _SPLIT
-    pad = blocks * size - n
     lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, _SPLIT, size // _SPLIT) + a.shape[1:])
              for a in lanes]
 

@@ -23,7 +23,6 @@ from dataclasses import dataclass, field
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
 from .._array import f64, norm
 from ..constants import EARTH, Body
@@ -183,16 +182,17 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
     state = kepler(jnp.asarray(problem.chaser_state0), times[0], mu)
-
-    def burn_and_coast(state, burn):  # a free burn (1..N-2), then the coast to the next burn
-        dv_rtn, dt = burn
-        dv = _rtn_to_inertial(state, dv_rtn)
+    before, dvs, perigee_short = [], [], []
+    for k in range(n - 2):  # free burns 1..N-2, each followed by a coast to the next burn
+        before.append(state)
+        dv = _rtn_to_inertial(state, dv_free[k])
+        dvs.append(dv)
         after = state.at[3:].add(dv)
+        dt = times[k + 1] - times[k]
         rp, passes = _passes_perigee_radius(after, dt, mu)
-        return kepler(after, dt, mu), (state, dv, jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
-
-    # a scan, not a Python loop: one copy of Kepler's solver to compile instead of one per coast
-    state, (before, dvs, perigee_short) = lax.scan(burn_and_coast, state, (dv_free, jnp.diff(times)[: n - 2]))
+        perigee_short.append(jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
+        state = kepler(after, dt, mu)
+    before.append(state)
     target_final = kepler(jnp.asarray(problem.target_state0), times[-1], mu)
     tof = times[-1] - times[-2]
     r1, r2 = state[:3], target_final[:3]
@@ -221,11 +221,14 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     costs = jnp.concatenate(costs)
     best = jnp.argmin(costs)
     v1, v2 = jnp.concatenate(v1s)[best], jnp.concatenate(v2s)[best]
-    dv = jnp.concatenate([dvs, jnp.stack([v1 - state[3:], target_final[3:] - v2])])
+    dvs.append(v1 - state[3:])
+    dvs.append(target_final[3:] - v2)
+    before.append(jnp.concatenate([r2, v2]))
+    dv = jnp.stack(dvs)
     dv_norm = norm(dv)
     total = jnp.sum(dv_norm)
     limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    perigee_violation = jnp.max(jnp.append(perigee_short, jnp.concatenate(penalties)[best]))  # coasts and final arc
+    perigee_violation = jnp.max(jnp.stack(perigee_short + [jnp.concatenate(penalties)[best]]))  # coasts and final arc
     fitness = total + weight * (limit_violation + perigee_violation / 1000.0)
     fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
@@ -233,7 +236,7 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
     return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
                 limit_violation=limit_violation, perigee_violation=perigee_violation,
-                states_before=jnp.concatenate([before, jnp.stack([state, jnp.concatenate([r2, v2])])]), final_revs=option_revs[best], final_right=option_right[best],
+                states_before=jnp.stack(before), final_revs=option_revs[best], final_right=option_right[best],
                 final_prograde=option_prograde[best])
 
 
