@@ -187,6 +187,21 @@ def test_multirev_with_lambda_near_minus_one_is_solved():
         assert np.linalg.norm(landed - r2) < 1e-9 * r
 
 
+def test_per_lane_direction_and_branch_match_separate_calls():
+    # prograde and right_branch as arrays (one per lane), as the rendezvous solves its final-arc options
+    from homa_jax.lambert.izzo import lambert_izzo
+
+    r1, r2 = np.array([22592.145603, -1599.915239, -19783.950506]), np.array([1922.067697, 4054.157051, -8925.727465])
+    lanes = [(right, pro) for right in (False, True) for pro in (True, False)]
+    right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
+    v1, v2, ok = lambert_izzo(jnp.broadcast_to(r1, (4, 3)), r2, 36000.0, 398600.4418, 1, prograde, right)
+    for k, (rb, pro) in enumerate(lanes):
+        w1, w2, w_ok = lambert_izzo(r1, r2, 36000.0, 398600.4418, 1, pro, rb)
+        assert bool(ok[k]) and bool(w_ok)
+        np.testing.assert_allclose(v1[k], w1, rtol=1e-14)
+        np.testing.assert_allclose(v2[k], w2, rtol=1e-14)
+
+
 def _near_parabolic_tof(r1, r2, mu, factor):
     """tof that puts the 0-revolution solution at factor x the parabolic time (x near 1: Battin's series)."""
     r1n, r2n, c = np.linalg.norm(r1, axis=-1), np.linalg.norm(r2, axis=-1), np.linalg.norm(r2 - r1, axis=-1)
