@@ -71,8 +71,8 @@ def test_kepler_parabolic_orbit():
 def test_kepler_gradient_against_central_differences():
     x0 = np.asarray(hj.coe_to_rv(np.array(CASES["molniya"]), MU))
     dt = 12345.0
-    jac = np.asarray(jax.jacfwd(hj.kepler, argnums=(0, 1))(x0, dt, MU)[0])
-    jac_rev = np.asarray(jax.jacrev(hj.kepler)(x0, dt, MU))
+    jac = np.asarray(jax.jacfwd(kepler, argnums=(0, 1))(x0, dt, MU)[0])
+    jac_rev = np.asarray(jax.jacrev(kepler)(x0, dt, MU))
     np.testing.assert_allclose(jac, jac_rev, rtol=1e-10, atol=1e-12)
     scale = np.array([1.0, 1.0, 1.0, 1e-3, 1e-3, 1e-3])
     fd = np.zeros((6, 6))
@@ -83,7 +83,7 @@ def test_kepler_gradient_against_central_differences():
         fd[:, j] = (np.asarray(kepler(x0 + e, dt, MU)) - np.asarray(kepler(x0 - e, dt, MU))) / (2 * h)
     np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-9 * np.abs(jac).max())
     # d/d(dt) is the velocity and acceleration at the end
-    dxdt = np.asarray(jax.jacfwd(hj.kepler, argnums=1)(x0, dt, MU))
+    dxdt = np.asarray(jax.jacfwd(kepler, argnums=1)(x0, dt, MU))
     x1 = np.asarray(kepler(x0, dt, MU))
     np.testing.assert_allclose(dxdt[:3], x1[3:], rtol=1e-10)
     np.testing.assert_allclose(dxdt[3:], -MU * x1[:3] / np.linalg.norm(x1[:3]) ** 3, rtol=1e-9)

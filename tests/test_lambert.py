@@ -63,8 +63,8 @@ def pykep_reference():
 def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde):
     d = pykep_reference
     sel = d["cw"] != prograde
-    v1, v2, ok, revs, right = hj.lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
-                                             max_revs=2, prograde=prograde)
+    solve_all = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, float(d["mu"]), max_revs=2, prograde=prograde))
+    v1, v2, ok, revs, right = solve_all(d["r1"][sel], d["r2"][sel], d["tof"][sel])
     v1, v2, ok = np.asarray(v1), np.asarray(v2), np.asarray(ok)
     ref1, ref2 = d["v1"][sel], d["v2"][sel]
     has = np.isfinite(ref1[..., 0])
@@ -82,14 +82,13 @@ def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde)
 
 
 def test_kepler_round_trip_lands_on_r2(pykep_reference):
-    d = pykep_reference
-    v1, _, ok, revs, _ = hj.lambert_all(d["r1"][:2000], d["r2"][:2000], d["tof"][:2000], MU, max_revs=2)
-    ok = np.asarray(ok)
-    for k in range(ok.shape[1]):
-        m = ok[:, k]
-        x = hj.kepler(np.concatenate([d["r1"][:2000][m], np.asarray(v1)[m, k]], -1), d["tof"][:2000][m], MU)
-        err = np.linalg.norm(np.asarray(x)[:, :3] - d["r2"][:2000][m], axis=-1)
-        assert np.all(err <= 1e-9 * np.linalg.norm(d["r2"][:2000][m], axis=-1)), k
+    r1, r2, tof = (pykep_reference[k][:2000] for k in ("r1", "r2", "tof"))
+    v1, _, ok, revs, _ = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2))(r1, r2, tof)
+    lane, option = np.nonzero(np.asarray(ok))  # every solution of every option, propagated in one batch
+    assert set(option) == set(range(len(revs)))
+    x = jax.jit(hj.kepler)(np.concatenate([r1[lane], np.asarray(v1)[lane, option]], -1), tof[lane], MU)
+    err = np.linalg.norm(np.asarray(x)[:, :3] - r2[lane], axis=-1)
+    assert np.all(err <= 1e-9 * np.linalg.norm(r2[lane], axis=-1)), np.unique(option[err > 1e-9 * np.linalg.norm(r2[lane], axis=-1)])
 
 
 def _fd_jacobian(f, x, h):
@@ -106,6 +105,7 @@ def _fd_jacobian(f, x, h):
 def test_gradients_against_central_differences(revs, branch, prograde):
     r1, r2 = np.array([7000.0, 1000.0, -500.0]), np.array([-20000.0, 30000.0, 4000.0])
     tof = 86400.0 * (0.6 + revs)  # solvable for each revs
+    @jax.jit
     def v(r1_, r2_, t_):
         return jnp.concatenate(hj.lambert(r1_, r2_, t_, MU, revs=revs, branch=branch, prograde=prograde))
     assert np.all(np.isfinite(v(r1, r2, tof)))
@@ -294,11 +294,11 @@ def test_vmap_shapes_and_broadcasting():
     r1 = np.broadcast_to([7000.0, 0.0, 0.0], (4, 5, 3))
     r2 = np.array([0.0, 9000.0, 1000.0])
     tof = np.linspace(1000.0, 9000.0, 5)
-    v1, v2 = hj.lambert(r1, r2, tof, MU)
+    v1, v2 = jax.jit(hj.lambert, static_argnums=3)(r1, r2, tof, MU)
     assert v1.shape == v2.shape == (4, 5, 3)
-    v1b, _ = jax.vmap(lambda t: hj.lambert(r1[0, 0], r2, t, MU))(tof)
+    v1b, _ = jax.jit(jax.vmap(lambda t: hj.lambert(r1[0, 0], r2, t, MU)))(tof)
     np.testing.assert_allclose(v1b, v1[0], rtol=1e-14)
-    v1a, _, ok, revs, right = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
+    v1a, _, ok, revs, right = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2))(r1, r2, tof)
     assert v1a.shape == (4, 5, 5, 3) and ok.shape == (4, 5, 5) and list(revs) == [0, 1, 1, 2, 2]
 
 
