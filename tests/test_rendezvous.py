@@ -41,10 +41,13 @@ def test_table1_plan_is_feasible_and_verified():
     assert 2.86 < result.total_dv < 8.0  # above the lower bound, below N impulse limits
 
 
+# the small problem's runs share one set of compiled programs (same population, elite and memetic steps)
+SMALL_RUN = dict(population=64, refine_top=4, memetic_steps=20, chunk=5, progress=False)
+
+
 def test_small_problem_is_solved_and_verified():
     problem = small_problem()
-    result = rendezvous(problem, population=256, generations=40, seed=1, refine_top=8, refine_steps=300,
-                        memetic_steps=0, progress=False)
+    result = rendezvous(problem, generations=40, seed=1, refine_steps=300, **SMALL_RUN)
     assert result.feasible, result.verification
     assert result.verification["position_error_km"] < 1e-3
 
@@ -78,7 +81,7 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
 
 def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
     problem = small_problem()
-    kw = dict(population=64, seed=5, refine_top=4, refine_steps=0, memetic_steps=0, chunk=5, progress=False)
+    kw = dict(seed=5, refine_steps=0, **SMALL_RUN)
     full = rendezvous(problem, generations=20, **kw)
     again = rendezvous(problem, generations=20, **kw)
     np.testing.assert_array_equal(full.x, again.x)
@@ -91,17 +94,17 @@ def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
 
 
 def test_sharded_over_two_devices_gives_the_same_answer():
+    # memetic gradient steps included: the whole default path must agree to the last bit; the one-device
+    # run here, the two-device run in a process with two host devices
+    kw = dict(generations=10, seed=7, refine_steps=20, **SMALL_RUN)
+    one = rendezvous(small_problem(), **kw)
     code = textwrap.dedent("""
         import jax, numpy as np, json, sys
         sys.path.insert(0, %r)
         from test_rendezvous import small_problem
         from homa_jax.optimize import rendezvous
         assert jax.device_count() == 2
-        # memetic gradient steps included: the whole default path must agree to the last bit
-        kw = dict(population=64, generations=10, seed=7, refine_top=4, refine_steps=20, memetic_steps=20,
-                  progress=False)
-        one = rendezvous(small_problem(), devices=jax.devices()[:1], **kw)
-        two = rendezvous(small_problem(), devices=jax.devices(), **kw)
+        two = rendezvous(small_problem(), devices=jax.devices(), **%r)
         # a Lambert batch sharded over the devices (explicit sharding: no blocks, no gathering across shards)
         import homa_jax as hj
         from jax.sharding import NamedSharding, PartitionSpec as P
@@ -115,14 +118,13 @@ def test_sharded_over_two_devices_gives_the_same_answer():
         assert np.array_equal(np.isnan(v), np.isnan(v_sh))
         # the same to rounding, which the worst-conditioned of these random geometries amplifies to ~2e-14
         lam = float(np.nanmax(np.linalg.norm(v - v_sh, axis=-1) / np.linalg.norm(v, axis=-1)))
-        print(json.dumps({"same": bool(np.array_equal(one.x, two.x)), "dv": [one.total_dv, two.total_dv],
-                          "lambert": lam}))
-    """ % str(Path(__file__).parent))
+        print(json.dumps({"x": two.x.tolist(), "dv": two.total_dv, "lambert": lam}))
+    """ % (str(Path(__file__).parent), kw))
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
-    assert out["same"], out
+    assert np.array_equal(one.x, np.array(out["x"])), (one.total_dv, out["dv"])
     assert out["lambert"] < 1e-12, out
 
 
@@ -176,8 +178,7 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
         memetic_steps = 0
     """))
     r = subprocess.run([sys.executable, "-m", "homa_jax.cli", "rendezvous", str(scenario), "--out", str(tmp_path / "o"),
-                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=600,
-                       env=dict(os.environ, HOMA_JAX_CACHE=str(tmp_path / "cache")))
+                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=600)
     assert r.returncode in (0, 1), r.stderr[-2000:]  # 1 = ran, but the tiny budget found no feasible plan
     plan = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert set(plan) >= {"epoch", "mu_km3_s2", "chaser_state0", "target_state0", "impulses", "total_dv_km_s"}
