@@ -18,6 +18,7 @@ from homa_jax.optimize.scenario import TABLE1, load_scenario, scenario_from_dict
 
 MU = hj.EARTH.mu
 ROOT = Path(__file__).resolve().parents[1]
+evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
 def small_problem():
@@ -56,7 +57,7 @@ def test_verify_plan_rejects_a_wrong_plan():
     problem = small_problem()
     lo, hi = problem.bounds()
     x = 0.5 * (lo + hi)
-    plan = jax.tree_util.tree_map(np.asarray, evaluate_plan(problem, x))
+    plan = jax.tree_util.tree_map(np.asarray, evaluate(problem, x))
     assert verify_plan(problem, plan["times"], plan["dv"])["position_error_km"] < 1e-3
     bad = plan["dv"].copy()
     bad[1, 0] += 1e-3  # 1 m/s off on the middle burn
@@ -68,7 +69,7 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
     problem = small_problem()
     lo, hi = problem.bounds()
     x = lo + 0.37 * (hi - lo)
-    plan = evaluate_plan(problem, x)
+    plan = evaluate(problem, x)
     times = np.asarray(plan["times"])
     free = np.asarray(problem.free_impulses_rtn(jnp.asarray(x)))
     np.testing.assert_allclose(total_dv_of_times(problem, times, free), plan["total_dv"], rtol=1e-12)

@@ -19,7 +19,6 @@ Units everywhere: km, s, km/s. The two Lambert-determined burns carry the impuls
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import partial
 
 import jax
 import jax.numpy as jnp
@@ -169,7 +168,6 @@ def _passes_perigee_radius(state, dt, mu):
     return rp, (t_to_peri <= dt) | (ell & (dt >= 2 * jnp.pi / n_e))
 
 
-@partial(jax.jit, static_argnames=("problem", "penalty_weight"))  # eagerly, the plan would take seconds
 def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     """Everything about one decoded candidate (x of shape (D,); vmap for populations).
 

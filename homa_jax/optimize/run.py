@@ -21,6 +21,7 @@ ONE_MM_S = 1e-6  # km/s
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
 _kepler = jax.jit(kepler)
 _perigee = jax.jit(_passes_perigee_radius)
+_evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
 @dataclass
@@ -265,7 +266,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
 
 
 def _result(problem, x) -> RendezvousResult:
-    plan = jax.tree_util.tree_map(np.asarray, evaluate_plan(problem, jnp.asarray(x)))
+    plan = jax.tree_util.tree_map(np.asarray, _evaluate(problem, jnp.asarray(x)))
     check = verify_plan(problem, plan["times"], plan["dv"])
     return RendezvousResult(problem, np.asarray(x), plan["times"], plan["dv"], float(plan["total_dv"]),
                             bool(check["ok"]), check)
@@ -274,7 +275,7 @@ def _result(problem, x) -> RendezvousResult:
 def _progress(gen, total, best, problem, best_x):
     width = 30
     done = int(width * gen / max(total, 1))
-    plan = evaluate_plan(problem, best_x)
+    plan = _evaluate(problem, best_x)
     feasible = float(plan["limit_violation"]) == 0.0 and float(plan["perigee_violation"]) == 0.0
     print(f"\r[{'#' * done}{'.' * (width - done)}] generation {gen}/{total}  best {best:8.4f} km/s  "
           f"{'feasible' if feasible else 'infeasible'}  ", end="", file=sys.stderr, flush=True)
