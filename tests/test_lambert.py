@@ -87,8 +87,8 @@ def test_kepler_round_trip_lands_on_r2(pykep_reference):
     lane, option = np.nonzero(np.asarray(ok))  # every solution of every option, propagated in one batch
     assert set(option) == set(range(len(revs)))
     x = jax.jit(hj.kepler)(np.concatenate([r1[lane], np.asarray(v1)[lane, option]], -1), tof[lane], MU)
-    err = np.linalg.norm(np.asarray(x)[:, :3] - r2[lane], axis=-1)
-    assert np.all(err <= 1e-9 * np.linalg.norm(r2[lane], axis=-1)), np.unique(option[err > 1e-9 * np.linalg.norm(r2[lane], axis=-1)])
+    missed = np.linalg.norm(np.asarray(x)[:, :3] - r2[lane], axis=-1) > 1e-9 * np.linalg.norm(r2[lane], axis=-1)
+    assert not missed.any(), f"options {np.unique(option[missed])} miss r2"
 
 
 def _fd_jacobian(f, x, h):
