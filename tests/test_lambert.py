@@ -11,6 +11,7 @@ from conftest import ONE_MM_S
 
 MU = 398600.4418
 DATA = Path(__file__).parent / "data" / "lambert_pykep.npz"
+lambert_all = jax.jit(hj.lambert_all, static_argnames=("max_revs", "prograde"))  # eagerly it takes seconds
 DER_R1 = [22592.145603, -1599.915239, -19783.950506]
 DER_R2 = [1922.067697, 4054.157051, -8925.727465]
 
@@ -63,8 +64,8 @@ def pykep_reference():
 def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde):
     d = pykep_reference
     sel = d["cw"] != prograde
-    solve_all = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, float(d["mu"]), max_revs=2, prograde=prograde))
-    v1, v2, ok, revs, right = solve_all(d["r1"][sel], d["r2"][sel], d["tof"][sel])
+    v1, v2, ok, revs, right = lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
+                                          max_revs=2, prograde=prograde)
     v1, v2, ok = np.asarray(v1), np.asarray(v2), np.asarray(ok)
     ref1, ref2 = d["v1"][sel], d["v2"][sel]
     has = np.isfinite(ref1[..., 0])
@@ -83,7 +84,7 @@ def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde)
 
 def test_kepler_round_trip_lands_on_r2(pykep_reference):
     r1, r2, tof = (pykep_reference[k][:2000] for k in ("r1", "r2", "tof"))
-    v1, _, ok, revs, _ = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2))(r1, r2, tof)
+    v1, _, ok, revs, _ = lambert_all(r1, r2, tof, MU, max_revs=2)
     lane, option = np.nonzero(np.asarray(ok))  # every solution of every option, propagated in one batch
     assert set(option) == set(range(len(revs)))
     x = jax.jit(hj.kepler)(np.concatenate([r1[lane], np.asarray(v1)[lane, option]], -1), tof[lane], MU)
@@ -298,7 +299,7 @@ def test_vmap_shapes_and_broadcasting():
     assert v1.shape == v2.shape == (4, 5, 3)
     v1b, _ = jax.jit(jax.vmap(lambda t: hj.lambert(r1[0, 0], r2, t, MU)))(tof)
     np.testing.assert_allclose(v1b, v1[0], rtol=1e-14)
-    v1a, _, ok, revs, right = jax.jit(lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2))(r1, r2, tof)
+    v1a, _, ok, revs, right = lambert_all(r1, r2, tof, MU, max_revs=2)
     assert v1a.shape == (4, 5, 5, 3) and ok.shape == (4, 5, 5) and list(revs) == [0, 1, 1, 2, 2]
 
 

@@ -12,13 +12,12 @@ import pytest
 
 import homa_jax as hj
 from homa_jax.cases import get_case
-from homa_jax.optimize import RendezvousProblem, evaluate_plan, rendezvous, verify_plan
-from homa_jax.optimize.run import grad_total_dv_wrt_times, total_dv_of_times
+from homa_jax.optimize import RendezvousProblem, rendezvous, verify_plan
+from homa_jax.optimize.run import _evaluate as evaluate, grad_total_dv_wrt_times, total_dv_of_times
 from homa_jax.optimize.scenario import TABLE1, load_scenario, scenario_from_dict
 
 MU = hj.EARTH.mu
 ROOT = Path(__file__).resolve().parents[1]
-evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
 def small_problem():
