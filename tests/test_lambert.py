@@ -10,7 +10,9 @@ import homa_jax as hj
 from conftest import ONE_MM_S
 
 MU = 398600.4418
-DATA = Path(__file__).parent / "data" / "lambert_pykep.npz"
+# pykep 3.0.1 solutions (tests/data/README.md): 10,000 random geometries, then 5,000 with transfer angles
+# within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
+DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
 lambert_all = jax.jit(hj.lambert_all, static_argnames=("max_revs", "prograde"))  # eagerly it takes seconds
 DER_R1 = [22592.145603, -1599.915239, -19783.950506]
 DER_R2 = [1922.067697, 4054.157051, -8925.727465]
@@ -57,11 +59,15 @@ def test_der_ii_at_5_hours_has_no_1rev_solution():
 
 @pytest.fixture(scope="module")
 def pykep_reference():
-    return dict(np.load(DATA))
+    sets = [dict(np.load(path)) for path in DATA]
+    assert len({float(d["mu"]) for d in sets}) == 1
+    out = {k: (sets[0][k] if k == "mu" else np.concatenate([d[k] for d in sets])) for k in sets[0]}
+    out["near_degenerate"] = np.arange(len(out["tof"])) >= len(sets[0]["tof"])
+    return out
 
 
 @pytest.mark.parametrize("prograde", [True, False])
-def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde):
+def test_agrees_with_pykep_on_15000_geometries(pykep_reference, prograde):
     d = pykep_reference
     sel = d["cw"] != prograde
     v1, v2, ok, revs, right = lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
@@ -71,15 +77,21 @@ def test_agrees_with_pykep_on_10000_random_geometries(pykep_reference, prograde)
     has = np.isfinite(ref1[..., 0])
     assert has[:, 1:].sum() > 1000  # the set really exercises multi-revolution branches
     assert not np.any(has & ~ok), "pykep found a solution that homa_jax did not"
+    near = d["near_degenerate"][sel][:, None]
     for v, ref in ((v1, ref1), (v2, ref2)):
         rel = np.linalg.norm(v - ref, axis=-1) / np.linalg.norm(ref, axis=-1)
-        assert np.max(rel[has]) < 1e-9
-    # any solution found beyond pykep's must be real too (checked by propagation below)
-    extra = ok & ~has
+        assert np.max(rel[has & ~near]) < 1e-9
+        # within a few thousandths of a degree of 0 or 360 degrees the problem is ill-conditioned and pykep
+        # itself is off by up to 1.6e-9: on the worst such problem (a 359.9988-degree transfer) its v1
+        # lands 1.8e-7 km from r2 and ours 9.5e-8 km. That all of ours land on r2 is checked below
+        assert np.max(rel[has & near]) < 1e-8
+    # the near-degenerate solutions, and any found beyond pykep's, must land on r2
+    extra = ok & (~has | near)
     if extra.any():
         i, k = np.nonzero(extra)
-        r = hj.kepler(np.concatenate([d["r1"][sel][i], v1[i, k]], -1), d["tof"][sel][i], float(d["mu"]))
-        np.testing.assert_allclose(r[:, :3], d["r2"][sel][i], rtol=1e-9)
+        r = jax.jit(hj.kepler)(np.concatenate([d["r1"][sel][i], v1[i, k]], -1), d["tof"][sel][i], float(d["mu"]))
+        r2 = d["r2"][sel][i]
+        assert np.all(np.linalg.norm(np.asarray(r)[:, :3] - r2, axis=-1) <= 1e-9 * np.linalg.norm(r2, axis=-1))
 
 
 def test_kepler_round_trip_lands_on_r2(pykep_reference):
@@ -128,12 +140,31 @@ def test_psi_is_arccos_and_arccosh_to_the_last_bits():
 
     rng = np.random.default_rng(3)
     ell_z = np.concatenate([rng.uniform(-1, 1, 20000), 1 - 10 ** rng.uniform(-12, 0, 5000),
-                            -1 + 10 ** rng.uniform(-12, 0, 5000)])
+                            -1 + 10 ** rng.uniform(-12, 0, 5000), [-1.0]])
     hyp_z = np.concatenate([1 + 10 ** rng.uniform(-12, 0, 10000), 10 ** rng.uniform(0, 8, 10000)])
     for z, ell, ref in ((ell_z, True, np.arccos(ell_z)), (hyp_z, False, np.arccosh(hyp_z))):
         w = np.sqrt(np.abs((1 - z) * (1 + z)))
         got = np.asarray(_psi(jnp.asarray(z), jnp.asarray(w), ell))
         assert np.max(np.abs(got - ref) / ref) < 1e-15
+    # the ends exactly: arccos(1) = 0, arccos(-1) = pi (it once returned 0 there), arccosh(1) = 0
+    ends = np.asarray(_psi(jnp.array([1.0, -1.0, 1.0]), jnp.zeros(3), jnp.array([True, True, False])))
+    np.testing.assert_array_equal(ends, [0.0, np.pi, 0.0])
+
+
+def test_zero_revolution_root_is_found_everywhere():
+    # every (lambda, T) has one zero-revolution root; over lambda in [-1, 1], with steps down to 1e-12
+    # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
+    # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
+    # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
+    from homa_jax.lambert.izzo import _x_solver, time_of_flight
+
+    near = 10.0 ** -np.arange(1, 13)
+    lam = np.concatenate([[-1.0], -1 + near, np.linspace(-0.99, 0.99, 199), 1 - near, [1.0]])
+    lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(lam, np.logspace(-3, 3, 121)))
+    x, converged = jax.jit(lambda a, b: _x_solver(0)(a, b, True))(lam, T)
+    assert bool(jnp.all(converged))
+    residual = jnp.abs(time_of_flight(x, lam, 0) / T - 1)
+    assert float(jnp.max(residual)) < 1e-9
 
 
 def test_battin_polynomial_is_the_hypergeometric_series():

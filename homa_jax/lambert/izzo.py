@@ -7,7 +7,8 @@ y = sqrt(1 - lambda^2 (1 - x^2)), non-dimensional time T = sqrt(2 mu / s^3) tof.
 Time of flight T(x): Lancaster's closed form away from the parabola, Battin's hypergeometric series where
 its argument S1 is small (near x = 1, and for lambda near 1 where the closed form cancels). Roots by
 Householder's third-order iteration from the paper's initial guesses, with the middle-region guess in
-its corrected form x0 = exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 (poliastro issue 1362). For revs >= 1 a
+its corrected form x0 = exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 (poliastro issue 1362) and our own guess for
+long transfers (T >= T0), which stays good for lambda near 1 (see `_initial_guess`). For revs >= 1 a
 solution exists only when T >= T_min(revs); T_min is found by Halley's iteration on dT/dx = 0.
 
 Derivatives: one rule for the whole solver (`_lambert_jvp`): the implicit function theorem on
@@ -111,17 +112,19 @@ def _psi(z, w, ell):
 
     A third of the cost of arctan and log1p on the CPU, and one polynomial serves both, so a batch mixing
     ellipses and hyperbolas evaluates it once: arccos z = 2 atan(u) with u = w / (1 + z), reduced by
-    atan(u) = pi/4 + atan((u - 1)/(u + 1)) or pi/2 - atan(1/u); arccosh z = log(z + w) = e ln 2 +
-    2 atanh((m - 1)/(m + 1)) with z + w = m 2^e, m in [1/sqrt 2, sqrt 2), or 2 atanh(u) below sqrt 2.
-    Every case is one division num / den."""
+    atan(u) = pi/4 + atan((u - 1)/(u + 1)) or pi/2 - atan(1/u), 1/u = w / (1 - z); arccosh z = log(z + w)
+    = e ln 2 + 2 atanh((m - 1)/(m + 1)) with z + w = m 2^e, m in [1/sqrt 2, sqrt 2), or 2 atanh(u) below
+    sqrt 2. Every case is one division num / den, and none divides by 1 + z near z = -1, where it keeps
+    few correct digits, so an accurate w gives an accurate psi at both ends."""
     zp = 1.0 + z
-    small = w <= _TAN_PI_8 * zp
-    large = w > _TAN_3PI_8 * zp
+    # strict and non-strict so that z = -1 (w = 0, 1 + z = 0) takes the pi/2 - atan(1/u) reduction: arccos(-1) = pi
+    small = w < _TAN_PI_8 * zp
+    large = w >= _TAN_3PI_8 * zp
     m, e = _mantissa_exponent(z + w)
     hyp_small = z + w < np.sqrt(2.0)
     use_u = jnp.where(ell, small, hyp_small)
-    num = jnp.where(use_u, w, jnp.where(ell, jnp.where(large, -zp, w - zp), m - 1.0))
-    den = jnp.where(use_u, zp, jnp.where(ell, jnp.where(large, w, w + zp), m + 1.0))
+    num = jnp.where(use_u, w, jnp.where(ell, jnp.where(large, -w, w - zp), m - 1.0))
+    den = jnp.where(use_u, zp, jnp.where(ell, jnp.where(large, 1.0 - z, w + zp), m + 1.0))
     t = num / jnp.where(den != 0, den, 1.0)
     t2 = t * t
     series = _horner(_S_POLY, jnp.where(ell, -t2, t2))
@@ -133,14 +136,16 @@ def _psi(z, w, ell):
 def _tof_lancaster(x, lam, y, revs):
     """Lancaster's closed form T = [(psi + M pi)/sqrt|1 - x^2| - x + lambda y] / (1 - x^2).
 
-    cos(psi) = x y + lambda (1 - x^2) on ellipses, cosh(psi) = the same on hyperbolas (`_psi`)."""
+    cos(psi) = x y + lambda (1 - x^2) and sin(psi) = sqrt(1 - x^2) (y - lambda x) on ellipses, cosh and
+    sinh on hyperbolas (`_psi`). sin(psi) from this product, not from sqrt(1 - cos^2): near psi = 0 or pi
+    (lambda near +-1) cos(psi) is within rounding of +-1 and 1 - cos^2 keeps no correct digit."""
     one_minus_x2 = 1.0 - x * x
     safe = jnp.where(jnp.abs(one_minus_x2) > 1e-12, one_minus_x2, 1e-12)
     z = x * y + lam * safe
-    w = jnp.sqrt(jnp.abs((1.0 - z) * (1.0 + z)))
-    psi = _psi(z, w, safe > 0)
+    root = jnp.sqrt(jnp.abs(safe))
+    psi = _psi(z, root * jnp.maximum(y - lam * x, 0.0), safe > 0)  # y >= |lambda x|, but for rounding
     inv = 1.0 / safe
-    return ((psi + revs * jnp.pi) * jnp.sqrt(jnp.abs(inv)) - x + lam * y) * inv
+    return ((psi + revs * jnp.pi) / root - x + lam * y) * inv
 
 
 def time_of_flight(x, lam, revs: int = 0):
@@ -240,18 +245,27 @@ def _householder(x0, lam, T_target, revs):
     return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
 
+# the long-transfer guess's constant: T -> pi / (2 (1 + x))^(3/2) as x -> -1
+_LONG_K = np.pi / 2.0**1.5
+
+
 def _initial_guess(lam, T, revs, right):
     if revs == 0:
         # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2)
         w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
         T0 = _psi(lam, w, True) + lam * w
         T1 = 2.0 / 3.0 * (1.0 - lam**3)
-        # long: (T0/T)^(2/3) - 1; middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 = 2^(L / L1) - 1
-        # with L = log2(T/T0), L1 = log2(T1/T0); short (T < T1, so lambda < 1): 5/2 T1 (T1 - T) / (T (1 - lambda^5)) + 1
+        # long (T >= T0): (k / (T - T0 + k))^(2/3) - 1 with k = pi / 2^(3/2), our form (see below);
+        # middle (corrected form): exp(ln 2 ln(T/T0) / ln(T1/T0)) - 1 = 2^(L / L1) - 1 with L = log2(T/T0),
+        # L1 = log2(T1/T0); short (T < T1, so lambda < 1): 5/2 T1 (T1 - T) / (T (1 - lambda^5)) + 1.
+        # The paper's long guess (T0/T)^(2/3) - 1 puts x0 near -1 when T0 is small (lambda near 1: transfer
+        # angles of a degree or less), far below the root, and Householder's steps from there diverge. Ours
+        # is exact at T = T0 (x = 0) and follows T ~ pi / (2 (1 + x))^(3/2), the limit x -> -1 for every lambda.
         inv_t0 = 1.0 / T0
-        L = _log2_guess(T * inv_t0)
+        long = T >= T0
+        L = _log2_guess(jnp.where(long, 1.0 + (T - T0) * (1.0 / _LONG_K), T * inv_t0))
         L1 = _log2_guess(jnp.where(T1 != T0, T1 * inv_t0, 2.0))
-        x_smooth = _exp2_guess(jnp.where(T >= T0, -2.0 / 3.0 * L, L / L1)) - 1.0
+        x_smooth = _exp2_guess(jnp.where(long, -2.0 / 3.0 * L, L / L1)) - 1.0
         one_minus_l5 = 1.0 - lam**5
         x_short = 2.5 * T1 * (T1 - T) / (T * jnp.where(one_minus_l5 != 0, one_minus_l5, 1.0)) + 1.0
         return jnp.where(T < T1, x_short, x_smooth)
