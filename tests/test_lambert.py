@@ -14,6 +14,9 @@ MU = 398600.4418
 # within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
 DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
 lambert_all = jax.jit(hj.lambert_all, static_argnames=("max_revs", "prograde"))  # eagerly it takes seconds
+# lambda over [-1, 1], with steps down to 1e-12 from both ends (transfer angles near 360 and 0 degrees)
+LAMBDA_GRID = np.concatenate([[-1.0], -1 + 10.0 ** -np.arange(1, 13), np.linspace(-0.99, 0.99, 199),
+                              1 - 10.0 ** -np.arange(12, 0, -1), [1.0]])
 DER_R1 = [22592.145603, -1599.915239, -19783.950506]
 DER_R2 = [1922.067697, 4054.157051, -8925.727465]
 
@@ -156,15 +159,38 @@ def test_zero_revolution_root_is_found_everywhere():
     # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
     # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
     # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
-    from homa_jax.lambert.izzo import _x_solver, time_of_flight
+    from homa_jax.lambert.izzo import _initial_guess, _x_solver, time_of_flight
 
-    near = 10.0 ** -np.arange(1, 13)
-    lam = np.concatenate([[-1.0], -1 + near, np.linspace(-0.99, 0.99, 199), 1 - near, [1.0]])
-    lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(lam, np.logspace(-3, 3, 121)))
-    x, converged = jax.jit(lambda a, b: _x_solver(0)(a, b, True))(lam, T)
+    lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
+    x, converged = jax.jit(lambda a, b: _x_solver(0)(a, b, _initial_guess(a, b, 0, True)))(lam, T)
     assert bool(jnp.all(converged))
     residual = jnp.abs(time_of_flight(x, lam, 0) / T - 1)
     assert float(jnp.max(residual)) < 1e-9
+
+
+@pytest.mark.parametrize("revs", [1, 2, 3])
+def test_multirev_roots_near_the_minimum_time_are_found(revs):
+    # just above T_min the two roots straddle x_min and the paper's guesses could start on the wrong side
+    # (0.1% of such lanes, left branch, failed): over the lambda grid and T from 1e-6 to 1 above T_min,
+    # where T < T(0) (T_min is computed there) both roots must be found, one on each side of x_min
+    from homa_jax.lambert.izzo import _initial_guess, _x_solver, minimum_time_of_flight, time_of_flight
+
+    @jax.jit
+    def roots(lam, T):
+        x_min, t_min = minimum_time_of_flight(lam, revs)
+        T = t_min * T
+        known = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
+        out = [_x_solver(revs)(lam, T, _initial_guess(lam, T, revs, right, (x_min, t_min, known)))
+               for right in (False, True)]
+        return known, x_min, T, out
+
+    lam, factor = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID[1:-1], 1 + np.logspace(-6, 0, 61)))
+    known, x_min, T, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, factor)
+    assert int(known.sum()) > 5000
+    for x, ok in ((x_left, ok_left), (x_right, ok_right)):
+        assert bool(jnp.all(ok | ~known))
+        assert float(jnp.max(jnp.where(known, jnp.abs(time_of_flight(x, lam, revs) / T - 1), 0.0))) < 1e-9
+    assert bool(jnp.all(jnp.where(known, (x_left < x_min) & (x_min < x_right), True)))
 
 
 def test_battin_polynomial_is_the_hypergeometric_series():

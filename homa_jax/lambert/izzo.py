@@ -247,9 +247,15 @@ def _householder(x0, lam, T_target, revs):
 
 # the long-transfer guess's constant: T -> pi / (2 (1 + x))^(3/2) as x -> -1
 _LONG_K = np.pi / 2.0**1.5
+# below (1 + _NEAR_MIN) T_min the multi-revolution guess starts from the parabola at the minimum of T
+_NEAR_MIN = 0.1
 
 
-def _initial_guess(lam, T, revs, right):
+def _initial_guess(lam, T, revs, right, minimum=None):
+    """x0 for the Householder iteration. minimum (revs >= 1): (x_min, T_min, known) of `minimum_time_of_flight`,
+    known where it was computed: within _NEAR_MIN of T_min the two roots straddle x_min, and the
+    paper's guesses can start on the wrong side of it (or on the flat bottom, where the iteration stalls),
+    so there the guess is x_min -+ sqrt(2 (T - T_min) / T''(x_min)), the roots of the parabola at the minimum."""
     if revs == 0:
         # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2)
         w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
@@ -270,7 +276,14 @@ def _initial_guess(lam, T, revs, right):
         x_short = 2.5 * T1 * (T1 - T) / (T * jnp.where(one_minus_l5 != 0, one_minus_l5, 1.0)) + 1.0
         return jnp.where(T < T1, x_short, x_smooth)
     q = jnp.where(right, 8.0 * T / (revs * jnp.pi), (revs * jnp.pi + jnp.pi) / (8.0 * T)) ** (2.0 / 3.0)
-    return (q - 1.0) / (q + 1.0)
+    x0 = (q - 1.0) / (q + 1.0)
+    if minimum is None:
+        return x0
+    x_min, t_min, known = minimum
+    d2 = _tof_derivatives(x_min, t_min, lam)[1]
+    near = known & (T < (1.0 + _NEAR_MIN) * t_min) & (d2 > 0)
+    half_width = jnp.sqrt(jnp.where(near, 2.0 * (T - t_min) / jnp.where(near, d2, 1.0), 0.0))
+    return jnp.where(near, x_min + jnp.where(right, half_width, -half_width), x0)
 
 
 def _halley_tmin(lam, revs, lanes, bracketed):
@@ -341,21 +354,21 @@ def _root_tangent(x, lam, T, dlam, dT, revs):
 
 @lru_cache(maxsize=None)
 def _x_solver(revs: int):
-    """(x, converged)(lambda, T, right) for `revs` revolutions (right: the branch, per lane); x is
-    differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
+    """(x, converged)(lambda, T, x0) for `revs` revolutions, from the initial guess x0 (which picks the
+    branch); x is differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
     dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
     sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
     operations instead of a pass through T. The solver itself is never differentiated."""
 
     @jax.custom_jvp
-    def solve(lam, T, right):
-        return _householder(_initial_guess(lam, T, revs, right), lam, T, revs)
+    def solve(lam, T, x0):
+        return _householder(x0, lam, T, revs)
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
-        lam, T, right = primals
-        dlam, dT, _ = tangents
-        x, converged = solve(lam, T, right)
+        lam, T, x0 = primals
+        dlam, dT, _ = tangents  # the root does not depend on where the iteration starts
+        x, converged = solve(lam, T, x0)
         dx = _root_tangent(x, lam, T, dlam, dT, revs)
         return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
 
@@ -403,12 +416,15 @@ def _solve(r1, r2, tof, mu, prograde, right, revs):
     valid_tof = tof > 0
     T = jnp.sqrt(2.0 * mu / s_safe**3) * jnp.where(valid_tof, tof, 1.0)
     ok = good_r & planar & valid_tof
+    minimum = None
     if revs > 0:
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
-        t_min = minimum_time_of_flight(lam, revs, needed=T < time_of_flight(jnp.zeros_like(lam), lam, revs))[1]
+        needed = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
+        x_min, t_min = minimum_time_of_flight(lam, revs, needed=needed)
         ok = ok & (T >= t_min)
+        minimum = (x_min, t_min, needed & ok)
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
-    x, converged = _x_solver(revs)(lam_s, T_s, right)
+    x, converged = _x_solver(revs)(lam_s, T_s, _initial_guess(lam_s, T_s, revs, right, minimum))
     ok = ok & converged & jnp.isfinite(x)
     x = jnp.where(ok, x, 0.0)
 
