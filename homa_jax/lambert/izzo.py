@@ -40,11 +40,12 @@ _MAX_HOUSEHOLDER = 20
 _FULL_STEPS = (2, 3)
 _TAIL_FRACTION = 1 / 8
 _TAIL_MIN = 64
-# Batches above this many lanes are solved block by block (lax.map): the intermediates of a block stay in
-# the CPU caches instead of streaming through memory, 1.3x faster at 10^6 lanes
+# Batches above this many lanes are split into _SPLIT independent parts (both cores busy), and their roots
+# are found block by block (lax.map): the intermediates of a block stay in the CPU caches instead of
+# streaming through memory. The geometry and the velocities are not blocked: XLA does not vectorise the
+# loops that read a component out of lax.map's slice of a (..., 3) array, and scalar loops cost more
+# than the memory traffic saved (1.15x at 10^5 lanes, 1.01x at 10^6, 1.1x for 2 revolutions, A/B)
 _BLOCK = 65536
-# each block as _SPLIT independent halves: XLA's CPU runtime runs independent operations side by side
-# (few single operations are split across threads), so both cores stay busy: 1.1x at 10^6 lanes
 _SPLIT = 2
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
@@ -388,13 +389,13 @@ def _dot3(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-def _solve(r1, r2, tof, mu, prograde, right, revs):
-    """(v1, v2, ok) and the scalars the derivative rule needs; see `lambert_izzo`.
+def _geometry(p1, p2, tof, mu, prograde):
+    """The scalars of the geometry per lane, from the components p1, p2 of r1 and r2: lambda, T and ok
+    (before a root is sought), and what the velocities need.
 
     Written on the raw components of r1 and r2 and a few scalars per lane, without normalised vectors:
     XLA keeps each expensive intermediate with several users in memory, so the fewer of them, the fewer
     passes over memory."""
-    p1, p2 = _components(r1), _components(r2)
     r1n, r2n = _norm3(*p1), _norm3(*p2)
     c = _norm3(*(b - a for a, b in zip(p1, p2)))
     s = 0.5 * (r1n + r2n + c)
@@ -411,11 +412,15 @@ def _solve(r1, r2, tof, mu, prograde, right, revs):
     # transfer angle > 180 deg for the asked direction of motion: negative lambda, reversed tangents
     flip = jnp.where(prograde, h[2] < 0, h[2] >= 0)
     sign = jnp.where(flip, -1.0, 1.0)
-    lam = sign * lam
-
     valid_tof = tof > 0
     T = jnp.sqrt(2.0 * mu / s_safe**3) * jnp.where(valid_tof, tof, 1.0)
-    ok = good_r & planar & valid_tof
+    return dict(lam=sign * lam, T=T, ok=good_r & planar & valid_tof, r1n=r1n_s, r2n=r2n_s,
+                c=jnp.where(c > 0, c, 1.0), s=s_safe, sign=sign, hn=jnp.where(planar, hn, 1.0), h=h)
+
+
+def _root(lam, T, ok, right, revs):
+    """(x, lambda, T, ok): the root x where ok (0 elsewhere), lambda and T with a well-posed dummy problem
+    where not ok, and ok also False where revs is too high for T or no root was found."""
     minimum = None
     if revs > 0:
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
@@ -426,23 +431,23 @@ def _solve(r1, r2, tof, mu, prograde, right, revs):
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
     x, converged = _x_solver(revs)(lam_s, T_s, _initial_guess(lam_s, T_s, revs, right, minimum))
     ok = ok & converged & jnp.isfinite(x)
-    x = jnp.where(ok, x, 0.0)
+    return jnp.where(ok, x, 0.0), lam_s, T_s, ok
 
-    c_s = jnp.where(c > 0, c, 1.0)
-    wr1, wr2, vt = _speeds(x, lam_s, r1n_s, r2n_s, c_s, s_safe, mu, sign)
-    inv_r1, inv_r2 = 1.0 / r1n_s, 1.0 / r2n_s  # reciprocals once: divisions cost more than products
+
+def _velocities(x, ok, g, p1, p2, mu):
+    """The components of v1 and v2 from the root x and the geometry g (NaN where not ok)."""
+    wr1, wr2, vt = _speeds(x, g["lam"], g["r1n"], g["r2n"], g["c"], g["s"], mu, g["sign"])
+    inv_r1, inv_r2 = 1.0 / g["r1n"], 1.0 / g["r2n"]  # reciprocals once: divisions cost more than products
     inv_r1_2, inv_r2_2 = inv_r1 * inv_r1, inv_r2 * inv_r2
-    hn_s = jnp.where(planar, hn, 1.0)
     # v = vr ir + vt (ih x ir) = (vr / r) r_vec + vt / (r^2 |h|) (h x r_vec), h = r1_vec x r2_vec: the tangent as a
     # cross product with r_vec stays exactly perpendicular to it near 180 degrees, where h is poorly determined
     # (an error in h then only tilts the plane instead of leaking into the radial velocity)
-    vt_h = vt / hn_s
+    vt_h = vt / g["hn"]
     a1, b1 = jnp.where(ok, wr1 * inv_r1_2, jnp.nan), jnp.where(ok, vt_h * inv_r1_2, jnp.nan)
     a2, b2 = jnp.where(ok, wr2 * inv_r2_2, jnp.nan), jnp.where(ok, vt_h * inv_r2_2, jnp.nan)
-    v1 = jnp.stack([a1 * a + b1 * t for a, t in zip(p1, _cross3(h, p1))], axis=-1)
-    v2 = jnp.stack([a2 * b + b2 * t for b, t in zip(p2, _cross3(h, p2))], axis=-1)
-    scalars = dict(x=x, lam=lam_s, T=T_s, r1n=r1n_s, r2n=r2n_s, c=c_s, s=s_safe, sign=sign, hn=hn_s)
-    return (v1, v2, ok), scalars
+    h = g["h"]
+    return (tuple(a1 * a + b1 * t for a, t in zip(p1, _cross3(h, p1))),
+            tuple(a2 * b + b2 * t for b, t in zip(p2, _cross3(h, p2))))
 
 
 def _speeds(x, lam, r1n, r2n, c, s, mu, sign):
@@ -475,34 +480,48 @@ def _explicitly_sharded(a):
     return spec is not None and any(axis is not None for axis in spec)
 
 
+def _root_in_blocks(lam, T, ok, right, revs):
+    """`_root` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
+    (padded with copies of the first lane, dropped afterwards), so that the intermediates of the
+    iterations stay in the CPU caches."""
+    n = lam.size
+    if n <= _BLOCK or _explicitly_sharded(lam):  # blocks would cut across the shards of the batch
+        return _root(lam, T, ok, right, revs)
+    blocks = -(-n // _BLOCK)
+    size = -(-n // blocks)
+    lanes = [lam, T, ok] + ([right] if jnp.ndim(right) > 0 else [])
+    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (blocks * size - n,))]).reshape(blocks, size) for a in lanes]
+    out = lax.map(lambda args: _root(*args[:3], args[3] if len(args) > 3 else right, revs), lanes)
+    return tuple(a.reshape(blocks * size)[:n] for a in out)
+
+
+def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
+    """(v1, v2, ok) and the scalars the derivative rule needs, for a flat batch (or any batch up to
+    _BLOCK lanes): the geometry and the velocities on the whole of it, the roots block by block."""
+    p1, p2 = _components(r1), _components(r2)
+    g = _geometry(p1, p2, tof, mu, prograde)
+    x, lam, T, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
+    g.update(lam=lam, T=T)
+    v1, v2 = _velocities(x, ok, g, p1, p2, mu)
+    scalars = dict(x=x, lam=lam, T=T, r1n=g["r1n"], r2n=g["r2n"], c=g["c"], s=g["s"], sign=g["sign"], hn=g["hn"])
+    return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), scalars
+
+
 def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs):
-    """`_solve` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK,
-    each solved as _SPLIT independent parts (the batch padded with copies of its first lane, dropped
-    afterwards)."""
+    """(v1, v2, ok) and the scalars the derivative rule needs, for a batch of any shape; see `lambert_izzo`.
+
+    Above _BLOCK lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
+    runtime runs independent operations side by side (few single operations are split across threads),
+    so both cores stay busy, also through the loops over the blocks and their tails."""
     shape = tof.shape
     n = tof.size
-    if n <= _BLOCK or _explicitly_sharded(tof):  # blocks would cut across the shards of the batch
-        return _solve(r1, r2, tof, mu, prograde, right, revs)
-    blocks = -(-n // _BLOCK)
-    size = -(-n // (blocks * _SPLIT)) * _SPLIT
-    pad = blocks * size - n
-    params = (mu, prograde, right)  # each a scalar or one value per lane
-    per_lane = [jnp.ndim(a) > 0 for a in params]
-    lanes = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)]
-    lanes += [jnp.broadcast_to(a, shape).reshape(n) for a, lane in zip(params, per_lane) if lane]
-    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (pad,) + a.shape[1:])]).reshape((blocks, _SPLIT, size // _SPLIT) + a.shape[1:])
-             for a in lanes]
-
-    def one_block(args):
-        halves = []
-        for h in range(_SPLIT):
-            given = iter(arg[h] for arg in args[3:])
-            mu_h, prograde_h, right_h = (next(given) if lane else a for a, lane in zip(params, per_lane))
-            halves.append(_solve(*(arg[h] for arg in args[:3]), mu_h, prograde_h, right_h, revs))
-        return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *halves)
-
-    out = lax.map(one_block, lanes)
-    return jax.tree_util.tree_map(lambda a: a.reshape((blocks * size,) + a.shape[3:])[:n].reshape(shape + a.shape[3:]), out)
+    if n <= _BLOCK or _explicitly_sharded(tof):
+        return _solve_lanes(r1, r2, tof, mu, prograde, right, revs)
+    flat = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)]
+    flat += [jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) > 0 else a for a in (mu, prograde, right)]
+    cut = [n * k // _SPLIT for k in range(_SPLIT + 1)]
+    parts = [_solve_lanes(*(a[cut[i]:cut[i + 1]] if jnp.ndim(a) > 0 else a for a in flat), revs) for i in range(_SPLIT)]
+    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs).reshape(shape + xs[0].shape[1:]), *parts)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(6,))
