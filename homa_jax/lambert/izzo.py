@@ -484,15 +484,16 @@ def _root_in_blocks(lam, T, ok, right, revs):
     """`_root` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
     (padded with copies of the first lane, dropped afterwards), so that the intermediates of the
     iterations stay in the CPU caches."""
-    n = lam.size
+    shape, n = lam.shape, lam.size
     if n <= _BLOCK or _explicitly_sharded(lam):  # blocks would cut across the shards of the batch
         return _root(lam, T, ok, right, revs)
     blocks = -(-n // _BLOCK)
     size = -(-n // blocks)
-    lanes = [lam, T, ok] + ([right] if jnp.ndim(right) > 0 else [])
+    lanes = [lam, T, ok] + ([jnp.broadcast_to(right, shape)] if jnp.ndim(right) > 0 else [])
+    lanes = [a.reshape(n) for a in lanes]
     lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (blocks * size - n,))]).reshape(blocks, size) for a in lanes]
     out = lax.map(lambda args: _root(*args[:3], args[3] if len(args) > 3 else right, revs), lanes)
-    return tuple(a.reshape(blocks * size)[:n] for a in out)
+    return tuple(a.reshape(blocks * size)[:n].reshape(shape) for a in out)
 
 
 def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
