@@ -5,6 +5,8 @@ measured in the same run. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
 """
 from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
 
+import json  # noqa: E402
+import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 import jax  # noqa: E402
@@ -59,25 +61,38 @@ def main(n=1_000_000):
     m = 2000
     t_np = best_of(lambda: [numpy_kepler_one(x[i], dt[i]) for i in range(m)], 2) / m
     rows = [("homa_jax kepler (jit, batch)", rate_hj, 1.0), ("NumPy loop, same algorithm", 1 / t_np, rate_hj * t_np)]
-    try:
-        import pykep as pk
-
-        def pk_loop():
-            for i in range(m):
-                pk.propagate_lagrangian(rv=[x[i, :3], x[i, 3:]], tof=dt[i], mu=MU)
-
-        t_pk = best_of(pk_loop, 2) / m
+    # pykep in its own process: pykep 3.0.1 aborts at interpreter exit after a few hundred calls
+    child = subprocess.run([sys.executable, __file__, "--pykep-child", str(n), str(m)], capture_output=True, text=True)
+    lines = [line for line in child.stdout.splitlines() if line.startswith("{")]
+    if lines:
+        out = json.loads(lines[-1])
+        t_pk = out["seconds_per_call"]
         rows.append(("pykep propagate_lagrangian loop", 1 / t_pk, rate_hj * t_pk))
-        # agreement on the first states
-        err = max(np.linalg.norm(np.asarray(pk.propagate_lagrangian(rv=[x[i, :3], x[i, 3:]], tof=dt[i], mu=MU)[0])
-                                 - np.asarray(f(x[i], dt[i], MU))[:3]) for i in range(200))
+        mine = np.asarray(f(x[:200], dt[:200], MU))[:, :3]
+        err = np.max(np.linalg.norm(np.asarray(out["first_positions"]) - mine, axis=-1))
         print(f"max position difference vs pykep over 200 states: {err * 1e6:.3f} mm")
-    except Exception as exc:  # pykep is an optional peer
-        print(f"pykep unavailable: {exc}")
+    else:  # pykep is an optional peer
+        print(f"pykep unavailable: {child.stderr[-300:]}")
     print(f"\n{'method':36s} {'propagations/s':>16s} {'homa_jax speed-up':>18s}")
     for name, rate, ratio in rows:
         print(f"{name:36s} {rate:16,.0f} {ratio:17.1f}x")
 
 
+def pykep_child(n, m):
+    import pykep as pk
+
+    x, dt = random_states(n)  # the parent's states (same n, same seed)
+
+    def pk_loop():
+        for i in range(m):
+            pk.propagate_lagrangian(rv=[x[i, :3], x[i, 3:]], tof=dt[i], mu=MU)
+
+    first = [list(pk.propagate_lagrangian(rv=[x[i, :3], x[i, 3:]], tof=dt[i], mu=MU)[0]) for i in range(200)]
+    print(json.dumps({"seconds_per_call": best_of(pk_loop, 2) / m, "first_positions": first}), flush=True)
+
+
 if __name__ == "__main__":
-    main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
+    if "--pykep-child" in sys.argv:
+        pykep_child(*(int(a) for a in sys.argv[sys.argv.index("--pykep-child") + 1:][:2]))
+    else:
+        main(int(sys.argv[1]) if len(sys.argv) > 1 else 1_000_000)
