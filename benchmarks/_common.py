@@ -1,8 +1,10 @@
 """Helpers shared by the benchmarks: timing, machine description, peer loading in a subprocess-safe way."""
 from __future__ import annotations
 
+import json
 import os
 import platform
+import subprocess
 import sys
 import time
 
@@ -10,6 +12,15 @@ import time
 # package (which homa_jax imports). Every benchmark imports this module first; it takes the folder off.
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
+
+
+def child_json(*args, env=None):
+    """Run `python *args` and return the last line of its output that is a JSON object, or
+    {"error": the end of its stderr}. Peers run this way: pykep 3.0.1 aborts at interpreter exit after a
+    few hundred calls, which must not take the benchmark's own process down."""
+    child = subprocess.run([sys.executable, *map(str, args)], env=env, capture_output=True, text=True)
+    lines = [line for line in child.stdout.splitlines() if line.startswith("{")]
+    return json.loads(lines[-1]) if lines else {"error": child.stderr[-500:]}
 
 
 def best_of(fn, repeat=5):

@@ -3,10 +3,9 @@
 Run: python benchmarks/kepler.py [N]   (default N = 1,000,000 states). Prints throughput and ratios
 measured in the same run. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
 """
-from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
+from _common import best_of, child_json, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
 
 import json  # noqa: E402
-import subprocess  # noqa: E402
 import sys  # noqa: E402
 
 import jax  # noqa: E402
@@ -61,18 +60,15 @@ def main(n=1_000_000):
     m = 2000
     t_np = best_of(lambda: [numpy_kepler_one(x[i], dt[i]) for i in range(m)], 2) / m
     rows = [("homa_jax kepler (jit, batch)", rate_hj, 1.0), ("NumPy loop, same algorithm", 1 / t_np, rate_hj * t_np)]
-    # pykep in its own process: pykep 3.0.1 aborts at interpreter exit after a few hundred calls
-    child = subprocess.run([sys.executable, __file__, "--pykep-child", str(n), str(m)], capture_output=True, text=True)
-    lines = [line for line in child.stdout.splitlines() if line.startswith("{")]
-    if lines:
-        out = json.loads(lines[-1])
+    out = child_json(__file__, "--pykep-child", n, m)  # pykep in its own process: see `child_json`
+    if "error" not in out:
         t_pk = out["seconds_per_call"]
         rows.append(("pykep propagate_lagrangian loop", 1 / t_pk, rate_hj * t_pk))
         mine = np.asarray(f(x[:200], dt[:200], MU))[:, :3]
         err = np.max(np.linalg.norm(np.asarray(out["first_positions"]) - mine, axis=-1))
         print(f"max position difference vs pykep over 200 states: {err * 1e6:.3f} mm")
     else:  # pykep is an optional peer
-        print(f"pykep unavailable: {child.stderr[-300:]}")
+        print(f"pykep unavailable: {out['error'][-300:]}")
     print(f"\n{'method':36s} {'propagations/s':>16s} {'homa_jax speed-up':>18s}")
     for name, rate, ratio in rows:
         print(f"{name:36s} {rate:16,.0f} {ratio:17.1f}x")

@@ -142,20 +142,16 @@ def main():
         print(json.dumps({"devices": jax.device_count(), **homa_rates([10**6], sharded=True)}))
         return
     if "--peers-child" in sys.argv:
-        # its own process: pykep 3.0.1 aborts at interpreter exit ("corrupted double-linked list") after a
-        # few hundred lambert_problem calls, even alone in a process; here only after its results are out
-        print(json.dumps(peer_rates()), flush=True)
+        print(json.dumps(peer_rates()), flush=True)  # in its own process: see `child_json`
         return
-    from _common import machine
+    from _common import child_json, machine
 
     print(f"machine: {machine()}")
     single = homa_rates([10**3, 10**5, 10**6])
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     child = subprocess.run([sys.executable, __file__, "--sharded-child"], env=env, capture_output=True, text=True)
     sharded = json.loads(child.stdout.strip().splitlines()[-1]) if child.returncode == 0 else {}
-    child = subprocess.run([sys.executable, __file__, "--peers-child"], capture_output=True, text=True)
-    lines = [line for line in child.stdout.splitlines() if line.startswith("{")]
-    peers = json.loads(lines[-1]) if lines else {"peers_error": child.stderr[-500:]}
+    peers = child_json(__file__, "--peers-child")
     ratio = gradient_ratio()
     mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
 

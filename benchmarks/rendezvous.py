@@ -12,7 +12,6 @@ import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing th
 
 import json
 import os
-import subprocess
 import sys
 import tempfile
 import time
@@ -153,17 +152,14 @@ def main():
     if "--pygmo-child" in sys.argv:
         pygmo_child(int(sys.argv[sys.argv.index("--pygmo-child") + 1]), float(sys.argv[-1]))
         return
-    from _common import machine
+    from _common import child_json, machine
 
     print(f"machine: {machine()}")
     result, first, rate, grad_ratio = homa_side()
     budget = result.evaluations
     if "--pygmo-evals" in sys.argv:
         budget = int(sys.argv[sys.argv.index("--pygmo-evals") + 1])
-    child = subprocess.run([sys.executable, __file__, "--pygmo-child", str(budget), str(result.total_dv)],
-                           capture_output=True, text=True)
-    lines = [l for l in child.stdout.splitlines() if l.startswith("{")]
-    pg_out = json.loads(lines[-1]) if lines else {"error": child.stderr[-500:]}
+    pg_out = child_json(__file__, "--pygmo-child", budget, result.total_dv)
     v = result.verification
     print(f"\nhoma_jax: total dv {result.total_dv:.4f} km/s, feasible {result.feasible} (miss {v['position_error_km']*1e3:.2g} m, "
           f"max impulse {v['max_impulse_km_s']:.6f} km/s, min perigee {v['min_perigee_km']:.1f} km)")
