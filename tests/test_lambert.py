@@ -159,10 +159,10 @@ def test_zero_revolution_root_is_found_everywhere():
     # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
     # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
     # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
-    from homa_jax.lambert.izzo import _initial_guess, _x_solver, time_of_flight
+    from homa_jax.lambert.izzo import _root, time_of_flight
 
     lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
-    x, converged = jax.jit(lambda a, b: _x_solver(0)(a, b, _initial_guess(a, b, 0, True)))(lam, T)
+    x, _, _, converged = jax.jit(lambda a, b: _root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
     assert bool(jnp.all(converged))
     residual = jnp.abs(time_of_flight(x, lam, 0) / T - 1)
     assert float(jnp.max(residual)) < 1e-9
@@ -173,16 +173,15 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
     # just above T_min the two roots straddle x_min and the paper's guesses could start on the wrong side
     # (0.1% of such lanes, left branch, failed): over the lambda grid and T from 1e-6 to 1 above T_min,
     # where T < T(0) (T_min is computed there) both roots must be found, one on each side of x_min
-    from homa_jax.lambert.izzo import _initial_guess, _x_solver, minimum_time_of_flight, time_of_flight
+    from homa_jax.lambert.izzo import _root, minimum_time_of_flight, time_of_flight
 
     @jax.jit
     def roots(lam, T):
         x_min, t_min = minimum_time_of_flight(lam, revs)
         T = t_min * T
         known = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
-        out = [_x_solver(revs)(lam, T, _initial_guess(lam, T, revs, right, (x_min, t_min, known)))
-               for right in (False, True)]
-        return known, x_min, T, out
+        out = [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
+        return known, x_min, T, [(x, ok) for x, _, _, ok in out]
 
     lam, factor = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID[1:-1], 1 + np.logspace(-6, 0, 61)))
     known, x_min, T, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, factor)
