@@ -373,7 +373,8 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
 
     plain = solve()
     assert plain[2].sum() > 500
-    # blocks of 92 lanes (the last padded); then only 8 lanes gathered, fewer than move (20-30 here)
+    # parts of 500 and 501 lanes in blocks of 100 and 84 (a multiple of _ALIGN, the last block padded);
+    # then only 8 lanes gathered, fewer than move (20-30 here)
     for block, fraction, least in ((100, 1 / 8, 64), (10**9, 0.0, 8)):
         monkeypatch.setattr(izzo, "_BLOCK", block)
         monkeypatch.setattr(izzo, "_TAIL_FRACTION", fraction)
