@@ -387,6 +387,39 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
             assert np.max(np.linalg.norm(a - b, axis=-1)[ok] / np.linalg.norm(b, axis=-1)[ok]) < 1e-14
 
 
+@pytest.mark.parametrize("revs", [0, 2])
+def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch, revs):
+    # above _BLOCK lanes each part of the batch computes its own tangents (split with lax.split, whose
+    # transpose is a concatenation): forward and reverse mode must give the plain batch's derivatives
+    from homa_jax.lambert import izzo
+
+    d = pykep_reference
+    n = 1001
+    r1, r2, tof = d["r1"][:n], d["r2"][:n], d["tof"][:n] * (1 + 3 * revs)
+    mu = MU * np.ones(n)  # per lane, so that its tangent is split with the rest
+    tangents = tuple(np.random.default_rng(3).normal(size=np.shape(a)) for a in (r1, r2, tof, mu))
+
+    def cost(a, b, t, m):
+        v1, v2 = hj.lambert(a, b, t, m, revs=revs)
+        ok = jnp.isfinite(v1[:, 0])
+        return jnp.sum(jnp.where(ok, jnp.linalg.norm(jnp.where(ok[:, None], v1, 0.0), axis=-1)
+                                 + jnp.linalg.norm(jnp.where(ok[:, None], v2, 0.0), axis=-1), 0.0))
+
+    def derivatives():
+        value, grads = jax.jit(jax.value_and_grad(cost, argnums=(0, 1, 2, 3)))(r1, r2, tof, mu)
+        _, tangent = jax.jit(lambda *a: jax.jvp(lambda *p: hj.lambert(*p, revs=revs), a, tangents))(r1, r2, tof, mu)
+        return [np.asarray(value)] + [np.asarray(g) for g in grads] + [np.asarray(t) for t in tangent]
+
+    plain = derivatives()
+    monkeypatch.setattr(izzo, "_BLOCK", 100)  # parts of 500 and 501 lanes, each in blocks
+    split = derivatives()
+    assert np.isfinite(plain[0]) and np.count_nonzero(plain[3]) > 500
+    for a, b in zip(split, plain):
+        finite = np.isfinite(b)
+        np.testing.assert_array_equal(np.isfinite(a), finite)
+        np.testing.assert_allclose(a[finite], b[finite], rtol=1e-12, atol=1e-12 * np.abs(b[finite]).max())
+
+
 def test_float32_inputs_are_promoted():
     v1, _ = hj.lambert(np.array([7000.0, 0, 0], np.float32), np.array([0, 9000.0, 0], np.float32),
                        np.float32(3000.0), MU)

@@ -511,36 +511,58 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
     return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), scalars
 
 
-def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs):
-    """(v1, v2, ok) and the scalars the derivative rule needs, for a batch of any shape; see `lambert_izzo`.
+def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
+    """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
+    also their (dv1, dv2) (`_tangent_lanes`).
 
     Above _BLOCK lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
     runtime runs independent operations side by side (few single operations are split across threads),
-    so both cores stay busy, also through the loops over the blocks and their tails."""
+    so both cores stay busy, also through the loops over the blocks and their tails. Each part also
+    computes its own tangents: computed on the whole batch from the parts' concatenated scalars, the
+    loops that assemble dv1 and dv2 were not vectorised (a reverse-mode gradient at 10^5 lanes: 3.15 ->
+    2.87 forward passes, same process)."""
+
+    def solve(r1, r2, tof, mu, prograde, right, *tangents):
+        out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs)
+        if not tangents:
+            return out
+        return out, _tangent_lanes(q, out[2], r1, r2, tof, mu, *tangents, revs)
+
     shape = tof.shape
     n = tof.size
+    lanes = [r1, r2, tof, mu, prograde, right] + list(tangents or ())
     if n <= _BLOCK or _explicitly_sharded(tof):
-        return _solve_lanes(r1, r2, tof, mu, prograde, right, revs)
-    flat = [r1.reshape(n, 3), r2.reshape(n, 3), tof.reshape(n)]
-    flat += [jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) > 0 else a for a in (mu, prograde, right)]
-    cut = [n * k // _SPLIT for k in range(_SPLIT + 1)]
-    parts = [_solve_lanes(*(a[cut[i]:cut[i + 1]] if jnp.ndim(a) > 0 else a for a in flat), revs) for i in range(_SPLIT)]
+        return solve(*lanes)
+    per_lane = [k for k, a in enumerate(lanes) if jnp.ndim(a) > 0]  # mu, prograde, right, dmu may be scalars
+    flat = [jnp.broadcast_to(a, shape + a.shape[len(shape):]).reshape((n,) + a.shape[len(shape):])
+            if k in per_lane else a for k, a in enumerate(lanes)]
+    # lax.split rather than slices: its transpose (in a reverse-mode gradient) is one concatenation, a
+    # slice's is a zero-padded copy of the whole batch per part
+    sizes = [n * (k + 1) // _SPLIT - n * k // _SPLIT for k in range(_SPLIT)]
+    pieces = [lax.split(a, sizes) if k in per_lane else [a] * _SPLIT for k, a in enumerate(flat)]
+    parts = [solve(*(p[i] for p in pieces)) for i in range(_SPLIT)]
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs).reshape(shape + xs[0].shape[1:]), *parts)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(6,))
 def _lambert(r1, r2, tof, mu, prograde, right, revs):
-    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)[0]
+    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)
 
 
 @_lambert.defjvp
 def _lambert_jvp(revs, primals, tangents):
-    """Derivative of the solution through a handful of scalars per lane: the implicit function theorem
-    gives dx from dlambda and dT (`_root_tangent`, as in `_x_solver`), and the velocities follow from
-    `_velocity_coefficients`; the vector geometry of the forward pass is never differentiated."""
+    """Derivative of the solution through a handful of scalars per lane (`_tangent_lanes`); the vector
+    geometry of the forward pass is never differentiated."""
     r1, r2, tof, mu, prograde, right = primals
     dr1, dr2, dtof, dmu, _, _ = tangents
-    (v1, v2, ok), q = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)
+    (v1, v2, ok), (dv1, dv2) = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=(dr1, dr2, dtof, dmu))
+    return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
+
+
+def _tangent_lanes(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs):
+    """(dv1, dv2) from the tangents of r1, r2, tof and mu, given the scalars q of the solution: the implicit
+    function theorem gives dx from dlambda and dT (`_root_tangent`, as in `_x_solver`), and the velocities
+    follow from `_velocity_coefficients`."""
     p1, p2, d1, d2 = (_components(a) for a in (r1, r2, dr1, dr2))
     x, lam, T, r1n, r2n, c, s, hn = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn"))
     rr = r1n * r2n
@@ -565,7 +587,7 @@ def _lambert_jvp(revs, primals, tangents):
                      for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
     dv2 = jnp.stack([jnp.where(ok, da2 * a + a2 * da + db2 * b + b2 * db, 0.0)
                      for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
-    return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
+    return dv1, dv2
 
 
 def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False):
