@@ -4,8 +4,10 @@ Run: python benchmarks/lambert.py
 Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6, 2-revolution solves, the same on
 2 host devices (the batch sharded with jax.sharding; run in a subprocess because the device count is
 fixed when JAX starts), reverse-mode gradient cost over the forward cost, and the compiled temporary
-memory per batch size (linear growth expected). pykep and lamberthub are called in Python loops, as a
-user of those libraries would. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
+memory per batch size (linear growth expected). At 10^6 also the page faults per call and the rate with
+glibc's malloc told to keep freed memory (`KEEP_FREED_MEMORY`, in a subprocess): XLA allocates the
+buffers of each call afresh, and the kernel's zeroing of their pages is a large part of a call there.
+pykep and lamberthub are called in Python loops, as a user of those libraries would. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
 """
 import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
 
@@ -46,6 +48,26 @@ def time_jax(f, *args, repeat=3, min_seconds=0.3):
     return best
 
 
+# glibc's malloc environment: never return freed memory to the kernel (no mmap for large blocks, no trimming,
+# one arena shared by XLA's threads), so each call reuses the pages of the one before
+KEEP_FREED_MEMORY = {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(10**12), "MALLOC_ARENA_MAX": "1"}
+
+
+def page_faults_per_call(f, *args, calls=3):
+    """Minor page faults (fresh pages mapped by the kernel) per call of f, or None where not measurable."""
+    try:
+        import resource
+    except ImportError:  # not a Unix
+        return None
+    import jax
+
+    jax.block_until_ready(f(*args))
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(calls):
+        jax.block_until_ready(f(*args))
+    return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / calls
+
+
 def homa_rates(sizes, sharded=False):
     import jax
     import jax.numpy as jnp
@@ -64,7 +86,9 @@ def homa_rates(sizes, sharded=False):
         put = jnp.asarray
     for n in sizes:
         r1, r2, tof = (put(x) for x in problems(n))
-        out[f"0rev_{n}"] = n / time_jax(f0, r1, r2, tof)
+        # best of 8 at 10^6: malloc's free lists take a few calls to settle there (see KEEP_FREED_MEMORY)
+        out[f"0rev_{n}"] = n / time_jax(f0, r1, r2, tof, repeat=8 if n >= 10**6 else 3)
+        out[f"faults_{n}"] = page_faults_per_call(f0, r1, r2, tof)
     r1, r2, tof = (put(x) for x in problems(10**5))
     out["2rev_100000"] = 10**5 / time_jax(f2, r1, r2, tof * 4)
     return out
@@ -141,6 +165,9 @@ def main():
 
         print(json.dumps({"devices": jax.device_count(), **homa_rates([10**6], sharded=True)}))
         return
+    if "--allocator-child" in sys.argv:
+        print(json.dumps(homa_rates([10**6])))
+        return
     if "--peers-child" in sys.argv:
         print(json.dumps(peer_rates()), flush=True)  # in its own process: see `child_json`
         return
@@ -151,6 +178,7 @@ def main():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     child = subprocess.run([sys.executable, __file__, "--sharded-child"], env=env, capture_output=True, text=True)
     sharded = json.loads(child.stdout.strip().splitlines()[-1]) if child.returncode == 0 else {}
+    kept = child_json(__file__, "--allocator-child", env=dict(os.environ, **KEEP_FREED_MEMORY))
     peers = child_json(__file__, "--peers-child")
     ratio = gradient_ratio()
     mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
@@ -160,6 +188,9 @@ def main():
     for key, label in [("0rev_1000", "homa_jax 0-rev, batch 10^3"), ("0rev_100000", "homa_jax 0-rev, batch 10^5"),
                        ("0rev_1000000", "homa_jax 0-rev, batch 10^6")]:
         print(f"{label:46s} {single[key]:14,.0f} {single[key] / pk_rate:9.1f}x")
+    if "0rev_1000000" in kept:
+        r = kept["0rev_1000000"]
+        print(f"{'homa_jax 0-rev, batch 10^6, malloc keeps memory':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
     if sharded:
         r = sharded["0rev_1000000"]
         print(f"{'homa_jax 0-rev, batch 10^6, 2 host devices':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
@@ -170,7 +201,11 @@ def main():
     for key in ("pykep", "pykep_2rev_all", "lamberthub"):
         if key in peers:
             print(f"{key + ' (Python loop)':46s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
-    print(f"\nreverse-mode gradient of sum(|v1|+|v2|) over forward, batch 10^5: {ratio:.2f}x")
+    faults = single.get("faults_1000000")
+    if faults is not None:
+        print(f"\npage faults per call at 10^6: {faults:,.0f} ({faults * 4096 / 1e6:.0f} MB of fresh pages); "
+              f"with malloc keeping memory: {kept.get('faults_1000000', float('nan')):,.0f}")
+    print(f"reverse-mode gradient of sum(|v1|+|v2|) over forward, batch 10^5: {ratio:.2f}x")
     print("compiled memory per problem (bytes): " + ", ".join(f"10^{int(np.log10(n))}: {b:.0f}" for n, b in mem.items()))
 
 
