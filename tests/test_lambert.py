@@ -405,14 +405,19 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
         return jnp.sum(jnp.where(ok, jnp.linalg.norm(jnp.where(ok[:, None], v1, 0.0), axis=-1)
                                  + jnp.linalg.norm(jnp.where(ok[:, None], v2, 0.0), axis=-1), 0.0))
 
-    def derivatives():
-        value, grads = jax.jit(jax.value_and_grad(cost, argnums=(0, 1, 2, 3)))(r1, r2, tof, mu)
-        _, tangent = jax.jit(lambda *a: jax.jvp(lambda *p: hj.lambert(*p, revs=revs), a, tangents))(r1, r2, tof, mu)
+    @jax.jit
+    def derivatives(*args):  # one compilation for both modes
+        value, grads = jax.value_and_grad(cost, argnums=(0, 1, 2, 3))(*args)
+        return value, grads, jax.jvp(lambda *p: hj.lambert(*p, revs=revs), args, tangents)[1]
+
+    def derivatives_now():
+        derivatives.clear_cache()  # _BLOCK is read when tracing
+        value, grads, tangent = derivatives(r1, r2, tof, mu)
         return [np.asarray(value)] + [np.asarray(g) for g in grads] + [np.asarray(t) for t in tangent]
 
-    plain = derivatives()
+    plain = derivatives_now()
     monkeypatch.setattr(izzo, "_BLOCK", 100)  # parts of 500 and 501 lanes, each in blocks
-    split = derivatives()
+    split = derivatives_now()
     assert np.isfinite(plain[0]) and np.count_nonzero(plain[3]) > 500
     for a, b in zip(split, plain):
         finite = np.isfinite(b)
