@@ -387,11 +387,13 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
             assert np.max(np.linalg.norm(a - b, axis=-1)[ok] / np.linalg.norm(b, axis=-1)[ok]) < 1e-14
 
 
-@pytest.mark.parametrize("revs", [0, 2])
-def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch, revs):
+def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch):
     # above _BLOCK lanes each part of the batch computes its own tangents (split with lax.split, whose
-    # transpose is a concatenation): forward and reverse mode must give the plain batch's derivatives
+    # transpose is a concatenation): forward and reverse mode must give the plain batch's derivatives.
+    # The splitting does not depend on revs (derivatives for revs >= 1: the tests above), so revs = 0 here
     from homa_jax.lambert import izzo
+
+    revs = 0
 
     d = pykep_reference
     n = 1001
