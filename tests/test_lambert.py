@@ -393,16 +393,14 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
     # The splitting does not depend on revs (derivatives for revs >= 1: the tests above), so revs = 0 here
     from homa_jax.lambert import izzo
 
-    revs = 0
-
     d = pykep_reference
     n = 1001
-    r1, r2, tof = d["r1"][:n], d["r2"][:n], d["tof"][:n] * (1 + 3 * revs)
+    r1, r2, tof = d["r1"][:n], d["r2"][:n], d["tof"][:n]
     mu = MU * np.ones(n)  # per lane, so that its tangent is split with the rest
     tangents = tuple(np.random.default_rng(3).normal(size=np.shape(a)) for a in (r1, r2, tof, mu))
 
     def cost(a, b, t, m):
-        v1, v2 = hj.lambert(a, b, t, m, revs=revs)
+        v1, v2 = hj.lambert(a, b, t, m)
         ok = jnp.isfinite(v1[:, 0])
         return jnp.sum(jnp.where(ok, jnp.linalg.norm(jnp.where(ok[:, None], v1, 0.0), axis=-1)
                                  + jnp.linalg.norm(jnp.where(ok[:, None], v2, 0.0), axis=-1), 0.0))
@@ -410,7 +408,7 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
     @jax.jit
     def derivatives(*args):  # one compilation for both modes
         value, grads = jax.value_and_grad(cost, argnums=(0, 1, 2, 3))(*args)
-        return value, grads, jax.jvp(lambda *p: hj.lambert(*p, revs=revs), args, tangents)[1]
+        return value, grads, jax.jvp(hj.lambert, args, tangents)[1]
 
     def derivatives_now():
         derivatives.clear_cache()  # _BLOCK is read when tracing

@@ -48,7 +48,7 @@ _TAIL_MIN = 64
 _BLOCK = 65536
 _SPLIT = 2
 # lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary
-# (unaligned blocks cost 15 % at 10^6 + 1 lanes)
+# (unaligned blocks cost 13 % at 10^6 + 1 lanes)
 _ALIGN = 4
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
