@@ -7,13 +7,13 @@ fixed when JAX starts), reverse-mode gradient cost over the forward cost, and th
 memory per batch size (linear growth expected). At 10^6 also the page faults per call and the rate with
 glibc's malloc told to keep freed memory (`KEEP_FREED_MEMORY`, in a subprocess): XLA allocates the
 buffers of each call afresh, and the kernel's zeroing of their pages is a large part of a call there.
-pykep and lamberthub are called in Python loops, as a user of those libraries would. pykep 3.0.1 needs the import fix in BENCHMARKS.md.
+pykep and lamberthub are called in Python loops, as a user of those libraries would. pykep 3.0.1 needs
+the import fix in BENCHMARKS.md.
 """
 import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
 
 import json
 import os
-import subprocess
 import sys
 import time
 
@@ -176,8 +176,7 @@ def main():
     print(f"machine: {machine()}")
     single = homa_rates([10**3, 10**5, 10**6])
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    child = subprocess.run([sys.executable, __file__, "--sharded-child"], env=env, capture_output=True, text=True)
-    sharded = json.loads(child.stdout.strip().splitlines()[-1]) if child.returncode == 0 else {}
+    sharded = child_json(__file__, "--sharded-child", env=env)  # {"error": ...} if it failed
     kept = child_json(__file__, "--allocator-child", env=dict(os.environ, **KEEP_FREED_MEMORY))
     peers = child_json(__file__, "--peers-child")
     ratio = gradient_ratio()
@@ -191,12 +190,12 @@ def main():
     if "0rev_1000000" in kept:
         r = kept["0rev_1000000"]
         print(f"{'homa_jax 0-rev, batch 10^6, malloc keeps memory':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
-    if sharded:
+    if "0rev_1000000" in sharded:
         r = sharded["0rev_1000000"]
         print(f"{'homa_jax 0-rev, batch 10^6, 2 host devices':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
     print(f"{'homa_jax 2-rev (one branch), batch 10^5':46s} {single['2rev_100000']:14,.0f} "
           f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
-    if sharded:
+    if "2rev_100000" in sharded:
         print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':46s} {sharded['2rev_100000']:14,.0f}")
     for key in ("pykep", "pykep_2rev_all", "lamberthub"):
         if key in peers:
