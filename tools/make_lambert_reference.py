@@ -50,16 +50,15 @@ def near_degenerate_geometries(rng, n):
 def make(name, geometries, n, seed):
     rng = np.random.default_rng(seed)
     r1, r2 = geometries(rng, n)
-    N = n
     c = np.linalg.norm(r2 - r1, axis=1)
     s = 0.5 * (np.linalg.norm(r1, axis=1) + np.linalg.norm(r2, axis=1) + c)
-    tof = np.exp(rng.uniform(np.log(0.05), np.log(4.0), N)) * 2 * np.pi * np.sqrt((s / 2) ** 3 / MU)
-    cw = rng.random(N) < 0.5
-    k = 1 + 2 * MAX_REVS
-    v1 = np.full((N, k, 3), np.nan)
-    v2 = np.full((N, k, 3), np.nan)
+    tof = np.exp(rng.uniform(np.log(0.05), np.log(4.0), n)) * 2 * np.pi * np.sqrt((s / 2) ** 3 / MU)
+    cw = rng.random(n) < 0.5
+    width = 1 + 2 * MAX_REVS  # [0 rev, 1 left, 1 right, 2 left, 2 right]
+    v1 = np.full((n, width, 3), np.nan)
+    v2 = np.full((n, width, 3), np.nan)
     dropped = 0
-    for i in range(N):
+    for i in range(n):
         lp = pk.lambert_problem(r0=r1[i], r1=r2[i], tof=tof[i], mu=MU, cw=bool(cw[i]), multi_revs=MAX_REVS)
         for k, (a, b) in enumerate(zip(lp.v0, lp.v1)):
             landed = np.asarray(pk.propagate_lagrangian(rv=[r1[i], a], tof=tof[i], mu=MU)[0])
@@ -69,7 +68,7 @@ def make(name, geometries, n, seed):
                 dropped += 1
     out = DATA / name
     np.savez_compressed(out, r1=r1, r2=r2, tof=tof, cw=cw, mu=MU, v1=v1, v2=v2)
-    print(f"wrote {out}: {N} problems, solutions per revs: {np.isfinite(v1[:, :, 0]).sum(0)}, {dropped} pykep solutions dropped (they miss r2)")
+    print(f"wrote {out}: {n} problems, solutions per revs: {np.isfinite(v1[:, :, 0]).sum(0)}, {dropped} pykep solutions dropped (they miss r2)")
 
 
 if __name__ == "__main__":
