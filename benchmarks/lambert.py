@@ -131,17 +131,19 @@ def memory_per_size(sizes):
 
 def peer_rates(m=3000):
     r1, r2, tof = problems(m)
+    # pykep gets Python lists: it converts them faster than numpy rows (4.1 against 5.2 us per call)
+    l1, l2, lt = (a.tolist() for a in (r1, r2, tof))
     rates = {}
     try:
         import pykep as pk
 
         t = time.perf_counter()
         for i in range(m):
-            pk.lambert_problem(r0=r1[i], r1=r2[i], tof=tof[i], mu=MU, cw=False, multi_revs=0)
+            pk.lambert_problem(r0=l1[i], r1=l2[i], tof=lt[i], mu=MU, cw=False, multi_revs=0)
         rates["pykep"] = m / (time.perf_counter() - t)
         t = time.perf_counter()
         for i in range(m):
-            pk.lambert_problem(r0=r1[i], r1=r2[i], tof=4 * tof[i], mu=MU, cw=False, multi_revs=2)
+            pk.lambert_problem(r0=l1[i], r1=l2[i], tof=4 * lt[i], mu=MU, cw=False, multi_revs=2)
         rates["pykep_2rev_all"] = m / (time.perf_counter() - t)
     except Exception as exc:
         rates["pykep_error"] = str(exc)
