@@ -192,6 +192,32 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
     assert bool(jnp.all(jnp.where(known, (x_left < x_min) & (x_min < x_right), True)))
 
 
+@pytest.mark.parametrize("revs", [1, 2])
+def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(revs):
+    # |lambda| within 1e-5 of 1 (r1 and r2 metres apart), T just above T(0): y = sqrt(1 - lambda^2 (1 - x^2))
+    # has a near-kink at x = 0, and Householder's steps crossed it. For 1 revolution 0.5 % of such lanes
+    # found no left-branch root and 30 % found the right branch's instead (the same solution twice). Every
+    # lane must find its root, on its own side of x_min, with T(x) = T to 1e-9
+    from homa_jax.lambert.izzo import _root, minimum_time_of_flight, time_of_flight
+
+    d = np.geomspace(1e-14, 1e-5, 40)
+    lam, factor = (a.ravel() for a in np.meshgrid(np.concatenate([1 - d, d - 1]), 1 + np.geomspace(1e-9, 0.2, 40)))
+
+    @jax.jit
+    def roots(lam, factor):
+        T = time_of_flight(jnp.zeros_like(lam), lam, revs) * factor
+        x_min = minimum_time_of_flight(lam, revs)[0]
+        out = [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
+        return T, x_min, [(x, ok) for x, _, _, ok in out]
+
+    lam = jnp.asarray(lam)
+    T, x_min, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, jnp.asarray(factor))
+    for x, ok in ((x_left, ok_left), (x_right, ok_right)):
+        assert bool(jnp.all(ok))
+        assert float(jnp.max(jnp.abs(time_of_flight(x, lam, revs) / T - 1))) < 1e-9
+    assert bool(jnp.all((x_left <= x_min) & (x_min <= x_right)))
+
+
 def test_battin_polynomial_is_the_hypergeometric_series():
     # the fitted polynomial for 2F1(3, 1; 5/2; S1) against the series itself, summed term by term to 60
     # terms in Python floats (|S1| <= 0.1: the terms fall below 1e-60)

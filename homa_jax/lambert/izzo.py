@@ -56,6 +56,9 @@ _X_STOP = (1e-5, 1e-8)
 # T_min: after a Halley step below _HALLEY_STOP the cubic iteration leaves x within 1e-20 of the minimum;
 # at most _HALLEY_TMIN steps (plain, bracketed: room for the bisection steps)
 _HALLEY_TMIN, _HALLEY_STOP = (12, 40), 1e-9
+# the bracketed retry of unconverged multi-revolution roots: at most this many steps (bisection halves a
+# bracket of width 1 to 1e-15 in 50), until a step or the bracket is below _BRACKETED_STOP
+_BRACKETED_STEPS, _BRACKETED_STOP = 80, 1e-13
 
 
 def _y(x, lam):
@@ -249,6 +252,47 @@ def _householder(x0, lam, T_target, revs):
     return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
 
+def _bracketed_retry(x, converged, lam, T_target, split, right, revs):
+    """Safeguarded Newton iterations on the lanes Householder's steps left unconverged or on the other
+    branch's side of `split` (revs >= 1); (x, converged).
+
+    T(x) is monotonic on each branch's interval: decreasing on (-1, split) (left), increasing on (split, 1)
+    (right), split = x_min where T_min was computed and 0 elsewhere (there T >= T(0), so the left root is
+    at most 0 and the right one at least 0, whichever side of 0 x_min lies). Each step narrows a bracket
+    of the root, starting from its middle; a Newton step that would leave it, or that follows a step which
+    did not halve it, is replaced by bisection (so the bracket at least halves every two steps: Newton's
+    steps crawl near the ends, where T grows as (1 -+ x)^(-3/2)). Householder's steps need this only next
+    to the near-kink of y = sqrt(1 - lambda^2 (1 - x^2)) at x = 0 for |lambda| within about 1e-6 of 1 (a few
+    metres between r1 and r2, one revolution or more), where they cross it: on a grid there, 1,198 of
+    240,000 left-branch lanes found no root and 73,086 found the right branch's. A loop that costs
+    nothing while no lane needs it."""
+    retry = ~converged | jnp.where(right, x < split, x > split)
+    lo, hi = jnp.where(right, split, -1.0), jnp.where(right, 1.0, split)
+    x = jnp.where(retry, 0.5 * (lo + hi), x)
+
+    def cond(carry):
+        i, *_, done = carry
+        return (i < _BRACKETED_STEPS) & jnp.any(retry & ~done)
+
+    def body(carry):
+        i, x, lo, hi, bisect, _ = carry
+        T = time_of_flight(x, lam, revs)
+        f = T - T_target
+        d1 = _tof_derivatives(x, T, lam)[0]
+        width = hi - lo
+        root_above = (f > 0) != right  # T decreases on the left branch's interval, increases on the right's
+        lo, hi = jnp.where(root_above, x, lo), jnp.where(root_above, hi, x)
+        newton = x - f / jnp.where(d1 != 0, d1, 1.0)
+        use_newton = ~bisect & (d1 != 0) & (newton > lo) & (newton < hi)  # False where not finite
+        x_new = jnp.where(retry, jnp.where(use_newton, newton, 0.5 * (lo + hi)), x)
+        done = ((jnp.abs(x_new - x) <= _BRACKETED_STOP) & (jnp.abs(f) <= 1e-9 * T_target)) | (hi - lo <= _BRACKETED_STOP)
+        return i + 1, x_new, lo, hi, hi - lo > 0.5 * width, done
+
+    start = (0, x, lo, hi, jnp.zeros_like(retry), ~retry)
+    _, x, _, _, _, done = lax.while_loop(cond, body, start)
+    return x, jnp.where(retry, done, converged)
+
+
 # the long-transfer guess's constant: T -> pi / (2 (1 + x))^(3/2) as x -> -1
 _LONG_K = np.pi / 2.0**1.5
 # below (1 + _NEAR_MIN) T_min the multi-revolution guess starts from the parabola at the minimum of T
@@ -358,21 +402,24 @@ def _root_tangent(x, lam, T, dlam, dT, revs):
 
 @lru_cache(maxsize=None)
 def _x_solver(revs: int):
-    """(x, converged)(lambda, T, x0) for `revs` revolutions, from the initial guess x0 (which picks the
-    branch); x is differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
+    """(x, converged)(lambda, T, x0, split, right) for `revs` revolutions, from the initial guess x0, on the
+    branch `right` whose interval ends at `split` (see `_bracketed_retry`); x is differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
     dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
     sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
     operations instead of a pass through T. The solver itself is never differentiated."""
 
     @jax.custom_jvp
-    def solve(lam, T, x0):
-        return _householder(x0, lam, T, revs)
+    def solve(lam, T, x0, split, right):
+        x, converged = _householder(x0, lam, T, revs)
+        if revs == 0:  # T(x) is monotonic over the whole domain, and every lane converges (tested)
+            return x, converged
+        return _bracketed_retry(x, converged, lam, T, split, right, revs)
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
-        lam, T, x0 = primals
-        dlam, dT, _ = tangents  # the root does not depend on where the iteration starts
-        x, converged = solve(lam, T, x0)
+        lam, T, x0, split, right = primals
+        dlam, dT = tangents[:2]  # the root does not depend on where the iteration starts
+        x, converged = solve(lam, T, x0, split, right)
         dx = _root_tangent(x, lam, T, dlam, dT, revs)
         return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
 
@@ -424,15 +471,17 @@ def _geometry(p1, p2, tof, mu, prograde):
 def _root(lam, T, ok, right, revs):
     """(x, lambda, T, ok): the root x where ok (0 elsewhere), lambda and T with a well-posed dummy problem
     where not ok, and ok also False where revs is too high for T or no root was found."""
-    minimum = None
+    minimum, split = None, jnp.zeros_like(lam)
     if revs > 0:
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
         needed = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
         x_min, t_min = minimum_time_of_flight(lam, revs, needed=needed)
         ok = ok & (T >= t_min)
+        split = x_min  # 0 where T_min was not needed
         minimum = (x_min, t_min, needed & ok)
     lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
-    x, converged = _x_solver(revs)(lam_s, T_s, _initial_guess(lam_s, T_s, revs, right, minimum))
+    x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
+    x, converged = _x_solver(revs)(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
     ok = ok & converged & jnp.isfinite(x)
     return jnp.where(ok, x, 0.0), lam_s, T_s, ok
 
