@@ -5,8 +5,9 @@ Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6, 2-revoluti
 2 host devices (the batch sharded with jax.sharding; run in a subprocess because the device count is
 fixed when JAX starts), reverse-mode gradient cost over the forward cost, and the compiled temporary
 memory per batch size (linear growth expected). At 10^6 also the page faults per call and the rate with
-glibc's malloc told to keep freed memory (`KEEP_FREED_MEMORY`, in a subprocess): XLA allocates the
-buffers of each call afresh, and the kernel's zeroing of their pages is a large part of a call there.
+glibc's malloc told to keep freed memory (`KEEP_FREED_MEMORY`, in a subprocess) and with the function
+compiled to split its temporary memory (`SPLIT_HEAPS`): XLA allocates the buffers of each call afresh,
+and the kernel's zeroing of their pages is a large part of a call there.
 pykep and lamberthub are called in Python loops, as a user of those libraries would. pykep 3.0.1 needs
 the import fix in BENCHMARKS.md.
 """
@@ -51,6 +52,10 @@ def time_jax(f, *args, repeat=3, min_seconds=0.3):
 # glibc's malloc environment: never return freed memory to the kernel (no mmap for large blocks, no trimming,
 # one arena shared by XLA's threads), so each call reuses the pages of the one before
 KEEP_FREED_MEMORY = {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(10**12), "MALLOC_ARENA_MAX": "1"}
+# The same effect for one compiled function (and without changing the process's allocator): XLA splits
+# the call's temporary memory into blocks of at most 4 MB (one combined block otherwise, 80 MB at 10^6),
+# which malloc serves from memory it already holds instead of fresh pages
+SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
 
 
 def page_faults_per_call(f, *args, calls=3):
@@ -68,7 +73,7 @@ def page_faults_per_call(f, *args, calls=3):
     return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / calls
 
 
-def homa_rates(sizes, sharded=False):
+def homa_rates(sizes, sharded=False, split_heaps=False):
     import jax
     import jax.numpy as jnp
 
@@ -89,6 +94,10 @@ def homa_rates(sizes, sharded=False):
         # best of 8 at 10^6: malloc's free lists take a few calls to settle there (see KEEP_FREED_MEMORY)
         out[f"0rev_{n}"] = n / time_jax(f0, r1, r2, tof, repeat=8 if n >= 10**6 else 3)
         out[f"faults_{n}"] = page_faults_per_call(f0, r1, r2, tof)
+        if split_heaps and n >= 10**6:
+            f_heaps = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU), compiler_options=SPLIT_HEAPS)
+            out[f"0rev_{n}_heaps"] = n / time_jax(f_heaps, r1, r2, tof, repeat=8)
+            out[f"faults_{n}_heaps"] = page_faults_per_call(f_heaps, r1, r2, tof)
     r1, r2, tof = (put(x) for x in problems(10**5))
     out["2rev_100000"] = 10**5 / time_jax(f2, r1, r2, tof * 4)
     return out
@@ -176,7 +185,7 @@ def main():
     from _common import child_json, machine
 
     print(f"machine: {machine()}")
-    single = homa_rates([10**3, 10**5, 10**6])
+    single = homa_rates([10**3, 10**5, 10**6], split_heaps=True)
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     sharded = child_json(__file__, "--sharded-child", env=env)  # {"error": ...} if it failed
     kept = child_json(__file__, "--allocator-child", env=dict(os.environ, **KEEP_FREED_MEMORY))
@@ -189,6 +198,9 @@ def main():
     for key, label in [("0rev_1000", "homa_jax 0-rev, batch 10^3"), ("0rev_100000", "homa_jax 0-rev, batch 10^5"),
                        ("0rev_1000000", "homa_jax 0-rev, batch 10^6")]:
         print(f"{label:46s} {single[key]:14,.0f} {single[key] / pk_rate:9.1f}x")
+    if "0rev_1000000_heaps" in single:
+        r = single["0rev_1000000_heaps"]
+        print(f"{'homa_jax 0-rev, batch 10^6, temporaries in 4 MB':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
     if "0rev_1000000" in kept:
         r = kept["0rev_1000000"]
         print(f"{'homa_jax 0-rev, batch 10^6, malloc keeps memory':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
@@ -205,7 +217,8 @@ def main():
     faults = single.get("faults_1000000")
     if faults is not None:
         print(f"\npage faults per call at 10^6: {faults:,.0f} ({faults * 4096 / 1e6:.0f} MB of fresh pages); "
-              f"with malloc keeping memory: {kept.get('faults_1000000', float('nan')):,.0f}")
+              f"with malloc keeping memory: {kept.get('faults_1000000', float('nan')):,.0f}; "
+              f"temporaries in 4 MB: {single.get('faults_1000000_heaps', float('nan')):,.0f}")
     print(f"reverse-mode gradient of sum(|v1|+|v2|) over forward, batch 10^5: {ratio:.2f}x")
     print("compiled memory per problem (bytes): " + ", ".join(f"10^{int(np.log10(n))}: {b:.0f}" for n, b in mem.items()))
 
