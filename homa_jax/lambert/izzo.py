@@ -56,8 +56,9 @@ _X_STOP = (1e-5, 1e-8)
 # T_min: after a Halley step below _HALLEY_STOP the cubic iteration leaves x within 1e-20 of the minimum;
 # at most _HALLEY_TMIN steps (plain, bracketed: room for the bisection steps)
 _HALLEY_TMIN, _HALLEY_STOP = (12, 40), 1e-9
-# the bracketed retry of unconverged multi-revolution roots: at most this many steps (bisection halves a
-# bracket of width 1 to 1e-15 in 50), until a step or the bracket is below _BRACKETED_STOP
+# the bracketed retry of multi-revolution roots (`_bracketed_retry`): at most this many steps (bisection
+# halves a bracket of width 1 to 1e-15 in 50), until a step with T within 1e-9 of its target, or the
+# bracket, is below _BRACKETED_STOP
 _BRACKETED_STEPS, _BRACKETED_STOP = 80, 1e-13
 
 
@@ -403,8 +404,9 @@ def _root_tangent(x, lam, T, dlam, dT, revs):
 @lru_cache(maxsize=None)
 def _x_solver(revs: int):
     """(x, converged)(lambda, T, x0, split, right) for `revs` revolutions, from the initial guess x0, on the
-    branch `right` whose interval ends at `split` (see `_bracketed_retry`); x is differentiated by the implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as `_dtof_dx`, and
-    dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
+    branch `right` whose interval ends at `split` (see `_bracketed_retry`); x is differentiated by the
+    implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as
+    `_dtof_dx`, and dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
     sin psi = sqrt(1 - x^2) (y - lambda x); the same for every revs), so a derivative costs a few
     operations instead of a pass through T. The solver itself is never differentiated."""
 
