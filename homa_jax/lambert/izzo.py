@@ -85,18 +85,36 @@ _TAN_PI_8, _TAN_3PI_8 = np.sqrt(2.0) - 1.0, np.sqrt(2.0) + 1.0
 
 
 def _horner(coefficients, z):
-    """sum_k coefficients[k] z^k."""
-    total = coefficients[-1]
-    for c in coefficients[-2::-1]:
-        total = total * z + c
-    return total
+    """sum_k coefficients[k] z^k as two Horner chains evaluated side by side, the low half plus z^h times
+    the high half: each Horner step waits for the one before, and the CPU overlaps two independent
+    chains, so this halves the wait (4-6% faster solves than one chain, same process; Estrin's scheme was
+    as fast but lost a bit of accuracy). For |z| < 1 it is as accurate as one chain: the high half's
+    rounding is scaled by |z|^h."""
+    def chain(cs):
+        total = cs[-1]
+        for c in cs[-2::-1]:
+            total = total * z + c
+        return total
+
+    h = (len(coefficients) + 1) // 2
+    if h == len(coefficients):
+        return chain(coefficients)
+    return chain(coefficients[:h]) + lax.integer_pow(z, h) * chain(coefficients[h:])
+
+
+# the bits of sqrt(1/2): subtracting them from a float64's bits puts its exponent in the high bits and
+# leaves a mantissa in [1/sqrt 2, sqrt 2)
+_SQRT_HALF_BITS = int(np.float64(np.sqrt(0.5)).view(np.int64))
 
 
 def _mantissa_exponent(z):
-    """(m, e) with z = m 2^e, m in [1/sqrt 2, sqrt 2), e as a float: the reduction for logarithms."""
-    m, e = jnp.frexp(z)
-    up = m < np.sqrt(0.5)
-    return jnp.where(up, 2.0 * m, m), jnp.where(up, e - 1, e).astype(z.dtype)
+    """(m, e) with z = m 2^e, m in [1/sqrt 2, sqrt 2), e as a float, for z positive and normal (other
+    values give garbage, for lanes whose result is not used): the reduction for logarithms. Integer
+    arithmetic on the bits, a fifth of the operations of jnp.frexp, which also handles zero, subnormals
+    and infinities."""
+    bits = lax.bitcast_convert_type(z, jnp.int64)
+    e = (bits - _SQRT_HALF_BITS) >> 52
+    return lax.bitcast_convert_type(bits - (e << 52), z.dtype), e.astype(z.dtype)
 
 
 def _log2_guess(z):
