@@ -87,9 +87,9 @@ _TAN_PI_8, _TAN_3PI_8 = np.sqrt(2.0) - 1.0, np.sqrt(2.0) + 1.0
 def _horner(coefficients, z):
     """sum_k coefficients[k] z^k as two Horner chains evaluated side by side, the low half plus z^h times
     the high half: each Horner step waits for the one before, and the CPU overlaps two independent
-    chains, so this halves the wait (4-6% faster solves than one chain, same process; Estrin's scheme was
-    as fast but lost a bit of accuracy). For |z| < 1 it is as accurate as one chain: the high half's
-    rounding is scaled by |z|^h."""
+    chains, so this halves the wait (Estrin's scheme, which shortens the chains as much, made solves 4-6%
+    faster than one chain, same process, but lost a bit of accuracy). For |z| < 1 it is as accurate as
+    one chain: the high half's rounding is scaled by |z|^h."""
     def chain(cs):
         total = cs[-1]
         for c in cs[-2::-1]:
@@ -102,19 +102,18 @@ def _horner(coefficients, z):
     return chain(coefficients[:h]) + lax.integer_pow(z, h) * chain(coefficients[h:])
 
 
-# the bits of sqrt(1/2): subtracting them from a float64's bits puts its exponent in the high bits and
-# leaves a mantissa in [1/sqrt 2, sqrt 2)
-_SQRT_HALF_BITS = int(np.float64(np.sqrt(0.5)).view(np.int64))
-
-
 def _mantissa_exponent(z):
     """(m, e) with z = m 2^e, m in [1/sqrt 2, sqrt 2), e as a float, for z positive and normal (other
     values give garbage, for lanes whose result is not used): the reduction for logarithms. Integer
     arithmetic on the bits, a fifth of the operations of jnp.frexp, which also handles zero, subnormals
-    and infinities."""
-    bits = lax.bitcast_convert_type(z, jnp.int64)
-    e = (bits - _SQRT_HALF_BITS) >> 52
-    return lax.bitcast_convert_type(bits - (e << 52), z.dtype), e.astype(z.dtype)
+    and infinities: subtracting the bits of sqrt(1/2) puts the exponent in the high bits and leaves a
+    mantissa in [1/sqrt 2, sqrt 2)."""
+    dtype = np.dtype(z.dtype)
+    int_dtype = np.dtype(f"int{8 * dtype.itemsize}")
+    mantissa_bits = np.finfo(dtype).nmant
+    bits = lax.bitcast_convert_type(z, int_dtype)
+    e = (bits - int(np.sqrt(0.5, dtype=dtype).view(int_dtype))) >> mantissa_bits
+    return lax.bitcast_convert_type(bits - (e << mantissa_bits), dtype), e.astype(dtype)
 
 
 def _log2_guess(z):
