@@ -392,7 +392,10 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
     from homa_jax.lambert import izzo
 
     d = pykep_reference
-    r1, r2, tof = d["r1"][:1001], d["r2"][:1001], d["tof"][:1001] * (1 + 3 * revs)
+    # random transfers and near-degenerate ones: for 0 revolutions only the latter leave lanes moving
+    # after the full steps (7 %), which the tail must then find
+    lanes = np.r_[0:501, len(d["tof"]) - 500:len(d["tof"])]
+    r1, r2, tof = d["r1"][lanes], d["r2"][lanes], d["tof"][lanes] * (1 + 3 * revs)
 
     def solve():
         return [np.asarray(a) for a in jax.jit(lambda a, b, t: hj.lambert_with_status(a, b, t, MU, revs=revs))(r1, r2, tof)]
@@ -400,7 +403,7 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
     plain = solve()
     assert plain[2].sum() > 500
     # parts of 500 and 501 lanes in blocks of 100 and 84 (a multiple of _ALIGN, the last block padded);
-    # then only 8 lanes gathered, fewer than move (20-30 here)
+    # then only 8 lanes gathered, fewer than move
     for block, fraction, least in ((100, 1 / 8, 64), (10**9, 0.0, 8)):
         monkeypatch.setattr(izzo, "_BLOCK", block)
         monkeypatch.setattr(izzo, "_TAIL_FRACTION", fraction)
@@ -410,7 +413,9 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
         for a, b in zip(other[:2], plain[:2]):  # the same to rounding (different fusions, different blocks)
             ok = plain[2]
             assert np.all(np.isnan(a[~ok])) and np.all(np.isnan(b[~ok]))
-            assert np.max(np.linalg.norm(a - b, axis=-1)[ok] / np.linalg.norm(b, axis=-1)[ok]) < 1e-14
+            rel = np.linalg.norm(a - b, axis=-1) / np.linalg.norm(b, axis=-1)
+            # the near-degenerate transfers magnify rounding (1.1e-14 seen; pykep agrees to 1e-8 there)
+            assert np.max(rel[:501][ok[:501]]) < 1e-14 and np.max(rel[501:][ok[501:]]) < 1e-12
 
 
 def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch):

@@ -238,7 +238,8 @@ def _householder(x0, lam, T_target, revs):
     steps run on the whole batch and the rest only on the lanes still moving, gathered into a block of
     _TAIL_FRACTION of the batch: the batch pays about one pass less than iterating everyone until the
     slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
-    batch finishes them (never entered in practice; under vmap it costs nothing while not entered)."""
+    batch finishes them (never entered in practice; under vmap it costs nothing while not entered). For
+    revs = 0 the tail is skipped where no lane is moving, the usual case."""
     stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
     x, dx = x0, jnp.full_like(x0, jnp.inf)
     n = x.size
@@ -252,21 +253,30 @@ def _householder(x0, lam, T_target, revs):
     shape = x.shape
     x, dx, lam_f, T_f = (a.reshape(-1) for a in (x, dx, lam, T_target))
     moving = ~(jnp.abs(dx) <= stop)
-    # indices of the moving lanes, in order, padded with n (out of range: dropped when scattering back);
-    # an int32 cumulative sum and one scatter cost 2/3 of jnp.nonzero on the CPU
-    slot = jnp.cumsum(moving.astype(jnp.int32)) - 1
-    idx = jnp.full((k,), n, jnp.int32).at[jnp.where(moving, slot, k)].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
-    take = lambda a: a.at[idx].get(mode="fill", fill_value=0.5)
-    xs, dxs, lam_s, T_s = take(x), take(dx), take(lam_f), take(T_f)
-    dxs = jnp.where(idx < n, dxs, 0.0)
 
-    body, cond = _tail_loop(lam_s, T_s, revs, stop)
-    _, xs, dxs = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], xs, dxs))
-    x = x.at[idx].set(xs, mode="drop")
-    dx = dx.at[idx].set(dxs, mode="drop")
-    overflow = jnp.sum(moving) > k
-    body, cond = _tail_loop(lam_f, T_f, revs, stop)
-    _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[revs > 0], x, dx))
+    def tail(x, dx):
+        # indices of the moving lanes, in order, padded with n (out of range: dropped when scattering
+        # back); an int32 cumulative sum and one scatter cost 2/3 of jnp.nonzero on the CPU
+        slot = jnp.cumsum(moving.astype(jnp.int32)) - 1
+        idx = jnp.full((k,), n, jnp.int32).at[jnp.where(moving, slot, k)].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
+        take = lambda a: a.at[idx].get(mode="fill", fill_value=0.5)
+        xs, dxs, lam_s, T_s = take(x), take(dx), take(lam_f), take(T_f)
+        dxs = jnp.where(idx < n, dxs, 0.0)
+        body, cond = _tail_loop(lam_s, T_s, revs, stop)
+        _, xs, dxs = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], xs, dxs))
+        x = x.at[idx].set(xs, mode="drop")
+        dx = dx.at[idx].set(dxs, mode="drop")
+        overflow = jnp.sum(moving) > k
+        body, cond = _tail_loop(lam_f, T_f, revs, stop)
+        _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[revs > 0], x, dx))
+        return x, dx
+
+    if revs > 0:  # 2-3 % of the lanes are still moving after the full steps (random transfers)
+        x, dx = tail(x, dx)
+    else:  # usually none is (none of 10^5 random transfers), and finding them would cost a seventh of
+        # the roots' time: 1.07-1.19x faster solves at 10^5 and 10^6 (same process); for revs >= 1 the
+        # test would only add its cost (2-4 %)
+        x, dx = lax.cond(jnp.any(moving), tail, lambda x, dx: (x, dx), x, dx)
     return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
 
