@@ -198,15 +198,11 @@ def main():
     for key, label in [("0rev_1000", "homa_jax 0-rev, batch 10^3"), ("0rev_100000", "homa_jax 0-rev, batch 10^5"),
                        ("0rev_1000000", "homa_jax 0-rev, batch 10^6")]:
         print(f"{label:46s} {single[key]:14,.0f} {single[key] / pk_rate:9.1f}x")
-    if "0rev_1000000_heaps" in single:
-        r = single["0rev_1000000_heaps"]
-        print(f"{'homa_jax 0-rev, batch 10^6, temporaries in 4 MB':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
-    if "0rev_1000000" in kept:
-        r = kept["0rev_1000000"]
-        print(f"{'homa_jax 0-rev, batch 10^6, malloc keeps memory':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
-    if "0rev_1000000" in sharded:
-        r = sharded["0rev_1000000"]
-        print(f"{'homa_jax 0-rev, batch 10^6, 2 host devices':46s} {r:14,.0f} {r / pk_rate:9.1f}x")
+    for label, rates, key in (("temporaries in 4 MB", single, "0rev_1000000_heaps"),
+                              ("malloc keeps memory", kept, "0rev_1000000"), ("2 host devices", sharded, "0rev_1000000")):
+        if key in rates:  # a child's dict holds only "error" when it failed
+            label = f"homa_jax 0-rev, batch 10^6, {label}"
+            print(f"{label:46s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
     print(f"{'homa_jax 2-rev (one branch), batch 10^5':46s} {single['2rev_100000']:14,.0f} "
           f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
     if "2rev_100000" in sharded:

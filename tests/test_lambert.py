@@ -394,7 +394,8 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
     d = pykep_reference
     # random transfers and near-degenerate ones: for 0 revolutions only the latter leave lanes moving
     # after the full steps (7 %), which the tail must then find
-    lanes = np.r_[0:501, len(d["tof"]) - 500:len(d["tof"])]
+    n_random = 501
+    lanes = np.r_[0:n_random, len(d["tof"]) - 500:len(d["tof"])]
     r1, r2, tof = d["r1"][lanes], d["r2"][lanes], d["tof"][lanes] * (1 + 3 * revs)
 
     def solve():
@@ -415,7 +416,8 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
             assert np.all(np.isnan(a[~ok])) and np.all(np.isnan(b[~ok]))
             rel = np.linalg.norm(a - b, axis=-1) / np.linalg.norm(b, axis=-1)
             # the near-degenerate transfers magnify rounding (1.1e-14 seen; pykep agrees to 1e-8 there)
-            assert np.max(rel[:501][ok[:501]]) < 1e-14 and np.max(rel[501:][ok[501:]]) < 1e-12
+            random = np.arange(len(ok)) < n_random
+            assert np.max(rel[ok & random]) < 1e-14 and np.max(rel[ok & ~random]) < 1e-12
 
 
 def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch):
