@@ -33,8 +33,22 @@ def best_of(fn, repeat=5):
     return best
 
 
+def cpu_model() -> str:
+    """The CPU's model name and widest vector unit (Linux), else the architecture: the machine behind
+    this name is not always the same one (the Lambert rates of 2026-12-14 were twice those of the day
+    before), so tables are comparable only where this matches."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            info = f.read()
+        name = next(line.split(":", 1)[1].strip() for line in info.splitlines() if line.startswith("model name"))
+    except (OSError, StopIteration):
+        return platform.processor() or platform.machine()
+    vectors = "AVX-512" if " avx512f" in info else "AVX2" if " avx2" in info else "no AVX2"
+    return f"{name} ({platform.machine()}, {vectors})"
+
+
 def machine() -> str:
     import jax
 
-    return (f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+    return (f"{cpu_model()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
             f"jax {jax.__version__} ({jax.default_backend()})")

@@ -1,13 +1,14 @@
 """Benchmark: homa_jax's batched Lambert solver against pykep's `lambert_problem` and lamberthub's izzo2015.
 
 Run: python benchmarks/lambert.py
-Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6, 2-revolution solves, the same on
-2 host devices (the batch sharded with jax.sharding; run in a subprocess because the device count is
-fixed when JAX starts), reverse-mode gradient cost over the forward cost, and the compiled temporary
-memory per batch size (linear growth expected). At 10^6 also the page faults per call and the rate with
-glibc's malloc told to keep freed memory (`KEEP_FREED_MEMORY`, in a subprocess) and with the function
-compiled to split its temporary memory (`SPLIT_HEAPS`): XLA allocates the buffers of each call afresh,
-and the kernel's zeroing of their pages is a large part of a call there.
+Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6 with `hj.lambert` called from Python
+(compiled by homa_jax, which splits XLA's temporary memory into 4 MB blocks on the CPU), at 10^6 also
+inside the caller's own `jax.jit` (one combined temporary block, which glibc maps afresh at every call:
+the kernel's zeroing of its pages is a large part of a call there; also with glibc's malloc told to keep
+freed memory, `KEEP_FREED_MEMORY`, in a subprocess), 2-revolution solves, the same on 2 host devices (the
+batch sharded with jax.sharding; in a subprocess because the device count is fixed when JAX starts),
+reverse-mode gradient cost over the forward cost, the compiled memory per batch size (linear growth
+expected) and the page faults per call at 10^6.
 pykep and lamberthub are called in Python loops, as a user of those libraries would. pykep 3.0.1 needs
 the import fix in BENCHMARKS.md.
 """
@@ -52,10 +53,6 @@ def time_jax(f, *args, repeat=3, min_seconds=0.3):
 # glibc's malloc environment: never return freed memory to the kernel (no mmap for large blocks, no trimming,
 # one arena shared by XLA's threads), so each call reuses the pages of the one before
 KEEP_FREED_MEMORY = {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(10**12), "MALLOC_ARENA_MAX": "1"}
-# The same effect for one compiled function (and without changing the process's allocator): XLA splits
-# the call's temporary memory into blocks of at most 4 MB (one combined block otherwise, 80 MB at 10^6),
-# which malloc serves from memory it already holds instead of fresh pages
-SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
 
 
 def page_faults_per_call(f, *args, calls=3):
@@ -73,15 +70,18 @@ def page_faults_per_call(f, *args, calls=3):
     return (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / calls
 
 
-def homa_rates(sizes, sharded=False, split_heaps=False):
+def homa_rates(sizes, sharded=False):
+    """Solves/s of `hj.lambert` called from Python (compiled by homa_jax, which splits XLA's temporary memory
+    on the CPU), and at 10^6 also inside the caller's own `jax.jit` (compiled with the caller's options:
+    none here)."""
     import jax
     import jax.numpy as jnp
 
     import homa_jax as hj
 
     out = {}
-    f0 = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU))
-    f2 = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU, revs=2, branch="right"))
+    direct = lambda a, b, t: hj.lambert(a, b, t, MU)
+    in_own_jit = jax.jit(direct)
     if sharded:
         from jax.sharding import NamedSharding, PartitionSpec as P
 
@@ -92,14 +92,14 @@ def homa_rates(sizes, sharded=False, split_heaps=False):
     for n in sizes:
         r1, r2, tof = (put(x) for x in problems(n))
         # best of 8 at 10^6: malloc's free lists take a few calls to settle there (see KEEP_FREED_MEMORY)
-        out[f"0rev_{n}"] = n / time_jax(f0, r1, r2, tof, repeat=8 if n >= 10**6 else 3)
-        out[f"faults_{n}"] = page_faults_per_call(f0, r1, r2, tof)
-        if split_heaps and n >= 10**6:
-            f_heaps = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU), compiler_options=SPLIT_HEAPS)
-            out[f"0rev_{n}_heaps"] = n / time_jax(f_heaps, r1, r2, tof, repeat=8)
-            out[f"faults_{n}_heaps"] = page_faults_per_call(f_heaps, r1, r2, tof)
+        repeat = 8 if n >= 10**6 else 3
+        out[f"0rev_{n}"] = n / time_jax(direct, r1, r2, tof, repeat=repeat)
+        out[f"faults_{n}"] = page_faults_per_call(direct, r1, r2, tof)
+        if n >= 10**6:
+            out[f"0rev_{n}_own_jit"] = n / time_jax(in_own_jit, r1, r2, tof, repeat=repeat)
+            out[f"faults_{n}_own_jit"] = page_faults_per_call(in_own_jit, r1, r2, tof)
     r1, r2, tof = (put(x) for x in problems(10**5))
-    out["2rev_100000"] = 10**5 / time_jax(f2, r1, r2, tof * 4)
+    out["2rev_100000"] = 10**5 / time_jax(lambda a, b, t: hj.lambert(a, b, t, MU, revs=2, branch="right"), r1, r2, tof * 4)
     return out
 
 
@@ -185,7 +185,7 @@ def main():
     from _common import child_json, machine
 
     print(f"machine: {machine()}")
-    single = homa_rates([10**3, 10**5, 10**6], split_heaps=True)
+    single = homa_rates([10**3, 10**5, 10**6])
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     sharded = child_json(__file__, "--sharded-child", env=env)  # {"error": ...} if it failed
     kept = child_json(__file__, "--allocator-child", env=dict(os.environ, **KEEP_FREED_MEMORY))
@@ -194,27 +194,28 @@ def main():
     mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
 
     pk_rate = peers.get("pykep", float("nan"))
-    print(f"\n{'case':46s} {'solves/s':>14s} {'vs pykep':>10s}")
-    for key, label in [("0rev_1000", "homa_jax 0-rev, batch 10^3"), ("0rev_100000", "homa_jax 0-rev, batch 10^5"),
-                       ("0rev_1000000", "homa_jax 0-rev, batch 10^6")]:
-        print(f"{label:46s} {single[key]:14,.0f} {single[key] / pk_rate:9.1f}x")
-    for label, rates, key in (("temporaries in 4 MB", single, "0rev_1000000_heaps"),
-                              ("malloc keeps memory", kept, "0rev_1000000"), ("2 host devices", sharded, "0rev_1000000")):
+    print(f"\n{'case':58s} {'solves/s':>14s} {'vs pykep':>10s}")
+    rows = [("0-rev, batch 10^3", single, "0rev_1000"), ("0-rev, batch 10^5", single, "0rev_100000"),
+            ("0-rev, batch 10^6", single, "0rev_1000000"),
+            ("0-rev, batch 10^6, inside the caller's jax.jit", single, "0rev_1000000_own_jit"),
+            ("  the same, malloc keeping freed memory", kept, "0rev_1000000_own_jit"),
+            ("0-rev, batch 10^6, 2 host devices", sharded, "0rev_1000000")]
+    for label, rates, key in rows:
         if key in rates:  # a child's dict holds only "error" when it failed
-            label = f"homa_jax 0-rev, batch 10^6, {label}"
-            print(f"{label:46s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
-    print(f"{'homa_jax 2-rev (one branch), batch 10^5':46s} {single['2rev_100000']:14,.0f} "
+            print(f"{'homa_jax ' + label:58s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
+    print(f"{'homa_jax 2-rev (one branch), batch 10^5':58s} {single['2rev_100000']:14,.0f} "
           f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
     if "2rev_100000" in sharded:
-        print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':46s} {sharded['2rev_100000']:14,.0f}")
+        print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':58s} {sharded['2rev_100000']:14,.0f}")
     for key in ("pykep", "pykep_2rev_all", "lamberthub"):
         if key in peers:
-            print(f"{key + ' (Python loop)':46s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
+            print(f"{key + ' (Python loop)':58s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
     faults = single.get("faults_1000000")
     if faults is not None:
-        print(f"\npage faults per call at 10^6: {faults:,.0f} ({faults * 4096 / 1e6:.0f} MB of fresh pages); "
-              f"with malloc keeping memory: {kept.get('faults_1000000', float('nan')):,.0f}; "
-              f"temporaries in 4 MB: {single.get('faults_1000000_heaps', float('nan')):,.0f}")
+        mb = lambda k: f"{k:,.0f} ({k * 4096 / 1e6:.0f} MB)"
+        print(f"\npage faults per call at 10^6: {mb(faults)}; inside the caller's jax.jit: "
+              f"{mb(single.get('faults_1000000_own_jit', float('nan')))}, with malloc keeping memory: "
+              f"{mb(kept.get('faults_1000000_own_jit', float('nan')))}")
     print(f"reverse-mode gradient of sum(|v1|+|v2|) over forward, batch 10^5: {ratio:.2f}x")
     print("compiled memory per problem (bytes): " + ", ".join(f"10^{int(np.log10(n))}: {b:.0f}" for n, b in mem.items()))
 

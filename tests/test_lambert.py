@@ -13,7 +13,6 @@ MU = 398600.4418
 # pykep 3.0.1 solutions (tests/data/README.md): 10,000 random geometries, then 5,000 with transfer angles
 # within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
 DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
-lambert_all = jax.jit(hj.lambert_all, static_argnames=("max_revs", "prograde"))  # eagerly it takes seconds
 # lambda over [-1, 1], with steps down to 1e-12 from both ends (transfer angles near 360 and 0 degrees)
 LAMBDA_GRID = np.concatenate([[-1.0], -1 + 10.0 ** -np.arange(1, 13), np.linspace(-0.99, 0.99, 199),
                               1 - 10.0 ** -np.arange(12, 0, -1), [1.0]])
@@ -73,7 +72,7 @@ def pykep_reference():
 def test_agrees_with_pykep_on_15000_geometries(pykep_reference, prograde):
     d = pykep_reference
     sel = d["cw"] != prograde
-    v1, v2, ok, revs, right = lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
+    v1, v2, ok, revs, right = hj.lambert_all(d["r1"][sel], d["r2"][sel], d["tof"][sel], float(d["mu"]),
                                           max_revs=2, prograde=prograde)
     v1, v2, ok = np.asarray(v1), np.asarray(v2), np.asarray(ok)
     ref1, ref2 = d["v1"][sel], d["v2"][sel]
@@ -99,7 +98,7 @@ def test_agrees_with_pykep_on_15000_geometries(pykep_reference, prograde):
 
 def test_kepler_round_trip_lands_on_r2(pykep_reference):
     r1, r2, tof = (pykep_reference[k][:2000] for k in ("r1", "r2", "tof"))
-    v1, _, ok, revs, _ = lambert_all(r1, r2, tof, MU, max_revs=2)
+    v1, _, ok, revs, _ = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
     lane, option = np.nonzero(np.asarray(ok))  # every solution of every option, propagated in one batch
     assert set(option) == set(range(len(revs)))
     x = jax.jit(hj.kepler)(np.concatenate([r1[lane], np.asarray(v1)[lane, option]], -1), tof[lane], MU)
@@ -381,7 +380,7 @@ def test_vmap_shapes_and_broadcasting():
     assert v1.shape == v2.shape == (4, 5, 3)
     v1b, _ = jax.jit(jax.vmap(lambda t: hj.lambert(r1[0, 0], r2, t, MU)))(tof)
     np.testing.assert_allclose(v1b, v1[0], rtol=1e-14)
-    v1a, _, ok, revs, right = lambert_all(r1, r2, tof, MU, max_revs=2)
+    v1a, _, ok, revs, right = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
     assert v1a.shape == (4, 5, 5, 3) and ok.shape == (4, 5, 5) and list(revs) == [0, 1, 1, 2, 2]
 
 
@@ -422,8 +421,9 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
 
 def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch):
     # above _BLOCK lanes each part of the batch computes its own tangents (split with lax.split, whose
-    # transpose is a concatenation): forward and reverse mode must give the plain batch's derivatives.
-    # The splitting does not depend on revs (derivatives for revs >= 1: the tests above), so revs = 0 here
+    # transpose is a concatenation), above _TANGENT_BLOCK lanes in padded blocks under jax.checkpoint:
+    # forward and reverse mode must give the plain batch's derivatives. The splitting does not depend on
+    # revs (derivatives for revs >= 1: the tests above), so revs = 0 here
     from homa_jax.lambert import izzo
 
     d = pykep_reference
@@ -444,12 +444,13 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
         return value, grads, jax.jvp(hj.lambert, args, tangents)[1]
 
     def derivatives_now():
-        derivatives.clear_cache()  # _BLOCK is read when tracing
+        derivatives.clear_cache()  # the block sizes are read when tracing
         value, grads, tangent = derivatives(r1, r2, tof, mu)
         return [np.asarray(value)] + [np.asarray(g) for g in grads] + [np.asarray(t) for t in tangent]
 
     plain = derivatives_now()
     monkeypatch.setattr(izzo, "_BLOCK", 100)  # parts of 500 and 501 lanes, each in blocks
+    monkeypatch.setattr(izzo, "_TANGENT_BLOCK", 64)  # tangents in 8 blocks of 64 per part, padded
     split = derivatives_now()
     assert np.isfinite(plain[0]) and np.count_nonzero(plain[3]) > 500
     for a, b in zip(split, plain):
@@ -470,3 +471,22 @@ def test_jitted_lambert_does_not_recompile():
     n = f._cache_size()
     f(np.array([7100.0, 0, 0]), np.array([0, 9100.0, 10.0]), 3100.0)
     assert f._cache_size() == n
+
+
+def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
+    from homa_jax.lambert import api
+
+    api._compiled.cache_clear()
+    jit, compilations = jax.jit, []
+    monkeypatch.setattr(jax, "jit", lambda *a, **k: compilations.append(k.get("compiler_options")) or jit(*a, **k))
+    r1, r2, tof = np.array(DER_R1), np.array(DER_R2), 36000.0
+    direct = hj.lambert(r1, r2, tof, MU, revs=1)
+    traced = jit(lambda a, b, t: hj.lambert(a, b, t, MU, revs=1))(r1, r2, tof)
+    # no tracer among the arguments, but under the caller's jit: a jit with compiler options would raise there
+    constants = jit(lambda: hj.lambert(r1, r2, tof, MU, revs=1))()
+    # only the call from Python compiles a program of its own
+    assert compilations == [api._SPLIT_HEAPS if jax.default_backend() == "cpu" else None]
+    for a, b, c in zip(direct, traced, constants):
+        np.testing.assert_array_equal(a, b)  # the option changes where temporaries live, not the arithmetic
+        np.testing.assert_allclose(c, a, rtol=1e-14)  # XLA folds the constants, rounding differently
+    np.testing.assert_allclose(direct[0], PUBLISHED[3][6], atol=ONE_MM_S)

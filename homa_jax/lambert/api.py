@@ -13,6 +13,10 @@ Float32 inputs are promoted to float64 (the whole core computes in float64).
 """
 from __future__ import annotations
 
+from functools import lru_cache, partial
+
+import jax
+import jax.extend.core
 import jax.numpy as jnp
 import numpy as np
 
@@ -20,6 +24,27 @@ from .._array import check_finite, check_last_axis, f64, is_concrete
 from .izzo import lambert_izzo
 
 _BRANCHES = ("left", "right")
+# XLA combines a call's temporary memory into one block (80 MB at 10^6 lanes), which glibc maps afresh at
+# every call and the kernel faults in page by page; blocks of at most 4 MB are served from memory malloc
+# already holds (10^6 lanes: 1.2-1.4x faster; smaller batches: unchanged; see BENCHMARKS.md). Only a
+# top-level jit can carry compiler options.
+_SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
+_EVAL_TRACE = type(jax.extend.core.find_top_trace(()))  # the trace in effect outside jit, grad, vmap...
+
+
+@lru_cache(maxsize=None)
+def _compiled(fn, static: tuple, backend: str):
+    return jax.jit(partial(fn, **dict(static)), compiler_options=_SPLIT_HEAPS if backend == "cpu" else None)
+
+
+def _call(fn, *arrays, **static):
+    """fn(*arrays, **static): from Python as one compiled program (with _SPLIT_HEAPS on the CPU; run
+    eagerly, the solver would go operation by operation, a quarter of a second for one transfer); under a
+    trace (the caller's jit, grad or vmap) inline in the caller's program (a nested jit would be
+    differentiated as a separate program: a reverse-mode gradient then cost 5.2 forward passes, not 2.4)."""
+    if isinstance(jax.extend.core.find_top_trace(()), _EVAL_TRACE) and is_concrete(*arrays):
+        return _compiled(fn, tuple(sorted(static.items())), jax.default_backend())(*arrays)
+    return fn(*arrays, **static)
 
 
 def _check_static(revs, branch):
@@ -32,7 +57,11 @@ def _check_static(revs, branch):
 def lambert_with_status(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
     """(v1, v2, ok): velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions."""
     _check_static(revs, branch)
-    return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), int(revs), bool(prograde), branch == "right")
+    return _call(_solve, r1, r2, tof, mu, revs=int(revs), prograde=bool(prograde), right=branch == "right")
+
+
+def _solve(r1, r2, tof, mu, revs, prograde, right):
+    return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), revs, prograde, right)
 
 
 def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
@@ -46,12 +75,15 @@ def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
 
     K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, 2 right, ...]."""
     _check_static(max_revs, "left")
-    plan = [(0, False)] + [(m, right) for m in range(1, max_revs + 1) for right in (False, True)]
-    outs = [lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), m, bool(prograde), right) for m, right in plan]
-    v1 = jnp.stack([o[0] for o in outs], axis=-2)
-    v2 = jnp.stack([o[1] for o in outs], axis=-2)
-    ok = jnp.stack([o[2] for o in outs], axis=-1)
+    plan = ((0, False),) + tuple((m, right) for m in range(1, max_revs + 1) for right in (False, True))
+    v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, plan=plan, prograde=bool(prograde))
     return v1, v2, ok, np.array([m for m, _ in plan]), np.array([r for _, r in plan])
+
+
+def _solve_all(r1, r2, tof, mu, plan, prograde):
+    outs = [_solve(r1, r2, tof, mu, m, prograde, right) for m, right in plan]
+    return (jnp.stack([o[0] for o in outs], axis=-2), jnp.stack([o[1] for o in outs], axis=-2),
+            jnp.stack([o[2] for o in outs], axis=-1))
 
 
 def solve_lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):

@@ -47,6 +47,12 @@ _TAIL_MIN = 64
 # than the memory traffic saved (1.15x at 10^5 lanes, 1.01x at 10^6, 1.1x for 2 revolutions, A/B)
 _BLOCK = 65536
 _SPLIT = 2
+# The derivative's closed-form algebra (`_tangent_components`) runs in blocks of about this many lanes
+# under jax.checkpoint: a reverse-mode gradient then saves 16 numbers per lane for its backward pass (the
+# scalars of `_Q`, r1, r2, tof) instead of 84 intermediates, and recomputes the rest block by block in
+# the caches (a gradient at 10^5 lanes: 4.7-6.4 -> 2.8-3.3 forward passes, 50 -> 28 MB of temporaries;
+# blocks of 2048 to 16384 lanes all do as well)
+_TANGENT_BLOCK = 4096
 # lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary
 # (unaligned blocks cost 13 % at 10^6 + 1 lanes)
 _ALIGN = 4
@@ -561,20 +567,38 @@ def _explicitly_sharded(a):
     return spec is not None and any(axis is not None for axis in spec)
 
 
+def _map_in_blocks(fn, lanes, block):
+    """fn(lanes) for flat per-lane arrays (leaves of shape (n,); others are passed whole), in blocks of at
+    most `block` lanes (padded with copies of the first lane, dropped afterwards)."""
+    leaves, tree = jax.tree_util.tree_flatten(lanes)
+    n = max(a.shape[0] for a in leaves if jnp.ndim(a) == 1)
+    blocks = -(-n // block)
+    # a few more blocks than needed where they divide the batch exactly: no padded copy of every lane then
+    blocks = next((b for b in range(blocks, 2 * blocks + 1) if n % (b * _ALIGN) == 0), blocks)
+    size = -(-n // (blocks * _ALIGN)) * _ALIGN  # every block starts on a vector boundary
+    per_lane = [jnp.ndim(a) == 1 for a in leaves]
+    pad = lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (blocks * size - n,))]).reshape(blocks, size)
+    blocked = [pad(a) for a, p in zip(leaves, per_lane) if p]
+
+    def body(xs):
+        it = iter(xs)
+        return fn(jax.tree_util.tree_unflatten(tree, [next(it) if p else a for a, p in zip(leaves, per_lane)]))
+    out = lax.map(body, blocked)
+    return jax.tree_util.tree_map(lambda a: a.reshape(blocks * size)[:n], out)
+
+
 def _root_in_blocks(lam, T, ok, right, revs):
-    """`_root` on a batch of any size: whole up to _BLOCK lanes, else in equal blocks of at most _BLOCK
-    (padded with copies of the first lane, dropped afterwards), so that the intermediates of the
-    iterations stay in the CPU caches."""
+    """`_root` on a batch of any size: whole up to _BLOCK lanes, else in blocks (`_map_in_blocks`), so
+    that the intermediates of the iterations stay in the CPU caches."""
     shape, n = lam.shape, lam.size
     if n <= _BLOCK or _explicitly_sharded(lam):  # blocks would cut across the shards of the batch
         return _root(lam, T, ok, right, revs)
-    blocks = -(-n // _BLOCK)
-    size = -(-n // (blocks * _ALIGN)) * _ALIGN  # every block starts on a vector boundary
-    lanes = [lam, T, ok] + ([jnp.broadcast_to(right, shape)] if jnp.ndim(right) > 0 else [])
-    lanes = [a.reshape(n) for a in lanes]
-    lanes = [jnp.concatenate([a, jnp.broadcast_to(a[:1], (blocks * size - n,))]).reshape(blocks, size) for a in lanes]
-    out = lax.map(lambda args: _root(*args[:3], args[3] if len(args) > 3 else right, revs), lanes)
-    return tuple(a.reshape(blocks * size)[:n].reshape(shape) for a in out)
+    lanes = [a.reshape(n) for a in (lam, T, ok)] + [jnp.broadcast_to(right, shape).reshape(n) if jnp.ndim(right) else right]
+    return tuple(a.reshape(shape) for a in _map_in_blocks(lambda a: _root(*a, revs), lanes, _BLOCK))
+
+
+# the scalars of a solution that its derivative needs
+_Q = ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn", "sign")
 
 
 def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
@@ -583,15 +607,14 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
     p1, p2 = _components(r1), _components(r2)
     g = _geometry(p1, p2, tof, mu, prograde)
     x, lam, T, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
-    g.update(lam=lam, T=T)
+    g.update(x=x, lam=lam, T=T)
     v1, v2 = _velocities(x, ok, g, p1, p2, mu)
-    scalars = dict(x=x, lam=lam, T=T, r1n=g["r1n"], r2n=g["r2n"], c=g["c"], s=g["s"], sign=g["sign"], hn=g["hn"])
-    return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), scalars
+    return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), {k: g[k] for k in _Q}
 
 
 def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
     """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
-    also their (dv1, dv2) (`_tangent_lanes`).
+    also their (dv1, dv2) (`_tangents_in_blocks`).
 
     Above _BLOCK lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
     runtime runs independent operations side by side (few single operations are split across threads),
@@ -604,7 +627,7 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
         out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs)
         if not tangents:
             return out
-        return out, _tangent_lanes(q, out[2], r1, r2, tof, mu, *tangents, revs)
+        return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs)
 
     shape = tof.shape
     n = tof.size
@@ -629,7 +652,7 @@ def _lambert(r1, r2, tof, mu, prograde, right, revs):
 
 @_lambert.defjvp
 def _lambert_jvp(revs, primals, tangents):
-    """Derivative of the solution through a handful of scalars per lane (`_tangent_lanes`); the vector
+    """Derivative of the solution through a handful of scalars per lane (`_tangent_components`); the vector
     geometry of the forward pass is never differentiated."""
     r1, r2, tof, mu, prograde, right = primals
     dr1, dr2, dtof, dmu, _, _ = tangents
@@ -637,11 +660,25 @@ def _lambert_jvp(revs, primals, tangents):
     return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
 
 
-def _tangent_lanes(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs):
-    """(dv1, dv2) from the tangents of r1, r2, tof and mu, given the scalars q of the solution: the implicit
-    function theorem gives dx from dlambda and dT (`_root_tangent`, as in `_x_solver`), and the velocities
-    follow from `_velocity_coefficients`."""
-    p1, p2, d1, d2 = (_components(a) for a in (r1, r2, dr1, dr2))
+def _tangents_in_blocks(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs):
+    """(dv1, dv2) for the tangents dr1, dr2, dtof and dmu (`_tangent_components`), in blocks of
+    _TANGENT_BLOCK lanes under jax.checkpoint above that size."""
+    shape, n = ok.shape, ok.size
+    comps = [_components(a) for a in (r1, r2, dr1, dr2)]
+    lanes = ([q[k] for k in _Q], ok, comps, tof, mu, dtof, dmu)
+    f = lambda a: _tangent_components(dict(zip(_Q, a[0])), a[1], *a[2], *a[3:], revs)
+    if n <= _TANGENT_BLOCK or _explicitly_sharded(ok):
+        out = f(lanes)
+    else:
+        flat = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) else a, lanes)
+        out = [a.reshape(shape) for a in _map_in_blocks(jax.checkpoint(f), flat, _TANGENT_BLOCK)]
+    return jnp.stack(out[:3], axis=-1), jnp.stack(out[3:], axis=-1)
+
+
+def _tangent_components(q, ok, p1, p2, d1, d2, tof, mu, dtof, dmu, revs):
+    """The components of (dv1, dv2) from those of the tangents of r1, r2, tof and mu, given the scalars q of
+    the solution: the implicit function theorem gives dx from dlambda and dT (`_root_tangent`, as in
+    `_x_solver`), and the velocities follow from `_velocity_coefficients`."""
     x, lam, T, r1n, r2n, c, s, hn = (q[k] for k in ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn"))
     rr = r1n * r2n
     cos_t, sin_t = _dot3(p1, p2) / rr, hn / rr
@@ -661,11 +698,9 @@ def _tangent_lanes(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs):
     coefficients = partial(_velocity_coefficients, sign=q["sign"])
     (a1, b1, a2, b2), (da1, db1, da2, db2) = jax.jvp(
         coefficients, (x, lam, r1n, r2n, c, cos_t, sin_t, mu), (dx, dlam, dr1n, dr2n, dc, dcos, dsin, dmu))
-    dv1 = jnp.stack([jnp.where(ok, da1 * a + a1 * da + db1 * b + b1 * db, 0.0)
-                     for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
-    dv2 = jnp.stack([jnp.where(ok, da2 * a + a2 * da + db2 * b + b2 * db, 0.0)
-                     for a, b, da, db in zip(p1, p2, d1, d2)], axis=-1)
-    return dv1, dv2
+    dv1 = [jnp.where(ok, da1 * a + a1 * da + db1 * b + b1 * db, 0.0) for a, b, da, db in zip(p1, p2, d1, d2)]
+    dv2 = [jnp.where(ok, da2 * a + a2 * da + db2 * b + b2 * db, 0.0) for a, b, da, db in zip(p1, p2, d1, d2)]
+    return (*dv1, *dv2)
 
 
 def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False):
