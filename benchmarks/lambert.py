@@ -194,22 +194,22 @@ def main():
     mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
 
     pk_rate = peers.get("pykep", float("nan"))
-    print(f"\n{'case':58s} {'solves/s':>14s} {'vs pykep':>10s}")
+    print(f"\n{'case':64s} {'solves/s':>14s} {'vs pykep':>10s}")
     rows = [("0-rev, batch 10^3", single, "0rev_1000"), ("0-rev, batch 10^5", single, "0rev_100000"),
             ("0-rev, batch 10^6", single, "0rev_1000000"),
             ("0-rev, batch 10^6, inside the caller's jax.jit", single, "0rev_1000000_own_jit"),
-            ("  the same, malloc keeping freed memory", kept, "0rev_1000000_own_jit"),
+            ("0-rev, batch 10^6, caller's jit, malloc keeping memory", kept, "0rev_1000000_own_jit"),
             ("0-rev, batch 10^6, 2 host devices", sharded, "0rev_1000000")]
     for label, rates, key in rows:
         if key in rates:  # a child's dict holds only "error" when it failed
-            print(f"{'homa_jax ' + label:58s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
-    print(f"{'homa_jax 2-rev (one branch), batch 10^5':58s} {single['2rev_100000']:14,.0f} "
+            print(f"{'homa_jax ' + label:64s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
+    print(f"{'homa_jax 2-rev (one branch), batch 10^5':64s} {single['2rev_100000']:14,.0f} "
           f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
     if "2rev_100000" in sharded:
-        print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':58s} {sharded['2rev_100000']:14,.0f}")
+        print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':64s} {sharded['2rev_100000']:14,.0f}")
     for key in ("pykep", "pykep_2rev_all", "lamberthub"):
         if key in peers:
-            print(f"{key + ' (Python loop)':58s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
+            print(f"{key + ' (Python loop)':64s} {peers[key]:14,.0f} {peers[key] / pk_rate:9.2f}x")
     faults = single.get("faults_1000000")
     if faults is not None:
         mb = lambda k: f"{k:,.0f} ({k * 4096 / 1e6:.0f} MB)"
