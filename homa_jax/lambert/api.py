@@ -26,8 +26,8 @@ from .izzo import lambert_izzo
 _BRANCHES = ("left", "right")
 # XLA combines a call's temporary memory into one block (80 MB at 10^6 lanes), which glibc maps afresh at
 # every call and the kernel faults in page by page; blocks of at most 4 MB are served from memory malloc
-# already holds (10^6 lanes: 1.2-1.4x faster; smaller batches: unchanged; see BENCHMARKS.md). Only a
-# top-level jit can carry compiler options.
+# already holds (10^6 lanes: 1.1-1.4x faster; smaller batches: no consistent difference; BENCHMARKS.md).
+# Only a top-level jit can carry compiler options.
 _SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
 _EVAL_TRACE = type(jax.extend.core.find_top_trace(()))  # the trace in effect outside jit, grad, vmap...
 
@@ -40,8 +40,9 @@ def _compiled(fn, static: tuple, backend: str):
 def _call(fn, *arrays, **static):
     """fn(*arrays, **static): from Python as one compiled program (with _SPLIT_HEAPS on the CPU; run
     eagerly, the solver would go operation by operation, a quarter of a second for one transfer); under a
-    trace (the caller's jit, grad or vmap) inline in the caller's program (a nested jit would be
-    differentiated as a separate program: a reverse-mode gradient then cost 5.2 forward passes, not 2.4)."""
+    trace (the caller's jit, grad or vmap) inline, as part of the caller's program, whose compilation
+    decides the options (JAX refuses them on a nested jit). A jit with constant arguments is a trace
+    with no tracer among them, hence the look at the trace in effect."""
     if isinstance(jax.extend.core.find_top_trace(()), _EVAL_TRACE) and is_concrete(*arrays):
         return _compiled(fn, tuple(sorted(static.items())), jax.default_backend())(*arrays)
     return fn(*arrays, **static)
