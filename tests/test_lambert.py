@@ -161,7 +161,7 @@ def test_zero_revolution_root_is_found_everywhere():
     from homa_jax.lambert.izzo import _root, time_of_flight
 
     lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
-    x, _, _, converged = jax.jit(lambda a, b: _root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
+    x, converged = jax.jit(lambda a, b: _root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
     assert bool(jnp.all(converged))
     residual = jnp.abs(time_of_flight(x, lam, 0) / T - 1)
     assert float(jnp.max(residual)) < 1e-9
@@ -179,8 +179,7 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
         x_min, t_min = minimum_time_of_flight(lam, revs)
         T = t_min * T
         known = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
-        out = [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
-        return known, x_min, T, [(x, ok) for x, _, _, ok in out]
+        return known, x_min, T, [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
 
     lam, factor = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID[1:-1], 1 + np.logspace(-6, 0, 61)))
     known, x_min, T, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, factor)
@@ -206,8 +205,7 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
     def roots(lam, factor):
         T = time_of_flight(jnp.zeros_like(lam), lam, revs) * factor
         x_min = minimum_time_of_flight(lam, revs)[0]
-        out = [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
-        return T, x_min, [(x, ok) for x, _, _, ok in out]
+        return T, x_min, [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
 
     lam = jnp.asarray(lam)
     T, x_min, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, jnp.asarray(factor))

@@ -504,8 +504,8 @@ def _geometry(p1, p2, tof, mu, prograde):
 
 
 def _root(lam, T, ok, right, revs):
-    """(x, lambda, T, ok): the root x where ok (0 elsewhere), lambda and T with a well-posed dummy problem
-    where not ok, and ok also False where revs is too high for T or no root was found."""
+    """(x, ok): the root x where ok (0 elsewhere), and ok also False where revs is too high for T or no
+    root was found."""
     minimum, split = None, jnp.zeros_like(lam)
     if revs > 0:
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
@@ -518,7 +518,7 @@ def _root(lam, T, ok, right, revs):
     x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
     x, converged = _x_solver(revs)(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
     ok = ok & converged & jnp.isfinite(x)
-    return jnp.where(ok, x, 0.0), lam_s, T_s, ok
+    return jnp.where(ok, x, 0.0), ok
 
 
 def _velocities(x, ok, g, p1, p2, mu):
@@ -606,8 +606,10 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
     _BLOCK lanes): the geometry and the velocities on the whole of it, the roots block by block."""
     p1, p2 = _components(r1), _components(r2)
     g = _geometry(p1, p2, tof, mu, prograde)
-    x, lam, T, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
-    g.update(x=x, lam=lam, T=T)
+    x, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
+    # a well-posed dummy problem where there is no solution, as in `_root`: its derivative is masked, and
+    # must be finite for that (computed here, not returned by the loop over the blocks: 8 MB less at 10^6)
+    g.update(x=x, lam=jnp.where(ok, g["lam"], 0.5), T=jnp.where(ok, g["T"], 10.0 + 10.0 * revs))
     v1, v2 = _velocities(x, ok, g, p1, p2, mu)
     return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), {k: g[k] for k in _Q}
 
