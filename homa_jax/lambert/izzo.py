@@ -503,6 +503,13 @@ def _geometry(p1, p2, tof, mu, prograde):
                 c=jnp.where(c > 0, c, 1.0), s=s_safe, sign=sign, hn=jnp.where(planar, hn, 1.0), h=h)
 
 
+def _well_posed(ok, lam, T, revs):
+    """lambda and T where ok, a well-posed dummy problem elsewhere (lambda = 0.5, T = 10 + 10 revs): lanes
+    without a solution still go through the iterations and the derivative, whose masked values must stay
+    finite."""
+    return jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)
+
+
 def _root(lam, T, ok, right, revs):
     """(x, ok): the root x where ok (0 elsewhere), and ok also False where revs is too high for T or no
     root was found."""
@@ -514,7 +521,7 @@ def _root(lam, T, ok, right, revs):
         ok = ok & (T >= t_min)
         split = x_min  # 0 where T_min was not needed
         minimum = (x_min, t_min, needed & ok)
-    lam_s, T_s = jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)  # a well-posed dummy lane
+    lam_s, T_s = _well_posed(ok, lam, T, revs)
     x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
     x, converged = _x_solver(revs)(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
     ok = ok & converged & jnp.isfinite(x)
@@ -607,9 +614,10 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
     p1, p2 = _components(r1), _components(r2)
     g = _geometry(p1, p2, tof, mu, prograde)
     x, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
-    # a well-posed dummy problem where there is no solution, as in `_root`: its derivative is masked, and
-    # must be finite for that (computed here, not returned by the loop over the blocks: 8 MB less at 10^6)
-    g.update(x=x, lam=jnp.where(ok, g["lam"], 0.5), T=jnp.where(ok, g["T"], 10.0 + 10.0 * revs))
+    # the dummy problem where there is no solution is set here, not returned by the loop over the blocks
+    # (8 MB less at 10^6)
+    lam, T = _well_posed(ok, g["lam"], g["T"], revs)
+    g.update(x=x, lam=lam, T=T)
     v1, v2 = _velocities(x, ok, g, p1, p2, mu)
     return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), {k: g[k] for k in _Q}
 
