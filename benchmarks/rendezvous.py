@@ -162,7 +162,7 @@ def main():
     pg_out = child_json(__file__, "--pygmo-child", budget, result.total_dv)
     v = result.verification
     print(f"\nhoma_jax: total dv {result.total_dv:.4f} km/s, feasible {result.feasible} (miss {v['position_error_km']*1e3:.2g} m, "
-          f"max impulse {v['max_impulse_km_s']:.6f} km/s, min perigee {v['min_perigee_km']:.1f} km)")
+          f"max impulse {v['max_impulse_km_s']:.6f} km/s, min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s)")
     print(f"          {result.evaluations:,} evaluations in {result.seconds:.1f} s after compilation "
           f"(first run with compilation {first:.1f} s); rough estimates 4.8-5.2 km/s")
     print(f"          population evaluation {rate:,.0f} plans/s; value+gradient over forward {grad_ratio:.2f}x")

@@ -192,7 +192,7 @@ def cmd_rendezvous(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"# {problem.name}: {problem.impulses} impulses, limit {problem.dv_max_km_s} km/s each, "
-          f"final time <= {problem.horizon_s:.0f} s, perigee >= {problem.r_min_km:.1f} km")
+          f"final time <= {problem.horizon_s:.0f} s, radius >= {problem.r_min_km:.1f} km after the first burn")
     print(f"# population {opt['population']}, {opt['generations']} generations, seed {opt['seed']}, "
           f"lower bound on total dv {problem.lower_bound_dv():.3f} km/s")
     result = rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=opt["seed"],
@@ -203,7 +203,7 @@ def cmd_rendezvous(args) -> int:
     v = result.verification
     print(f"verification (impulses applied, coasting with kepler): miss {v['position_error_km'] * 1e3:.3g} m, "
           f"{v['velocity_error_km_s'] * 1e6:.3g} mm/s; max impulse {v['max_impulse_km_s']:.6f} km/s; "
-          f"min perigee {v['min_perigee_km']:.1f} km; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
+          f"min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
     print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")
     j, c = write_plan(result, out)
     written = [j, c] + ([] if args.no_figures else figures(result, out))

@@ -16,9 +16,10 @@ AU_KM = 149597870.7  # IAU 2012 Resolution B2
 class Body:
     """A celestial body.
 
-    mu: gravitational parameter GM (km^3/s^2); radius: equatorial radius (km), also the reference
-    radius of `zonal`; flattening: of the reference ellipsoid; zonal: unnormalised zonal harmonics
-    (J2, J3, ...); rotation_rate: sidereal rotation rate (rad/s).
+    mu: gravitational parameter GM (km^3/s^2); radius: equatorial radius (km) of the reference
+    ellipsoid; flattening: of that ellipsoid; zonal: unnormalised zonal harmonics (J2, J3, ...) of the
+    gravity model, whose own reference radius is `zonal_radius` (km; None: `radius`); rotation_rate:
+    sidereal rotation rate (rad/s).
     Frozen and hashable so that it can be a static argument under `jax.jit`.
     """
 
@@ -29,6 +30,12 @@ class Body:
     zonal: tuple[float, ...] = field(default=())
     rotation_rate: float = 0.0
     source: str = ""
+    zonal_radius: float | None = None
+
+    @property
+    def gravity_radius(self) -> float:
+        """Reference radius (km) of the zonal harmonics."""
+        return self.radius if self.zonal_radius is None else self.zonal_radius
 
     def __repr__(self) -> str:  # short: bodies are printed in reports
         return f"Body({self.name!r}, mu={self.mu} km^3/s^2, radius={self.radius} km)"
@@ -44,6 +51,7 @@ EARTH = Body(
     zonal=(1.08262668355e-3, -2.53265648533e-6, -1.61962159137e-6, -2.27296082869e-7, 5.40681239107e-7),
     rotation_rate=7.2921151467e-5,  # WGS-84 (NIMA TR8350.2, Table 3.1)
     source="WGS-84 / EGM96",
+    zonal_radius=6378.1363,  # EGM96 reference radius (Lemoine et al. 1998), not the WGS-84 ellipsoid's
 )
 
 MOON = Body(
@@ -51,6 +59,7 @@ MOON = Body(
     mu=4902.800066,  # DE430 (Folkner et al. 2014, IPN Progress Report 42-196, Table 8)
     radius=1737.4,  # IAU WGCCRE 2015 mean radius (Archinal et al. 2018, Celest. Mech. 130:22)
     zonal=(2.0330e-4,),  # GRAIL GL0660B, J2 (Konopliv et al. 2013, JGR Planets 118), rounded
+    zonal_radius=1738.0,  # GL0660B reference radius (same source)
     rotation_rate=2.6616995e-6,  # 2*pi / 27.321661 d sidereal month (synchronous rotation)
     source="DE430 / IAU WGCCRE 2015",
 )
@@ -73,6 +82,7 @@ MARS = Body(
     radius=3396.19,
     flattening=0.00589,  # (3396.19 - 3376.20) / 3396.19, WGCCRE 2015
     zonal=(1.9566e-3,),  # MRO120D J2 (Konopliv et al. 2016, Icarus 274), rounded
+    zonal_radius=3396.0,  # MRO120D reference radius (same source)
     rotation_rate=7.0882181e-5,  # 350.89198226 deg/day (WGCCRE 2015)
     source="DE430 / WGCCRE 2015",
 )

@@ -63,7 +63,7 @@ def test_j2_nodal_regression_matches_secular_theory():
     model = hj.ForceModel(gravity="J2")
     traj = hj.propagate(x0, np.array([0.0, n_orbits * T]), model, rtol=1e-11, atol=1e-11)
     raan = np.asarray(hj.rv_to_coe(traj, MU))[:, 3]
-    j2, R = hj.EARTH.zonal[0], hj.EARTH.radius
+    j2, R = hj.EARTH.zonal[0], hj.EARTH.gravity_radius
     rate = -1.5 * np.sqrt(MU / a**3) * j2 * (R / (a * (1 - e * e))) ** 2 * np.cos(i)
     # osculating vs mean elements differ by short-period terms of order J2 (~1e-3 of the drift here)
     np.testing.assert_allclose(raan[-1] - raan[0], rate * n_orbits * T, rtol=2e-2)
@@ -115,3 +115,16 @@ def test_any_body_can_be_central():
     model = hj.ForceModel(central=hj.MOON)
     traj = hj.propagate(x0, np.array([0.0, 3600.0]), model)
     np.testing.assert_allclose(traj[-1, :3], hj.kepler(x0, 3600.0, hj.MOON.mu)[:3], atol=1e-5)
+
+
+def test_orekit_j2_only_table4_orbit_over_one_period():
+    """Orekit 13's J2OnlyPerturbation (EGM96 J2 with its reference radius 6378.1363 km, pole along GCRF z;
+    tests/data/README.md) on the HOMA paper's Table 4 orbit over one period (26,064 s): within 2 mm.
+    With the WGS-84 radius 6378.137 km in place of the field's own this misses by 26 mm."""
+    from pathlib import Path
+
+    d = np.load(Path(__file__).parent / "data" / "orekit_j2_table4.npz")
+    assert float(d["radius_km"]) == hj.EARTH.gravity_radius and float(d["j2"]) == hj.EARTH.zonal[0]
+    model = hj.ForceModel(gravity="J2", epoch="2024-01-01T00:00:00Z")
+    traj = np.asarray(hj.propagate(d["states"][0], d["t_s"][1:], model, rtol=1e-13, atol=1e-13))
+    assert np.linalg.norm(traj[:, :3] - d["states"][1:, :3], axis=1).max() < 2 * ONE_MM

@@ -36,7 +36,7 @@ def test_table1_plan_is_feasible_and_verified():
     v = result.verification
     assert result.feasible, v
     assert v["position_error_km"] < 1e-3 and v["velocity_error_km_s"] < 1e-6  # 1 m and 1 mm/s
-    assert v["max_impulse_km_s"] <= 1.0 + 1e-9 and v["min_perigee_km"] >= problem.r_min_km
+    assert v["max_impulse_km_s"] <= 1.0 + 1e-9 and v["min_radius_km"] >= problem.r_min_km
     assert result.times[-1] <= 131700.0 and np.all(np.diff(result.times) > 0)
     assert 2.86 < result.total_dv < 8.0  # above the lower bound, below N impulse limits
 
@@ -205,3 +205,23 @@ def test_tle_chaser_and_target_start_from_sgp4_states_at_the_epoch(tmp_path):
     np.testing.assert_allclose(problem.target_state0, sgp4.states(sgp4.load(target), 0.0)[0, 0], atol=1e-9)
     with pytest.warns(UserWarning, match="days from the TLE epoch"):
         scenario_from_dict({**TABLE1, "chaser": {"tle": list(iridium)}})
+
+
+def test_a_plan_whose_burn_lies_below_the_surface_is_rejected():
+    # burn 1 drops the perigee inside the Earth; the coast ends, before that perigee, at r = 6,150 km,
+    # where burn 2 starts the final arc: no arc passes its perigee, yet the chaser is underground
+    problem = small_problem()
+    t1 = 600.0
+    after = np.array(hj.kepler(np.asarray(problem.chaser_state0), t1, MU))
+    after[3:] -= 1.0 * after[3:] / np.linalg.norm(after[3:])  # 1 km/s retrograde: perigee ~4,100 km
+    ts = np.arange(1.0, 3000.0, 1.0)
+    radius = np.linalg.norm(np.asarray(hj.kepler(after, ts, MU))[:, :3], axis=1)
+    t2 = t1 + ts[np.argmax(radius < 6150.0)]
+    t3 = t2 + 2500.0
+    x = np.concatenate([[t3 / problem.horizon_s], np.diff([0.0, t1, t2, t3]) / t3, [0.0, -1.0, 0.0]])
+    plan = jax.tree_util.tree_map(np.asarray, evaluate(problem, x))
+    np.testing.assert_allclose(plan["times"], [t1, t2, t3], rtol=1e-12)
+    assert plan["radius_violation"] > problem.r_min_km - 6150.0 - 1.0
+    v = verify_plan(problem, plan["times"], plan["dv"])
+    assert v["position_error_km"] < 1e-3  # the plan does reach the target ...
+    assert v["min_radius_km"] < 6150.0 and not v["ok"]  # ... through the Earth

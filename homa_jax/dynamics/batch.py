@@ -73,7 +73,7 @@ class BatchResult(NamedTuple):
     event_t_s: jax.Array     # (N,) time of the event (inf where none)
 
 
-def _rk8_step(f, t, y, h):
+def rk8_step(f, t, y, h):
     ks = [f(t, y)]
     for c, a in zip(_C, _A):
         ks.append(f(t + c * h, y + h * sum(a_j * k for a_j, k in zip(a, ks) if a_j != 0.0)))
@@ -115,7 +115,7 @@ def _components_field(model: ForceModel):
     if model.third_bodies or model.drag is not None or model.srp is not None or model.extra or model.relativity \
             or isinstance(model.gravity, tuple):
         return None
-    mu, radius = model.central.mu, model.central.radius
+    mu, radius = model.central.mu, model.central.gravity_radius
     zonal = model.central.zonal[: max(model.zonal_degree - 1, 0)]
 
     def potential(x, y, z):  # as forces.zonal_potential, on separate components
@@ -172,7 +172,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             y_new = y + h * (am[0] * f(t + h, y_pred) + sums[1])
             history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), jnp.mod(i, ADAMS_ORDER), 0)
         else:
-            y_new = _rk8_step(f, t, y, h)
+            y_new = rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
         finite = all_finite(y_new)
@@ -194,7 +194,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             return (), status
         history, yb, bad = [f(0.0, y)], y, jnp.zeros_like(status, dtype=bool)
         for j in range(1, ADAMS_ORDER):
-            yb = _rk8_step(f, -(j - 1) * h, yb, -h)
+            yb = rk8_step(f, -(j - 1) * h, yb, -h)
             history.append(f(-j * h, yb))
             bad = bad | ~all_finite(yb) | (radius(yb) < r_min)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K

@@ -57,6 +57,12 @@ def zonal_acceleration(state, mu, radius, zonal):
     the pole (about 0.14 deg in 2025), a 1e-3 relative effect on the J2 acceleration; the precise
     Earth-fixed field comes with the full geopotential."""
     r = state[..., :3]
+    if len(zonal) == 1:  # J2 alone in closed form (Vallado eq. 8-30): the same gradient, a fifth of the work
+        inv_r2 = 1.0 / jnp.sum(r * r, -1, keepdims=True)
+        k = 1.5 * zonal[0] * radius * radius * inv_r2
+        z2 = r[..., 2:3] ** 2 * inv_r2
+        g = -mu * jnp.sqrt(inv_r2) * inv_r2 * k
+        return jnp.concatenate([g * (1.0 - 5.0 * z2) * r[..., :2], g * (3.0 - 5.0 * z2) * r[..., 2:]], axis=-1)
     grad = jax.grad(lambda x: jnp.sum(zonal_potential(x, mu, radius, zonal)))
     # U = mu/r + zonal_potential; acceleration = grad U, and grad of a sum over lanes is per lane
     return grad(r)
@@ -228,7 +234,7 @@ class ForceModel:
         else:
             acc = point_mass_acceleration(state, mu)
         if self.zonal_degree:
-            acc = acc + zonal_acceleration(state, mu, self.central.radius, self.central.zonal[: self.zonal_degree - 1])
+            acc = acc + zonal_acceleration(state, mu, self.central.gravity_radius, self.central.zonal[: self.zonal_degree - 1])
         for name in self.third_bodies:
             acc = acc + third_body_acceleration(state[..., :3], self.body_position(name, t), lookup_body(name).mu)
         if self.drag is not None:

@@ -113,3 +113,39 @@ def kepler(state, dt, mu):
     gdot = 1.0 - chi * chi / rn * c
     v = fdot[..., None] * r0v + gdot[..., None] * v0v
     return jnp.concatenate([r, v], axis=-1)
+
+
+def perigee_ahead(state, dt, mu):
+    """Perigee radius of the conic through `state`, and whether it is reached within the next dt seconds."""
+    r, v = state[..., :3], state[..., 3:]
+    rn = norm(r)
+    rv = jnp.sum(r * v, -1)
+    energy = 0.5 * jnp.sum(v * v, -1) - mu / rn
+    h = norm(jnp.cross(r, v))
+    ecc = jnp.sqrt(jnp.maximum(0.0, 1.0 + 2.0 * energy * h * h / mu**2))
+    rp = h * h / (mu * (1.0 + ecc))
+    # time to the next perigee: from the eccentric/hyperbolic anomaly of the state
+    a = -mu / (2.0 * jnp.where(energy != 0, energy, -1e-30))
+    ell = energy < 0
+    a_e = jnp.where(ell, a, 1.0)
+    n_e = jnp.sqrt(mu / a_e**3)
+    cosE = (1.0 - rn / a_e) / jnp.where(ecc > 0, ecc, 1.0)
+    sinE = rv / jnp.sqrt(mu * a_e) / jnp.where(ecc > 0, ecc, 1.0)
+    M = jnp.arctan2(sinE, cosE) - ecc * sinE
+    t_to_peri_ell = jnp.mod(-M, 2 * jnp.pi) / n_e
+    # open orbits: the perigee lies ahead only while approaching (r . v < 0)
+    a_h = jnp.where(ell, -1.0, a)
+    n_h = jnp.sqrt(mu / (-a_h) ** 3)
+    sinhH = rv / jnp.sqrt(mu * -a_h) / jnp.where(ecc > 0, ecc, 1.0)
+    Mh = ecc * sinhH - jnp.arcsinh(sinhH)
+    t_to_peri_hyp = jnp.where(rv < 0, -Mh / n_h, jnp.inf)
+    t_to_peri = jnp.where(ell, t_to_peri_ell, t_to_peri_hyp)
+    return rp, (t_to_peri <= dt) | (ell & (dt >= 2 * jnp.pi / n_e))
+
+
+def arc_min_radius(state, dt, mu, end_state):
+    """Smallest radius (km) along the conic from `state` over the next dt seconds, which ends at end_state:
+    the perigee where the arc passes it, else the nearer of its two ends."""
+    rp, passes = perigee_ahead(state, dt, mu)
+    ends = jnp.minimum(norm(state[..., :3]), norm(end_state[..., :3]))
+    return jnp.where(passes, jnp.minimum(rp, ends), ends)

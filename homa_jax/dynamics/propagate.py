@@ -27,7 +27,7 @@ def _lane_params(model, params, lead_shape):
 
 
 @partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
-def _propagate(state0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw):
+def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw):
     solver = get_solver(solver_name)
     term = diffrax.ODETerm(model.vector_field)
     t1 = ts[-1]
@@ -36,10 +36,10 @@ def _propagate(state0, ts, params, model, solver_name, rtol, atol, max_steps, st
         dt0 = None
     else:
         controller = diffrax.ConstantStepSize()
-        dt0 = jnp.sign(t1) * step_s
+        dt0 = jnp.sign(t1 - t0) * step_s
 
     def one(y0, args):
-        sol = diffrax.diffeqsolve(term, solver, t0=0.0, t1=t1, dt0=dt0, y0=y0, args=args,
+        sol = diffrax.diffeqsolve(term, solver, t0=t0, t1=t1, dt0=dt0, y0=y0, args=args,
                                   saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
                                   max_steps=max_steps, throw=throw)
         return sol.ys
@@ -51,12 +51,12 @@ def _propagate(state0, ts, params, model, solver_name, rtol, atol, max_steps, st
 
 def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dopri8", rtol: float = 1e-12,
               atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True,
-              params: dict | None = None):
-    """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t = 0.
+              params: dict | None = None, t0_s: float = 0.0):
+    """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t0_s.
 
     model: a `ForceModel` (default: two-body about the Earth). solver: a name from `solver_names()`
     (diffrax or MATLAB names). rtol/atol: adaptive step tolerances; step_s: a fixed step instead.
-    ts must be monotonic and on one side of 0 (backward propagation: ts <= 0, decreasing).
+    ts must be monotonic and on one side of t0_s (default 0, the epoch; backward: ts <= t0_s, decreasing).
     throw=True raises if a lane fails (max_steps, a NaN); throw=False fills that lane with inf instead,
     the right choice for large batches where one bad lane must not stop the others.
     params: traced surface parameters, {"cd_area_over_mass_m2_kg": B, "cr_area_over_mass_m2_kg": C}, each a
@@ -75,16 +75,16 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
     if is_concrete(ts):
         t = np.asarray(ts)
         d = np.diff(t)
-        forward, backward = np.all(d >= 0) and t[0] >= 0, np.all(d <= 0) and t[0] <= 0
+        forward, backward = np.all(d >= 0) and t[0] >= t0_s, np.all(d <= 0) and t[0] <= t0_s
         if not np.all(np.isfinite(t)) or not (forward or backward):
-            raise ValueError("ts must be finite, monotonic and on one side of the epoch (t = 0)")
-        if t[-1] == 0.0:
-            raise ValueError("ts must reach away from t = 0")
+            raise ValueError(f"ts must be finite, monotonic and on one side of t0_s = {t0_s}")
+        if t[-1] == t0_s:
+            raise ValueError(f"ts must reach away from t0_s = {t0_s}")
     if step_s is not None and not step_s > 0:
         raise ValueError(f"step_s must be positive, got {step_s}")
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
-    return _propagate(f64(state0), ts, model.check_params(params), model, solver.strip().lower(), float(rtol),
+    return _propagate(f64(state0), f64(t0_s), ts, model.check_params(params), model, solver.strip().lower(), float(rtol),
                       float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw))
 
 

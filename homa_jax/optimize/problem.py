@@ -18,7 +18,7 @@ Units everywhere: km, s, km/s. The two Lambert-determined burns carry the impuls
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import jax
 import jax.numpy as jnp
@@ -26,10 +26,11 @@ import numpy as np
 
 from .._array import f64, norm
 from ..constants import EARTH, Body
-from ..dynamics.kepler import kepler
+from ..dynamics.forces import ForceModel
+from ..dynamics.kepler import arc_min_radius, kepler
 from ..lambert.izzo import lambert_izzo
 
-PENALTY_WEIGHT = 10.0  # (km/s of fitness) per km/s of impulse-limit excess and per 1000 km of perigee deficit
+PENALTY_WEIGHT = 10.0  # (km/s of fitness) per km/s of impulse-limit excess and per 1000 km below r_min
 _INVALID_DV = 1e3  # km/s standing in for a missing Lambert solution
 
 
@@ -37,9 +38,10 @@ _INVALID_DV = 1e3  # km/s standing in for a missing Lambert solution
 class RendezvousProblem:
     """Chaser and target states (km, km/s, inertial) at the epoch; N impulses within horizon_s seconds.
 
-    dv_max_km_s: limit on each impulse; r_min_km: minimum perigee radius of every arc that passes its
-    perigee (default: central body radius + 200 km); max_revs: revolutions allowed on the final
-    Lambert arc. Frozen and hashable (states as tuples) so that it is a static argument under jit."""
+    dv_max_km_s: limit on each impulse; r_min_km: minimum radius along every arc after the first burn
+    (default: central body radius + 200 km); max_revs: revolutions allowed on the final
+    Lambert arc; dynamics: "two-body" or a `ForceModel` (re-anchored to `epoch` and `central`) in which
+    both spacecraft move and the plan is optimised and verified. Frozen and hashable (states as tuples) so that it is a static argument under jit."""
 
     chaser_state0: tuple
     target_state0: tuple
@@ -52,6 +54,7 @@ class RendezvousProblem:
     max_revs: int = 1
     penalty_weight: float = PENALTY_WEIGHT
     name: str = field(default="rendezvous", compare=False)
+    dynamics: object = "two-body"
 
     def __post_init__(self):
         for label in ("chaser_state0", "target_state0"):
@@ -72,11 +75,27 @@ class RendezvousProblem:
             raise ValueError(f"r_min_km must be positive, got {self.r_min_km}")
         if isinstance(self.max_revs, bool) or not isinstance(self.max_revs, (int, np.integer)) or self.max_revs < 0:
             raise ValueError(f"max_revs must be a non-negative integer, got {self.max_revs!r}")
+        object.__setattr__(self, "dynamics", self._anchored_dynamics())
         bound = self.lower_bound_dv()
         if bound > self.impulses * self.dv_max_km_s:
             raise ValueError(f"the impulse limit {self.dv_max_km_s} km/s is too small for any plan of {self.impulses} "
                              f"impulses: they give at most {self.impulses * self.dv_max_km_s:.3f} km/s, and this "
                              f"transfer needs at least {bound:.3f} km/s (lower bound)")
+
+    def _anchored_dynamics(self):
+        """The dynamics checked, a force model re-anchored to this problem's epoch and central body, with
+        its tables covering the horizon."""
+        if isinstance(self.dynamics, str):
+            if self.dynamics != "two-body":
+                raise ValueError(f"dynamics must be \"two-body\" or a homa_jax.ForceModel, got {self.dynamics!r}")
+            return self.dynamics
+        if not isinstance(self.dynamics, ForceModel):
+            raise ValueError(f"dynamics must be \"two-body\" or a homa_jax.ForceModel, got {type(self.dynamics).__name__}")
+        model = self.dynamics
+        span = (min(model.table_span_days[0], -1.0), max(model.table_span_days[1], self.horizon_s / 86400.0 + 1.0))
+        if model.epoch != self.epoch or model.central != self.central or span != tuple(model.table_span_days):
+            model = replace(model, epoch=self.epoch, central=self.central, table_span_days=span)
+        return model
 
     # ---- layout -------------------------------------------------------------------------------
     @property
@@ -140,38 +159,10 @@ def _rtn_to_inertial(state, dv_rtn):
     return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
 
 
-def _passes_perigee_radius(state, dt, mu):
-    """Perigee radius of the conic through `state`, and whether it is reached within the next dt seconds."""
-    r, v = state[..., :3], state[..., 3:]
-    rn = norm(r)
-    rv = jnp.sum(r * v, -1)
-    energy = 0.5 * jnp.sum(v * v, -1) - mu / rn
-    h = norm(jnp.cross(r, v))
-    ecc = jnp.sqrt(jnp.maximum(0.0, 1.0 + 2.0 * energy * h * h / mu**2))
-    rp = h * h / (mu * (1.0 + ecc))
-    # time to the next perigee: from the eccentric/hyperbolic anomaly of the state
-    a = -mu / (2.0 * jnp.where(energy != 0, energy, -1e-30))
-    ell = energy < 0
-    a_e = jnp.where(ell, a, 1.0)
-    n_e = jnp.sqrt(mu / a_e**3)
-    cosE = (1.0 - rn / a_e) / jnp.where(ecc > 0, ecc, 1.0)
-    sinE = rv / jnp.sqrt(mu * a_e) / jnp.where(ecc > 0, ecc, 1.0)
-    M = jnp.arctan2(sinE, cosE) - ecc * sinE
-    t_to_peri_ell = jnp.mod(-M, 2 * jnp.pi) / n_e
-    # open orbits: the perigee lies ahead only while approaching (r . v < 0)
-    a_h = jnp.where(ell, -1.0, a)
-    n_h = jnp.sqrt(mu / (-a_h) ** 3)
-    sinhH = rv / jnp.sqrt(mu * -a_h) / jnp.where(ecc > 0, ecc, 1.0)
-    Mh = ecc * sinhH - jnp.arcsinh(sinhH)
-    t_to_peri_hyp = jnp.where(rv < 0, -Mh / n_h, jnp.inf)
-    t_to_peri = jnp.where(ell, t_to_peri_ell, t_to_peri_hyp)
-    return rp, (t_to_peri <= dt) | (ell & (dt >= 2 * jnp.pi / n_e))
-
-
 def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     """Everything about one decoded candidate (x of shape (D,); vmap for populations).
 
-    Returns a dict: times (N,), dv (N, 3) inertial km/s, dv_norm (N,), total_dv, perigee_violation (km),
+    Returns a dict: times (N,), dv (N, 3) inertial km/s, dv_norm (N,), total_dv, radius_violation (km below r_min),
     limit_violation (km/s), fitness (total_dv + penalties), states_before (N, 6) at each burn, revs and
     right-branch index of the chosen final arc. penalty_weight overrides the problem's (refinement uses a
     stiffer one so that it ends feasible)."""
@@ -182,16 +173,15 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
     state = kepler(jnp.asarray(problem.chaser_state0), times[0], mu)
-    before, dvs, perigee_short = [], [], []
+    before, dvs, radius_short = [], [], []
     for k in range(n - 2):  # free burns 1..N-2, each followed by a coast to the next burn
         before.append(state)
         dv = _rtn_to_inertial(state, dv_free[k])
         dvs.append(dv)
         after = state.at[3:].add(dv)
         dt = times[k + 1] - times[k]
-        rp, passes = _passes_perigee_radius(after, dt, mu)
-        perigee_short.append(jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0))
         state = kepler(after, dt, mu)
+        radius_short.append(jnp.maximum(0.0, problem.r_min_km - arc_min_radius(after, dt, mu, state)))
     before.append(state)
     target_final = kepler(jnp.asarray(problem.target_state0), times[-1], mu)
     tof = times[-1] - times[-2]
@@ -209,9 +199,9 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
         v1, v2 = jnp.where(ok[:, None], v1, 0.0), jnp.where(ok[:, None], v2, 0.0)
         d1 = norm(v1 - state[3:])
         d2 = norm(target_final[3:] - v2)
-        rp, passes = _passes_perigee_radius(jnp.concatenate([r1_lanes, v1], axis=-1), tof, mu)
-        passes = passes | (m > 0)
-        pen_r = jnp.where(passes, jnp.maximum(0.0, problem.r_min_km - rp), 0.0)
+        r_low = arc_min_radius(jnp.concatenate([r1_lanes, v1], axis=-1), tof, mu, jnp.concatenate([
+            jnp.broadcast_to(r2, r1_lanes.shape), v2], axis=-1))
+        pen_r = jnp.maximum(0.0, problem.r_min_km - r_low)
         pen_v = jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s)
         cost = d1 + d2 + weight * (pen_v + pen_r / 1000.0)
         costs.append(jnp.where(ok, cost, _INVALID_DV))
@@ -228,14 +218,14 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     dv_norm = norm(dv)
     total = jnp.sum(dv_norm)
     limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    perigee_violation = jnp.max(jnp.stack(perigee_short + [jnp.concatenate(penalties)[best]]))  # coasts and final arc
-    fitness = total + weight * (limit_violation + perigee_violation / 1000.0)
+    radius_violation = jnp.max(jnp.stack(radius_short + [jnp.concatenate(penalties)[best]]))  # coasts and final arc
+    fitness = total + weight * (limit_violation + radius_violation / 1000.0)
     fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
     option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
     option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
     return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
-                limit_violation=limit_violation, perigee_violation=perigee_violation,
+                limit_violation=limit_violation, radius_violation=radius_violation,
                 states_before=jnp.stack(before), final_revs=option_revs[best], final_right=option_right[best],
                 final_prograde=option_prograde[best])
 

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ..dynamics.kepler import kepler
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .run import RendezvousResult, states_at_burns
+from .plan import _kepler_samples, dynamics_name, fly_plan
+from .run import RendezvousResult
 
 
 def impulse_table(result: RendezvousResult) -> list[dict]:
@@ -74,27 +74,21 @@ def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
     return j, c
 
 
+def _flight(result):
+    return result.flight if result.flight is not None else fly_plan(result.problem, result.times, result.dv)
+
+
 def _states_at_impulses(result):
     """Chaser states just before each burn (km, km/s)."""
-    return states_at_burns(result.problem, result.times, result.dv)[0]
+    return _flight(result).before
 
 
-def chaser_history(result: RendezvousResult, samples: int = 2000):
-    """Times (M,) over [0, t_N] and chaser states (M, 6), impulses applied at their times."""
-    p, mu = result.problem, result.problem.central.mu
-    ts = np.union1d(np.linspace(0.0, result.times[-1], samples), result.times)
-    before = _states_at_impulses(result)
-    seg = np.searchsorted(result.times, ts, side="right")  # number of burns applied by time t
-    states = np.empty((len(ts), 6))
-    m0 = seg == 0
-    states[m0] = np.asarray(kepler(np.asarray(p.chaser_state0), ts[m0], mu))
-    for k in range(len(result.times)):
-        m = seg == k + 1
-        if np.any(m):
-            start = before[k].copy()
-            start[3:] += result.dv[k]
-            states[m] = np.asarray(kepler(start, ts[m] - result.times[k], mu))
-    return ts, states
+def chaser_history(result: RendezvousResult):
+    """Times (M,) over [0, t_N] and the states (M, 6) of chaser and target, burns applied at their times,
+    flown in the problem's dynamics."""
+    flight = _flight(result)
+    ts = np.concatenate([t for t, _ in flight.arcs])
+    return ts, np.concatenate([x for _, x in flight.arcs]), np.concatenate([x for _, x in flight.target_arcs])
 
 
 def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
@@ -105,18 +99,18 @@ def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
 
     out = Path(out)
     p, mu = result.problem, result.problem.central.mu
-    ts, chaser = chaser_history(result)
-    target = np.asarray(kepler(np.asarray(p.target_state0), ts, mu))
+    ts, chaser, target = chaser_history(result)
     burns = _states_at_impulses(result)
     def orbit(state):
         T = float(period(rv_to_coe(state, mu)[0], mu))
-        return np.asarray(kepler(state, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
+        return np.asarray(_kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
     paths = []
     labels = [f"{k + 1}" for k in range(len(result.times))]
     fig = plot.plot_orbit_3d([orbit(np.asarray(p.chaser_state0)), orbit(np.asarray(p.target_state0)), chaser],
                              p.central, labels=["initial (chaser) orbit", "final (target) orbit", "transfer"],
                              points=burns[:, :3], point_labels=labels,
-                             title=f"{p.name}: total dv {result.total_dv:.3f} km/s", path=out / "fig11_transfer_3d.png")
+                             title=f"{p.name} ({dynamics_name(p.dynamics)}): total dv {result.total_dv:.3f} km/s",
+                             path=out / "fig11_transfer_3d.png")
     paths.append(out / "fig11_transfer_3d.png")
     plt.close(fig)
     fig = plot.plot_element_history(ts, np.asarray(rv_to_coe(chaser, mu)), title="Chaser elements",

@@ -11,16 +11,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..dynamics.kepler import kepler
 from .de import DEState, de_init, de_run
-from .problem import RendezvousProblem, _passes_perigee_radius, evaluate_plan, fitness
+from .plan import Flight, fly_plan, verify_plan
+from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
-ONE_METRE = 1e-3  # km
-ONE_MM_S = 1e-6  # km/s
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
-_kepler = jax.jit(kepler)
-_perigee = jax.jit(_passes_perigee_radius)
 _evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
@@ -38,54 +34,7 @@ class RendezvousResult:
     history: list = field(default_factory=list)  # (generation, best fitness, seconds)
     evaluations: int = 0
     seconds: float = 0.0
-
-
-def states_at_burns(problem: RendezvousProblem, times, dv):
-    """Apply the burns to the chaser and coast with `kepler` between them (NumPy edge).
-
-    Returns the states just before each burn (N, 6) and the state just after the last one (6,)."""
-    mu = problem.central.mu
-    times, dv = np.asarray(times, float), np.asarray(dv, float)
-    state = np.asarray(_kepler(np.asarray(problem.chaser_state0), times[0], mu))
-    before = []
-    for k in range(len(times)):
-        before.append(state)
-        state = state.copy()
-        state[3:] += dv[k]
-        if k + 1 < len(times):
-            state = np.asarray(_kepler(state, times[k + 1] - times[k], mu))
-    return np.array(before), state
-
-
-def verify_plan(problem: RendezvousProblem, times, dv) -> dict:
-    """Apply the impulses to the chaser and coast with `kepler`; compare with the target at t_N.
-
-    Independent of how the plan was found: only two-body coasting between the given burns."""
-    mu = problem.central.mu
-    times, dv = np.asarray(times, float), np.asarray(dv, float)
-    before, state = states_at_burns(problem, times, dv)
-    min_perigee = np.inf
-    for k in range(len(times) - 1):  # every coast after a burn
-        after = before[k].copy()
-        after[3:] += dv[k]
-        rp, passes = (np.asarray(a) for a in _perigee(jnp.asarray(after), times[k + 1] - times[k], mu))
-        if passes:
-            min_perigee = min(min_perigee, float(rp))
-    target = np.asarray(_kepler(np.asarray(problem.target_state0), times[-1], mu))
-    norms = np.linalg.norm(dv, axis=1)
-    out = {
-        "position_error_km": float(np.linalg.norm(state[:3] - target[:3])),
-        "velocity_error_km_s": float(np.linalg.norm(state[3:] - target[3:])),
-        "max_impulse_km_s": float(norms.max()),
-        "min_perigee_km": float(min_perigee),
-        "final_time_s": float(times[-1]),
-        "times_increasing": bool(np.all(np.diff(times) > 0) and times[0] >= 0),
-    }
-    out["ok"] = bool(out["position_error_km"] <= ONE_METRE and out["velocity_error_km_s"] <= ONE_MM_S
-                     and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + 1e-9)
-                     and out["min_perigee_km"] >= problem.r_min_km * (1 - 1e-12)
-                     and out["final_time_s"] <= problem.horizon_s * (1 + 1e-12) and out["times_increasing"])
-    return out
+    flight: Flight | None = None  # the plan flown by `fly_plan`, as verified
 
 
 @partial(jax.jit, static_argnames="problem")
@@ -267,15 +216,16 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
 
 def _result(problem, x) -> RendezvousResult:
     plan = jax.tree_util.tree_map(np.asarray, _evaluate(problem, jnp.asarray(x)))
-    check = verify_plan(problem, plan["times"], plan["dv"])
+    flight = fly_plan(problem, plan["times"], plan["dv"])
+    check = verify_plan(problem, plan["times"], plan["dv"], flight)
     return RendezvousResult(problem, np.asarray(x), plan["times"], plan["dv"], float(plan["total_dv"]),
-                            bool(check["ok"]), check)
+                            bool(check["ok"]), check, flight=flight)
 
 
 def _progress(gen, total, best, problem, best_x):
     width = 30
     done = int(width * gen / max(total, 1))
     plan = _evaluate(problem, best_x)
-    feasible = float(plan["limit_violation"]) == 0.0 and float(plan["perigee_violation"]) == 0.0
+    feasible = float(plan["limit_violation"]) == 0.0 and float(plan["radius_violation"]) == 0.0
     print(f"\r[{'#' * done}{'.' * (width - done)}] generation {gen}/{total}  best {best:8.4f} km/s  "
           f"{'feasible' if feasible else 'infeasible'}  ", end="", file=sys.stderr, flush=True)

@@ -1,0 +1,64 @@
+"""Fixed-step flights through a force model: the differentiable propagator of the optimiser.
+
+`fly` advances one state over a given span in a static number of equal RK8 steps, so that the result is
+a smooth function of the start state, the start time and the span (reverse and forward mode alike), and
+reports the smallest radius along the way (the osculating perigee where a step passes it). `Ephemeris`
+holds the flight of a spacecraft that does not manoeuvre (a target, a coast before the first burn) on a
+grid, and `ephemeris_at` reads it at any time with one RK8 step from the grid point before it.
+Functions here work on one lane (state (6,), scalar times): `jax.vmap` them for batches.
+"""
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jax import lax
+
+from .._array import f64, norm
+from .batch import rk8_step
+from .forces import ForceModel
+from .kepler import arc_min_radius
+
+
+def fly(model: ForceModel, state, t0, duration, steps: int):
+    """(state after `duration` seconds from time t0, smallest radius along the flight), in `steps` RK8 steps."""
+    h = f64(duration) / steps
+    mu = model.central.mu
+
+    def step(carry, _):
+        t, y, r_low = carry
+        y_new = rk8_step(model.vector_field, t, y, h)
+        return (t + h, y_new, jnp.minimum(r_low, arc_min_radius(y, h, mu, y_new))), None
+
+    y0 = f64(state)
+    (_, y, r_low), _ = lax.scan(step, (f64(t0), y0, norm(y0[:3])), None, length=steps)
+    return y, r_low
+
+
+class Ephemeris(NamedTuple):
+    step_s: jax.Array   # grid spacing
+    states: jax.Array   # (K, 6) at t = 0, step_s, 2 step_s, ...
+
+
+def ephemeris(model: ForceModel, state0, span_s: float, step_s: float) -> Ephemeris:
+    """The flight of a state given at t = 0 over [0, span_s], on a grid of about step_s."""
+    n = max(1, math.ceil(span_s / step_s))
+    h = f64(span_s / n)
+
+    def step(carry, _):
+        t, y = carry
+        y_new = rk8_step(model.vector_field, t, y, h)
+        return (t + h, y_new), y_new
+
+    y0 = f64(state0)
+    _, ys = lax.scan(step, (f64(0.0), y0), None, length=n)
+    return Ephemeris(h, jnp.concatenate([y0[None], ys]))
+
+
+def ephemeris_at(model: ForceModel, eph: Ephemeris, t):
+    """The state at time t (0 <= t <= span), differentiable in t."""
+    i = jnp.clip(jnp.floor(lax.stop_gradient(t) / eph.step_s), 0, eph.states.shape[0] - 1).astype(jnp.int32)
+    t_i = i * eph.step_s
+    return rk8_step(model.vector_field, t_i, eph.states[i], t - t_i)

@@ -1,0 +1,123 @@
+"""An impulse plan flown independently of how it was found: trajectories, states at burns, verification.
+
+`fly_plan` applies the burns to the chaser and flies it, and the target beside it, in the problem's
+dynamics with an integrator other than the optimiser's: `kepler` for two-body problems, adaptive Dopri8
+at rtol = atol = 1e-12 (`propagate`) for a force model, where the optimiser uses fixed RK8 steps.
+`verify_plan` checks the result: the miss at the final time, the impulse limit, the final time, and the
+smallest radius along every arc after the first burn (sampled densely, refined by a parabola through
+the three samples around the lowest).
+"""
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ..dynamics.forces import ForceModel
+from ..dynamics.kepler import kepler
+from ..dynamics.propagate import propagate
+
+ONE_METRE = 1e-3  # km
+ONE_MM_S = 1e-6  # km/s
+SAMPLES_PER_ARC = 2048  # one compiled shape for every arc; about 64 s apart on a 131,700 s arc
+VERIFY_TOLERANCE = 1e-12  # rtol and atol of the adaptive integrator that reflies force-model plans
+
+
+class Flight(NamedTuple):
+    """A plan flown: arcs[k] = (ts (M,), chaser states (M, 6)) for the coast before burn 1 (k = 0) and
+    after each burn k = 1..N-1; before (N, 6) the chaser just before each burn; final (6,) just after the
+    last burn; target (6,) at the final time; target_arcs: the target at the same times as `arcs`."""
+
+    arcs: list
+    before: np.ndarray
+    final: np.ndarray
+    target: np.ndarray
+    target_arcs: list
+
+
+@partial(jax.jit, static_argnames="mu")
+def _kepler_samples(state, t0, ts, mu):
+    return kepler(state, ts - t0, mu)
+
+
+def _samples(problem, state, t0, t1, samples):
+    ts = np.linspace(t0, t1, samples)
+    if t1 <= t0:
+        return ts, np.broadcast_to(np.asarray(state, float), (samples, 6)).copy()
+    if isinstance(problem.dynamics, ForceModel):
+        xs = propagate(state, ts, problem.dynamics, t0_s=t0, rtol=VERIFY_TOLERANCE, atol=VERIFY_TOLERANCE)
+    else:
+        xs = _kepler_samples(jnp.asarray(state, jnp.float64), t0, jnp.asarray(ts), problem.central.mu)
+    return ts, np.asarray(xs)
+
+
+def fly_plan(problem, times, dv, samples: int = SAMPLES_PER_ARC) -> Flight:
+    """Apply the burns (times (N,) s, dv (N, 3) km/s inertial) and fly chaser and target in the problem's dynamics."""
+    times, dv = np.asarray(times, float), np.asarray(dv, float)
+    starts = np.concatenate([[0.0], times])
+    arcs, target_arcs, before = [], [], []
+    state, target = np.asarray(problem.chaser_state0, float), np.asarray(problem.target_state0, float)
+    for k in range(len(times)):
+        ts, xs = _samples(problem, state, starts[k], starts[k + 1], samples)
+        arcs.append((ts, xs))
+        _, ys = _samples(problem, target, starts[k], starts[k + 1], samples)
+        target_arcs.append((ts, ys))
+        target = ys[-1]
+        before.append(xs[-1])
+        state = xs[-1].copy()
+        state[3:] += dv[k]
+    return Flight(arcs, np.array(before), state, target, target_arcs)
+
+
+def lowest_point(ts, radii) -> tuple[float, float]:
+    """(radius, time) of the lowest point of a sampled arc: the vertex of the parabola through the three
+    samples around the lowest one (the lowest sample itself at an end of the arc)."""
+    i = int(np.argmin(radii))
+    if i == 0 or i == len(radii) - 1:
+        return float(radii[i]), float(ts[i])
+    (t0, t1, t2), (r0, r1, r2) = ts[i - 1:i + 2], radii[i - 1:i + 2]
+    h = t1 - t0
+    curvature = r0 - 2 * r1 + r2
+    if curvature <= 0:
+        return float(r1), float(t1)
+    shift = 0.5 * h * (r0 - r2) / curvature
+    return float(r1 - (r0 - r2) ** 2 / (8 * curvature)), float(t1 + shift)
+
+
+def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:
+    """Fly the plan (see `fly_plan`) and check it against the problem: miss at t_N within 1 m and 1 mm/s,
+    every impulse within the limit, radius >= r_min along every arc after the first burn, final time
+    within the horizon, times increasing. Returns the numbers and "ok"."""
+    times, dv = np.asarray(times, float), np.asarray(dv, float)
+    flight = fly_plan(problem, times, dv) if flight is None else flight
+    lows = [lowest_point(ts, np.linalg.norm(xs[:, :3], axis=1)) for ts, xs in flight.arcs[1:]]
+    r_low, t_low = min(lows) if lows else (np.inf, np.nan)
+    norms = np.linalg.norm(dv, axis=1)
+    out = {
+        "dynamics": dynamics_name(problem.dynamics),
+        "position_error_km": float(np.linalg.norm(flight.final[:3] - flight.target[:3])),
+        "velocity_error_km_s": float(np.linalg.norm(flight.final[3:] - flight.target[3:])),
+        "max_impulse_km_s": float(norms.max()),
+        "min_radius_km": float(r_low),
+        "min_radius_t_s": float(t_low),
+        "final_time_s": float(times[-1]),
+        "times_increasing": bool(np.all(np.diff(times) > 0) and times[0] >= 0),
+    }
+    out["ok"] = bool(out["position_error_km"] <= ONE_METRE and out["velocity_error_km_s"] <= ONE_MM_S
+                     and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + 1e-9)
+                     and out["min_radius_km"] >= problem.r_min_km * (1 - 1e-12)
+                     and out["final_time_s"] <= problem.horizon_s * (1 + 1e-12) and out["times_increasing"])
+    return out
+
+
+def dynamics_name(dynamics) -> str:
+    """"two-body", or a short description of a force model ("J2", "(20, 20) + sun + moon + drag + srp")."""
+    if not isinstance(dynamics, ForceModel):
+        return "two-body"
+    parts = [str(dynamics.gravity) if dynamics.gravity is not None else "point mass", *dynamics.third_bodies]
+    parts += [name for name in ("drag", "srp") if getattr(dynamics, name) is not None]
+    parts += ["relativity"] if dynamics.relativity else []
+    return " + ".join(parts)
