@@ -53,5 +53,6 @@ __version__ = "0.1.0"
 from . import lambert as _lambert_pkg  # noqa: E402
 from .lambert import lambert as lambert, lambert_all as lambert_all  # noqa: E402
 from .lambert import lambert_with_status as lambert_with_status, solve_lambert as solve_lambert  # noqa: E402
+from .lambert import lambert_perturbed as lambert_perturbed  # noqa: E402
 from . import optimize as optimize  # noqa: E402
 from . import sgp4 as sgp4  # noqa: E402

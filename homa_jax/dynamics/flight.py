@@ -22,15 +22,18 @@ from .forces import ForceModel
 from .kepler import arc_min_radius
 
 
-def fly(model: ForceModel, state, t0, duration, steps: int):
-    """(state after `duration` seconds from time t0, smallest radius along the flight), in `steps` RK8 steps."""
+def fly(model: ForceModel, state, t0, duration, steps: int, lowest: bool = True):
+    """(state after `duration` seconds from time t0, smallest radius along the flight), in `steps` RK8 steps;
+    lowest=False skips the radius (returned as the start's), for flights that need only their end."""
     h = f64(duration) / steps
     mu = model.central.mu
 
     def step(carry, _):
         t, y, r_low = carry
         y_new = rk8_step(model.vector_field, t, y, h)
-        return (t + h, y_new, jnp.minimum(r_low, arc_min_radius(y, h, mu, y_new))), None
+        if lowest:
+            r_low = jnp.minimum(r_low, arc_min_radius(y, h, mu, y_new))
+        return (t + h, y_new, r_low), None
 
     y0 = f64(state)
     (_, y, r_low), _ = lax.scan(step, (f64(t0), y0, norm(y0[:3])), None, length=steps)

@@ -1,0 +1,159 @@
+"""Lambert's problem in a force model: `lambert_perturbed(r1, r2, tof, model)`, batched and differentiable.
+
+Shooting on the departure velocity: from Izzo's two-body solution, Newton's method on the miss at r2,
+with the Jacobian d r(t1 + tof) / d v1 by forward-mode differentiation through a fixed-step RK8 flight
+(`dynamics.flight.fly`, steps of at most `step_s`). Every lane iterates on its own and stops when its
+miss is below `tol_km`; a lane that does not converge, or goes non-finite, is flagged and never holds up
+the others. Derivatives with respect to r1, r2, tof and the start time come from the implicit function
+theorem at the solution (no differentiation through the iterations).
+
+Status per lane: OK (0), NO_GUESS (1: no two-body solution to start from, e.g. a tof below the minimum
+for `revs`), NOT_CONVERGED (2: the miss is still above tol_km after max_iter steps), NON_FINITE (3).
+v1 and v2 are NaN where the status is not OK.
+"""
+from __future__ import annotations
+
+import math
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import lax
+
+from .._array import check_finite, check_last_axis, f64, is_concrete, norm
+from ..dynamics.flight import fly
+from ..dynamics.forces import ForceModel
+from .izzo import lambert_izzo
+
+OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = 0, 1, 2, 3
+STATUS_NAMES = {OK: "ok", NO_GUESS: "no two-body solution", NOT_CONVERGED: "not converged", NON_FINITE: "non-finite"}
+MAX_NEWTON_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
+
+
+def _arrival(model, steps, r1, v1, t0, tof):
+    y, _ = fly(model, jnp.concatenate([r1, v1]), t0, tof, steps, lowest=False)
+    return y
+
+
+def _newton(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1):
+    """Newton on v1 (3,) for one lane; returns (v1, v2, miss in km) at the last iterate flown."""
+    def miss_and_jacobian(v):
+        def f(v_):
+            y = _arrival(model, steps, r1, v_, t0, tof)
+            return y[:3] - r2, (y[:3] - r2, y)
+        jac, (res, y) = jax.jacfwd(f, has_aux=True)(v)
+        return res, jac, y
+
+    def cond(c):
+        _, _, _, miss, it = c
+        return (it == 0) | ((miss > tol_km) & (it <= max_iter) & jnp.isfinite(miss))
+
+    def body(c):  # fly the current iterate, then step from it unless it has converged
+        v, _, _, _, it = c
+        res, jac, y = miss_and_jacobian(v)
+        miss = norm(res)
+        dv = -jnp.linalg.solve(jac, res)
+        dv = dv * jnp.minimum(1.0, MAX_NEWTON_STEP_KM_S / jnp.maximum(norm(dv), 1e-300))
+        return jnp.where(miss > tol_km, v + dv, v), v, y, miss, it + 1
+
+    _, v, y, miss, _ = lax.while_loop(cond, body, (v1, v1, jnp.zeros(6), jnp.inf, 0))
+    return v, y[3:], miss
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2, 3))
+def _shoot(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess):
+    return _newton(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess)
+
+
+@_shoot.defjvp
+def _shoot_jvp(model, steps, tol_km, max_iter, primals, tangents):
+    """At the solution r(v1; r1, t0, tof) = r2: J dv1 = dr2 - (dr/dr1 dr1 + dr/dt0 dt0 + dr/dtof dtof)."""
+    r1, r2, t0, tof, v1_guess = primals
+    dr1, dr2, dt0, dtof, _ = tangents
+    v1, v2, miss = _shoot(model, steps, tol_km, max_iter, *primals)
+    v1 = lax.stop_gradient(v1)
+    arrive = partial(_arrival, model, steps)
+    jac = jax.jacfwd(arrive, argnums=1)(r1, v1, t0, tof)[:3]
+    _, dy_a = jax.jvp(arrive, (r1, v1, t0, tof), (dr1, jnp.zeros_like(v1), dt0, dtof))
+    dv1 = jnp.linalg.solve(jac, dr2 - dy_a[:3])
+    _, dy_b = jax.jvp(lambda v: arrive(r1, v, t0, tof), (v1,), (dv1,))
+    return (v1, v2, miss), (dv1, dy_a[3:] + dy_b[3:], jnp.zeros_like(miss))
+
+
+def steps_for(tof_max_s: float, step_s: float) -> int:
+    """RK8 steps for arcs of up to tof_max_s with steps of at most step_s, rounded up to a power of 2
+    (so that nearby batches share their compiled program)."""
+    return 1 << max(0, math.ceil(math.log2(max(1.0, tof_max_s / step_s))))
+
+
+def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, revs: int = 0, prograde=True,
+                            right=False, tol_km: float = 1e-6, max_iter: int = 12):
+    """The jit-ready core of `lambert_perturbed` for (..., 3) arrays: (v1, v2, status, miss_km).
+    prograde and right may be arrays (per lane); steps is the static number of RK8 steps of every lane."""
+    mu = model.central.mu
+    r1, r2, tof, t0 = f64(r1), f64(r2), f64(tof), f64(t0)
+    lead = jnp.broadcast_shapes(r1.shape[:-1], r2.shape[:-1], jnp.shape(tof), jnp.shape(t0))
+    r1, r2 = jnp.broadcast_to(r1, lead + (3,)), jnp.broadcast_to(r2, lead + (3,))
+    tof, t0 = jnp.broadcast_to(tof, lead), jnp.broadcast_to(t0, lead)
+    g1, _, has_guess = lambert_izzo(r1, r2, tof, mu, revs, jnp.broadcast_to(prograde, lead),
+                                    jnp.broadcast_to(right, lead))
+    # lanes without a guess iterate from a harmless circular-speed start and are flagged afterwards
+    fallback = jnp.sqrt(mu / norm(r1, keepdims=True)) * jnp.cross(jnp.array([0.0, 0.0, 1.0]), r1) / norm(r1, keepdims=True)
+    g1 = jnp.where(has_guess[..., None], g1, fallback)
+    shoot = partial(_shoot, model, int(steps), float(tol_km), int(max_iter))
+    flat = lambda a, k: a.reshape((-1,) + a.shape[len(lead):]) if k else a.reshape(-1)
+    v1, v2, miss = jax.vmap(shoot)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
+    v1, v2, miss = v1.reshape(lead + (3,)), v2.reshape(lead + (3,)), miss.reshape(lead)
+    finite = jnp.isfinite(miss) & jnp.all(jnp.isfinite(v1), -1) & jnp.all(jnp.isfinite(v2), -1)
+    status = jnp.where(~has_guess, NO_GUESS, jnp.where(~finite, NON_FINITE, jnp.where(miss <= tol_km, OK, NOT_CONVERGED)))
+    good = (status == OK)[..., None]
+    return jnp.where(good, v1, jnp.nan), jnp.where(good, v2, jnp.nan), status.astype(jnp.int32), miss
+
+
+@partial(jax.jit, static_argnames=("model", "steps", "revs", "prograde", "right", "tol_km", "max_iter"))
+def _solve_jit(r1, r2, tof, t0, model, steps, revs, prograde, right, tol_km, max_iter):
+    v1, v2, status, _ = solve_lambert_perturbed(r1, r2, tof, model, t0, steps, revs=revs, prograde=prograde,
+                                                right=right, tol_km=tol_km, max_iter=max_iter)
+    return v1, v2, status
+
+
+def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0, prograde: bool = True,
+                      branch: str = "left", step_s: float = 120.0, steps: int | None = None, tol_km: float = 1e-6,
+                      max_iter: int = 12):
+    """(v1, v2, status): the velocities at r1 (time t0_s, s from the model's epoch) and at r2 (tof seconds
+    later) of the flight in `model` that joins them, by shooting from the two-body solution with `revs`
+    revolutions, `prograde` and `branch` as in `hj.lambert`.
+
+    r1, r2 (..., 3) km, tof (...) s, t0_s (...) s: leading shapes broadcast. Each lane flies in `steps`
+    equal RK8 steps (default: enough for steps of at most step_s on the longest tof, rounded up to a
+    power of 2; give `steps` under your own jit, where tof is not known). A lane converges when it
+    misses r2 by at most tol_km. status per lane: see the module docstring; v1, v2 are NaN where it is
+    not OK. Differentiable (jvp and grad) with respect to r1, r2, tof and t0_s."""
+    if not isinstance(model, ForceModel):
+        raise ValueError(f"model must be a homa_jax.ForceModel, got {type(model).__name__}")
+    if branch not in ("left", "right"):
+        raise ValueError(f"branch must be 'left' or 'right', got {branch!r}")
+    if isinstance(revs, bool) or not isinstance(revs, (int, np.integer)) or revs < 0:
+        raise ValueError(f"revs must be a non-negative integer, got {revs!r}")
+    check_last_axis("r1", r1, 3)
+    check_last_axis("r2", r2, 3)
+    if not (tol_km > 0 and step_s > 0 and max_iter >= 1):
+        raise ValueError(f"tol_km, step_s and max_iter must be positive, got {tol_km}, {step_s}, {max_iter}")
+    if is_concrete(r1, r2, tof, t0_s):
+        for name, value in (("r1", r1), ("r2", r2), ("tof", tof), ("t0_s", t0_s)):
+            check_finite(name, value)
+        tof_np = np.asarray(tof, float)
+        if np.any(tof_np <= 0):
+            raise ValueError(f"tof must be positive, got {tof_np[tof_np <= 0]} s")
+        for name, r in (("r1", r1), ("r2", r2)):
+            if np.any(np.linalg.norm(np.asarray(r, float), axis=-1) == 0):
+                raise ValueError(f"{name} must be non-zero position vectors")
+        if steps is None:
+            steps = steps_for(float(tof_np.max()), step_s)
+    elif steps is None:
+        raise ValueError("steps must be given when tof is traced (under jit, grad or vmap)")
+    if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
+        raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
+                      float(tol_km), int(max_iter))

@@ -1,0 +1,79 @@
+"""`hj.lambert_perturbed` against scipy shooting (DOP853 at rtol 1e-12 with its own J2 field)."""
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+import homa_jax as hj
+from conftest import ONE_MM
+
+MU, RE, J2 = hj.EARTH.mu, hj.EARTH.gravity_radius, hj.EARTH.zonal[0]
+MODEL = hj.ForceModel(gravity="J2")
+STEPS = 256  # one compiled program for every call here: arcs up to 20,000 s in steps under 80 s
+
+
+def j2_field(t, y):  # Vallado eq. 8-30, written independently of homa_jax
+    r = y[:3]
+    rn = np.linalg.norm(r)
+    z2, k = (r[2] / rn) ** 2, 1.5 * J2 * (RE / rn) ** 2
+    return np.concatenate([y[3:], -MU * r / rn**3 * np.array([1 + k * (1 - 5 * z2), 1 + k * (1 - 5 * z2),
+                                                               1 + k * (3 - 5 * z2)])])
+
+
+def scipy_flight(r1, v1, tof):
+    return solve_ivp(j2_field, (0.0, tof), np.concatenate([r1, v1]), method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+
+
+def transfers(n, seed=1):
+    rng = np.random.default_rng(seed)
+    def orbit(a_lo, a_hi, e_hi):
+        return np.stack([rng.uniform(a_lo, a_hi, n), rng.uniform(0, e_hi, n), rng.uniform(0, 1.5, n),
+                         *rng.uniform(0, 2 * np.pi, (3, n))], axis=1)
+    r1 = np.asarray(hj.coe_to_rv(orbit(6800, 8000, 0.05), MU))[:, :3]
+    r2 = np.asarray(hj.coe_to_rv(orbit(7000, 26000, 0.1), MU))[:, :3]
+    return r1, r2, rng.uniform(2000.0, 20000.0, n)
+
+
+def test_against_scipy_shooting_in_j2():
+    r1, r2, tof = transfers(5)
+    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
+    assert np.all(status == 0)
+    two_body, _ = hj.lambert(r1, r2, tof, MU)
+    for i in range(len(tof)):
+        y = scipy_flight(r1[i], v1[i], tof[i])
+        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM  # our v1 flown by scipy reaches r2 (measured <= 0.2 mm)
+        assert np.linalg.norm(y[3:] - v2[i]) < 1e-9    # and arrives with our v2 (1 mm/s is 1e-6)
+        ref = root(lambda v: scipy_flight(r1[i], v, tof[i])[:3] - r2[i], v1[i], tol=1e-13).x
+        assert np.linalg.norm(ref - v1[i]) < 1e-10
+        assert np.linalg.norm(two_body[i] - v1[i]) > 1e-4  # J2 matters here: not the two-body answer
+
+
+def test_derivatives_against_central_differences():
+    r1, r2, tof = transfers(3, seed=2)
+    w = jnp.arange(1.0, 4.0)
+    def f(r1_, tof_):
+        v1, v2, _ = hj.lambert_perturbed(r1_, r2, tof_, MODEL, steps=STEPS)
+        return jnp.sum(v1 * w) + jnp.sum(v2 * w[::-1])
+    g_r1, g_tof = jax.grad(f, argnums=(0, 1))(jnp.asarray(r1), jnp.asarray(tof))
+    f_np = lambda a, b: float(f(a, b))
+    h_t, h_r = 1e-2, 1e-3
+    fd_tof = [(f_np(r1, tof + h_t * e) - f_np(r1, tof - h_t * e)) / (2 * h_t) for e in np.eye(3)]
+    np.testing.assert_allclose(g_tof, fd_tof, rtol=1e-5, atol=1e-10)
+    e = np.zeros_like(r1)
+    e[1, 2] = h_r
+    np.testing.assert_allclose(g_r1[1, 2], (f_np(r1 + e, tof) - f_np(r1 - e, tof)) / (2 * h_r), rtol=1e-5)
+
+
+def test_status_and_bad_input():
+    # Der II (REFERENCES.md): no 1-revolution solution in 5 h; one lane must not hold up the other
+    r1 = np.array([[22592.145603, -1599.915239, -19783.950506], [7000.0, 0.0, 0.0]])
+    r2 = np.array([[1922.067697, 4054.157051, -8925.727465], [0.0, 8000.0, 100.0]])
+    v1, _, status = hj.lambert_perturbed(r1, r2, np.array([5 * 3600.0, 5 * 3600.0]), MODEL, revs=1, steps=STEPS)
+    assert list(np.asarray(status)) == [1, 0] and np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1]))
+    for kwargs, message in (({"tof": -1.0}, "tof must be positive"), ({"r1": np.zeros(3)}, "r1 must be non-zero"),
+                            ({"r2": np.ones(4)}, "r2"), ({"model": "j2"}, "model must be")):
+        args = {"r1": r1[1], "r2": r2[1], "tof": 3000.0, "model": MODEL, **kwargs}
+        with pytest.raises(ValueError, match=message):
+            hj.lambert_perturbed(**args)
