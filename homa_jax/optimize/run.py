@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from functools import lru_cache, partial
 from pathlib import Path
@@ -11,12 +12,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..dynamics.forces import ForceModel
 from .de import DEState, de_init, de_run
+from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
 from .plan import Flight, fly_plan, verify_plan
 from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
+MODEL_LEARNING_RATE = 5e-4  # the perturbed stage starts next to a two-body optimum: smaller Adam steps
 _evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
@@ -35,6 +39,7 @@ class RendezvousResult:
     evaluations: int = 0
     seconds: float = 0.0
     flight: Flight | None = None  # the plan flown by `fly_plan`, as verified
+    stage: dict = field(default_factory=dict)  # the perturbed stage: two-body start, its miss in the model, time
 
 
 @partial(jax.jit, static_argnames="problem")
@@ -139,6 +144,7 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
 
 def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 600, seed: int = 0,
                refine_top: int = 32, refine_steps: int = 2000, memetic_steps: int = 100, chunk: int = 20,
+               model_steps: int = 200,
                checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
                devices=None) -> RendezvousResult:
     """Optimise an N-impulse rendezvous.
@@ -148,14 +154,18 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     take `memetic_steps` Adam steps on the penalised total delta-v through the implicit Lambert gradients
     and go back into the population when better (a memetic search: gradients sharpen the elite, evolution
     keeps exploring). At the end the `refine_top` best distinct candidates are refined for `refine_steps`
-    and the cheapest plan that passes independent verification is returned.
+    and the cheapest plan that passes independent verification is returned. For a problem whose dynamics
+    is a `ForceModel`, these two-body plans start the perturbed stage: `model_steps` Adam steps on the
+    same decision vector with every arc flown in the model and the final arc shot to the target there
+    (`perturbed.evaluate_plan_in_model`), then verification in the model. A result that is not feasible
+    comes with a RuntimeWarning.
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
     `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
     if population < 8:
         raise ValueError(f"population must be at least 8, got {population}")
-    if generations < 0 or refine_steps < 0 or memetic_steps < 0:
-        raise ValueError("generations, refine_steps and memetic_steps must be non-negative")
+    if generations < 0 or refine_steps < 0 or memetic_steps < 0 or model_steps < 0:
+        raise ValueError("generations, refine_steps, memetic_steps and model_steps must be non-negative")
     devices = list(devices) if devices is not None else jax.devices()
     if population % len(devices):
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
@@ -207,19 +217,71 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     if refine_steps > 0:
         xr, _ = polish_on_one_device(xr, refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
-    results = [_result(problem, xi) for xi in np.asarray(xr)]
-    feasible = [r for r in results if r.feasible]
-    best = min(feasible or results, key=lambda r: r.total_dv)
+    best = _pick(problem, np.asarray(xr), _evaluate_batch(problem))
+    if isinstance(problem.dynamics, ForceModel):
+        two_body = best
+        xr, seconds, steps = _model_stage(problem, xr, model_steps)
+        evaluations += (model_steps + 2) * len(picks)
+        best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps))
+        best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
+                      "two_body_miss_in_model_km": two_body.verification["position_error_km"],
+                      "seconds": seconds, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
+    if not best.feasible:
+        warnings.warn(f"no feasible plan found: the best one misses the target by "
+                      f"{best.verification['position_error_km']:.3g} km in {best.verification['dynamics']} "
+                      "dynamics or breaks a limit (see result.verification)", RuntimeWarning, stacklevel=2)
     return best
 
 
-def _result(problem, x) -> RendezvousResult:
-    plan = jax.tree_util.tree_map(np.asarray, _evaluate(problem, jnp.asarray(x)))
-    flight = fly_plan(problem, plan["times"], plan["dv"])
-    check = verify_plan(problem, plan["times"], plan["dv"], flight)
-    return RendezvousResult(problem, np.asarray(x), plan["times"], plan["dv"], float(plan["total_dv"]),
-                            bool(check["ok"]), check, flight=flight)
+@lru_cache(maxsize=8)
+def _evaluate_batch(problem):
+    return jax.jit(jax.vmap(partial(evaluate_plan, problem)))
+
+
+@lru_cache(maxsize=8)
+def _model_evaluator(problem, steps):
+    eph = ephemerides(problem)
+    return jax.jit(jax.vmap(lambda x: evaluate_plan_in_model(problem, x, steps, eph)))
+
+
+@lru_cache(maxsize=8)
+def _model_refiner(problem, steps):
+    lo, hi = (jnp.asarray(b) for b in problem.bounds())
+
+    @jax.jit
+    def run(x, eph, n):
+        one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT)["fitness"]
+        return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
+    return run
+
+
+def _model_stage(problem, x, n_steps):
+    """The perturbed stage: the candidates x (K, D) refined by gradients through the force model."""
+    t0 = time.perf_counter()
+    steps = steps_for_candidates(problem, np.asarray(problem.decode_times(jnp.asarray(x))))
+    xr, _ = _model_refiner(problem, steps)(jnp.asarray(x), ephemerides(problem), n_steps)
+    return xr, time.perf_counter() - t0, steps
+
+
+def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousResult:
+    """The cheapest candidate that passes verification, trying them by evaluated cost (those within every
+    limit first); if none of the first few passes, the cheapest, marked infeasible."""
+    plans = jax.tree_util.tree_map(np.asarray, evaluate_batch(jnp.asarray(xs)))
+    clean = (plans["limit_violation"] == 0) & (plans["radius_violation"] == 0) & np.isfinite(plans["total_dv"])
+    if "converged" in plans:
+        clean &= plans["converged"]
+    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans["total_dv"][i]))
+    tried = []
+    for i in order[:verify_at_most]:
+        times, dv = plans["times"][i], plans["dv"][i]
+        flight = fly_plan(problem, times, dv)
+        check = verify_plan(problem, times, dv, flight)
+        tried.append(RendezvousResult(problem, xs[i], times, dv, float(plans["total_dv"][i]), bool(check["ok"]),
+                                      check, flight=flight))
+        if check["ok"]:
+            return tried[-1]
+    return tried[0]
 
 
 def _progress(gen, total, best, problem, best_x):

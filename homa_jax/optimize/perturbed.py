@@ -1,0 +1,117 @@
+"""The rendezvous plan evaluated in a force model: the same decision vector as the two-body problem,
+flown through the differentiable fixed-step propagator, with the final arc from `lambert_perturbed`.
+
+The chaser coasts before burn 1 and the target flies to t_N on ephemerides gridded once per problem
+(`dynamics.flight.Ephemeris`); every arc between burns is an RK8 flight of a static number of steps
+(`ModelSteps`), and the lowest radius along it is constrained; burn N-1 is found by shooting from the
+cheapest two-body option, so that the plan meets the target in the model itself. Gradients flow
+through the flights and the shooting's implicit derivatives, for the memetic and final refinements.
+"""
+from __future__ import annotations
+
+from functools import lru_cache
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._array import f64, norm
+from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
+from ..lambert.izzo import lambert_izzo
+from ..lambert.perturbed import _shoot, steps_for
+
+STEP_S = 120.0  # longest RK8 step of the optimiser's flights (about 4 mm over 36 h of LEO in J2)
+NEWTON_TOL_KM = 1e-6
+NEWTON_MAX_ITER = 12
+_INVALID_DV = 1e3
+_MARGIN = 1.3  # arcs may grow by this much during refinement before their steps exceed STEP_S
+
+
+class ModelSteps(NamedTuple):
+    """Static RK8 step counts: one per arc between burns 1..N-1, and the final arc's."""
+
+    arcs: tuple
+    final: int
+
+
+def steps_for_horizon(problem) -> ModelSteps:
+    """Steps that hold for any plan within the horizon (the safe default for one-off evaluations)."""
+    n = steps_for(problem.horizon_s, STEP_S)
+    return ModelSteps((n,) * (problem.impulses - 2), n)
+
+
+def steps_for_candidates(problem, times) -> ModelSteps:
+    """Steps sized for candidates with impulse times (K, N), with room for the arcs to grow."""
+    spans = np.max(np.diff(np.asarray(times), axis=-1), axis=0) * _MARGIN
+    spans = np.minimum(spans, problem.horizon_s)
+    return ModelSteps(tuple(steps_for(float(s), STEP_S) for s in spans[:-1]), steps_for(float(spans[-1]), STEP_S))
+
+
+@lru_cache(maxsize=8)
+def ephemerides(problem) -> tuple[Ephemeris, Ephemeris]:
+    """The chaser's initial orbit and the target, flown in the model over the horizon."""
+    grid = jax.jit(lambda x: ephemeris(problem.dynamics, x, problem.horizon_s, STEP_S))
+    return grid(jnp.asarray(problem.chaser_state0)), grid(jnp.asarray(problem.target_state0))
+
+
+def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None):
+    """As `problem.evaluate_plan`, flown in problem.dynamics (one candidate x (D,); vmap for populations).
+
+    Adds `final_miss_km` (the shooting's miss at the target) and `converged`; a candidate whose final arc
+    does not converge gets the fitness of a missing Lambert solution."""
+    from .problem import _rtn_to_inertial
+
+    model, mu, n = problem.dynamics, problem.central.mu, problem.impulses
+    weight = problem.penalty_weight if penalty_weight is None else penalty_weight
+    x = f64(x)
+    times = problem.decode_times(x)
+    dv_free = problem.free_impulses_rtn(x)
+    state = ephemeris_at(model, eph[0], times[0])
+    before, dvs, radius_short = [], [], []
+    for k in range(n - 2):
+        before.append(state)
+        dv = _rtn_to_inertial(state, dv_free[k])
+        dvs.append(dv)
+        state, r_low = fly(model, state.at[3:].add(dv), times[k], times[k + 1] - times[k], steps.arcs[k])
+        radius_short.append(jnp.maximum(0.0, problem.r_min_km - r_low))
+    before.append(state)
+    target = ephemeris_at(model, eph[1], times[-1])
+    r1, r2, t0, tof = state[:3], target[:3], times[-2], times[-1] - times[-2]
+    guess = _cheapest_two_body_start(problem, state, target, tof)
+    v1, v2, miss = _shoot(model, steps.final, NEWTON_TOL_KM, NEWTON_MAX_ITER, r1, r2, t0, tof, guess)
+    converged = (miss <= NEWTON_TOL_KM) & jnp.all(jnp.isfinite(v1))
+    v1, v2 = jnp.where(converged, v1, guess), jnp.where(converged, v2, target[3:])
+    _, r_low = fly(model, jnp.concatenate([r1, v1]), t0, tof, steps.final)
+    radius_short.append(jnp.maximum(0.0, problem.r_min_km - r_low))
+    dvs += [v1 - state[3:], target[3:] - v2]
+    before.append(jnp.concatenate([r2, v2]))
+    dv = jnp.stack(dvs)
+    dv_norm = norm(dv)
+    total = jnp.sum(dv_norm)
+    limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
+    radius_violation = jnp.max(jnp.stack(radius_short))
+    fitness = total + weight * (limit_violation + radius_violation / 1000.0)
+    fitness = jnp.where(converged & jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
+    return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
+                limit_violation=limit_violation, radius_violation=radius_violation,
+                states_before=jnp.stack(before), final_miss_km=miss, converged=converged)
+
+
+def _cheapest_two_body_start(problem, state, target, tof):
+    """v1 of the cheapest two-body option (revs, branch, direction) from state to the target's position,
+    the shooting's start; its choice is not differentiated."""
+    state, target, tof = (jax.lax.stop_gradient(a) for a in (state, target, tof))
+    mu = problem.central.mu
+    options = [(0, False, True), (0, False, False)]
+    options += [(m, right, pro) for m in range(1, problem.max_revs + 1) for right in (False, True) for pro in (True, False)]
+    starts, costs = [], []
+    for m in sorted({o[0] for o in options}):
+        lanes = [o for o in options if o[0] == m]
+        right, pro = jnp.array([o[1] for o in lanes]), jnp.array([o[2] for o in lanes])
+        r1 = jnp.broadcast_to(state[:3], (len(lanes), 3))
+        v1, v2, ok = lambert_izzo(r1, target[:3], tof, mu, m, pro, right)
+        cost = norm(v1 - state[3:]) + norm(target[3:] - v2)
+        costs.append(jnp.where(ok & jnp.isfinite(cost), cost, jnp.inf))
+        starts.append(jnp.where(ok[:, None], v1, state[3:]))
+    return jnp.concatenate(starts)[jnp.argmin(jnp.concatenate(costs))]
