@@ -49,6 +49,10 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--generations", type=int, help="generations of differential evolution (default 600)")
     r.add_argument("--seed", type=int, help="random seed (default 0)")
     r.add_argument("--refine-steps", type=int, help="Adam steps of gradient refinement (default 2000)")
+    r.add_argument("--dynamics", choices=("two-body", "j2", "full"),
+                   help="force model the plan is optimised and verified in (default: the scenario's [dynamics] table, "
+                        "else two-body); full = 20x20 gravity, Sun, Moon, drag and SRP")
+    r.add_argument("--model-steps", type=int, help="Adam steps of the perturbed stage (default 20)")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     return p
@@ -180,28 +184,35 @@ def cmd_rendezvous(args) -> int:
     from homa_jax.optimize.report import figures, format_table, write_plan
     from homa_jax.optimize.scenario import load_scenario
 
-    problem, opt = load_scenario(args.scenario)
-    for name in ("population", "generations", "seed"):
+    from homa_jax.optimize.plan import dynamics_name
+
+    problem, opt = load_scenario(args.scenario, dynamics=args.dynamics)
+    for name in ("population", "generations", "seed", "refine_steps", "model_steps"):
         if getattr(args, name) is not None:
             opt[name] = getattr(args, name)
-    if args.refine_steps is not None:
-        opt["refine_steps"] = args.refine_steps
-    for name in ("population", "generations", "refine_steps"):
+    for name in ("population", "generations", "refine_steps", "model_steps"):
         if opt[name] < 0:
             return _fail(f"--{name.replace('_', '-')} must be non-negative")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"# {problem.name}: {problem.impulses} impulses, limit {problem.dv_max_km_s} km/s each, "
-          f"final time <= {problem.horizon_s:.0f} s, radius >= {problem.r_min_km:.1f} km after the first burn")
+          f"final time <= {problem.horizon_s:.0f} s, radius >= {problem.r_min_km:.1f} km after the first burn, "
+          f"dynamics: {dynamics_name(problem.dynamics)}")
     print(f"# population {opt['population']}, {opt['generations']} generations, seed {opt['seed']}, "
           f"lower bound on total dv {problem.lower_bound_dv():.3f} km/s")
     result = rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=opt["seed"],
                         refine_top=opt["refine_top"], refine_steps=opt["refine_steps"],
-                        memetic_steps=opt["memetic_steps"], chunk=opt["chunk"],
+                        memetic_steps=opt["memetic_steps"], chunk=opt["chunk"], model_steps=opt["model_steps"],
                         checkpoint=out / "checkpoint.npz", resume=args.resume, progress=not args.quiet)
-    print(format_table(result))
     v = result.verification
-    print(f"verification (impulses applied, coasting with kepler): miss {v['position_error_km'] * 1e3:.3g} m, "
+    print(format_table(result))
+    if result.stage:
+        st = result.stage
+        print(f"perturbed stage: the two-body plan ({st['two_body_total_dv_km_s']:.4f} km/s) misses by "
+              f"{st['two_body_miss_in_model_km']:.1f} km in this model; refined in {st['seconds']:.1f} s "
+              f"after {st['compile_s']:.1f} s of compilation, {st['rk8_steps_per_plan']} RK8 steps per plan")
+    flown = "kepler" if v["dynamics"] == "two-body" else f"{v['dynamics']}, adaptive Dopri8 at rtol 1e-12"
+    print(f"verification (impulses applied, flown with {flown}): miss {v['position_error_km'] * 1e3:.3g} m, "
           f"{v['velocity_error_km_s'] * 1e6:.3g} mm/s; max impulse {v['max_impulse_km_s']:.6f} km/s; "
           f"min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
     print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")

@@ -16,8 +16,28 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
 os.environ.setdefault("HOMA_JAX_CACHE", os.environ["JAX_COMPILATION_CACHE_DIR"])  # the CLI's own setting
 
 import homa_jax  # noqa: E402,F401  (enables float64 before any test builds arrays)
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
 
 ONE_METRE = 1e-3  # km
 ONE_MM = 1e-6  # km
 ONE_MM_S = 1e-6  # km/s
 ARCSEC = 4.84813681109536e-6  # rad
+
+
+# J2 with EGM96's J2 and reference radius, pole along z, mu of EGM96: written here without homa_jax
+MU_EGM96, RE_EGM96, J2_EGM96 = 398600.4418, 6378.1363, 1.08262668355e-3
+
+
+def j2_field(t, y):  # Vallado eq. 8-30, written independently of homa_jax
+    r = y[:3]
+    rn = np.linalg.norm(r)
+    z2, k = (r[2] / rn) ** 2, 1.5 * J2_EGM96 * (RE_EGM96 / rn) ** 2
+    factors = np.array([1 + k * (1 - 5 * z2), 1 + k * (1 - 5 * z2), 1 + k * (3 - 5 * z2)])
+    return np.concatenate([y[3:], -MU_EGM96 * r / rn**3 * factors])
+
+
+def scipy_flight(r1, v1, tof):
+    """The state (6,) after tof seconds in J2 from [r1, v1], by scipy's DOP853 at rtol = atol = 1e-12."""
+    y0 = np.concatenate([r1, v1])
+    return solve_ivp(j2_field, (0.0, tof), y0, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] if tof > 0 else y0

@@ -1,4 +1,4 @@
-"""`hj.lambert_perturbed` against scipy shooting (DOP853 at rtol 1e-12 with its own J2 field)."""
+"""`hj.lambert_perturbed` against scipy shooting (DOP853 at rtol 1e-12 with its own J2 field, conftest.py)."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -7,23 +7,11 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 import homa_jax as hj
-from conftest import ONE_MM
+from conftest import ONE_MM, scipy_flight
 
-MU, RE, J2 = hj.EARTH.mu, hj.EARTH.gravity_radius, hj.EARTH.zonal[0]
+MU = hj.EARTH.mu
 MODEL = hj.ForceModel(gravity="J2")
 STEPS = 256  # one compiled program for every call here: arcs up to 20,000 s in steps under 80 s
-
-
-def j2_field(t, y):  # Vallado eq. 8-30, written independently of homa_jax
-    r = y[:3]
-    rn = np.linalg.norm(r)
-    z2, k = (r[2] / rn) ** 2, 1.5 * J2 * (RE / rn) ** 2
-    return np.concatenate([y[3:], -MU * r / rn**3 * np.array([1 + k * (1 - 5 * z2), 1 + k * (1 - 5 * z2),
-                                                               1 + k * (3 - 5 * z2)])])
-
-
-def scipy_flight(r1, v1, tof):
-    return solve_ivp(j2_field, (0.0, tof), np.concatenate([r1, v1]), method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
 
 
 def transfers(n, seed=1):

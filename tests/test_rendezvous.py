@@ -1,3 +1,4 @@
+import dataclasses
 import json
 import os
 import subprocess
@@ -139,6 +140,10 @@ def test_sharded_over_two_devices_gives_the_same_answer():
     ({"chaser": {"coe_deg": [7000, 0, 0, 0, 0, 0], "satellite": "ISS"}}, "satellite only applies with tle_file"),
     ({"chaser": {"coe_deg": [7000, 0, 0, 0, 0, 0], "case": "iss"}}, "exactly one of"),
     ({"optimizer": {"population": -3}}, "non-negative"),
+    ({"dynamics": {"gravty": "J2"}}, r"\[dynamics\]: unknown key\(s\) gravty; allowed: drag, ephemeris, gravity"),
+    ({"dynamics": {"gravity": "J9"}}, "gravity must be None, 'J2'..'J6'"),
+    ({"dynamics": {"third_bodies": ["pluto"]}}, "choose from 'sun', 'moon'"),
+    ({"dynamics": {"drag": {"cd": 2.2}}}, r"\[dynamics.drag\]: unknown key\(s\) cd; allowed: cd_area_over_mass_m2_kg"),
 ])
 def test_bad_scenarios_are_named(change, message):
     d = {**TABLE1, **change}
@@ -225,3 +230,37 @@ def test_a_plan_whose_burn_lies_below_the_surface_is_rejected():
     v = verify_plan(problem, plan["times"], plan["dv"])
     assert v["position_error_km"] < 1e-3  # the plan does reach the target ...
     assert v["min_radius_km"] < 6150.0 and not v["ok"]  # ... through the Earth
+
+
+def test_j2_plan_of_the_small_problem_meets_the_target_when_flown_by_scipy():
+    from conftest import scipy_flight
+
+    problem = dataclasses.replace(small_problem(), dynamics=hj.ForceModel(gravity="J2"))
+    result = rendezvous(problem, generations=40, seed=1, refine_steps=300, model_steps=40, **SMALL_RUN)
+    assert result.feasible and result.verification["dynamics"] == "J2", result.verification
+    assert result.stage["two_body_miss_in_model_km"] > 10.0  # the two-body plan alone does not hold in J2
+    chaser, t = np.asarray(problem.chaser_state0), 0.0
+    for t_k, dv_k in zip(result.times, result.dv):
+        chaser = scipy_flight(chaser[:3], chaser[3:], t_k - t)
+        chaser[3:] += dv_k
+        t = t_k
+    target = scipy_flight(np.asarray(problem.target_state0[:3]), np.asarray(problem.target_state0[3:]), t)
+    assert np.linalg.norm(chaser[:3] - target[:3]) < 1e-3 and np.linalg.norm(chaser[3:] - target[3:]) < 1e-6
+    # d(total dv)/d(times) through the J2 flights and the shooting, against central differences
+    free = np.asarray(problem.free_impulses_rtn(jnp.asarray(result.x)))
+    g = np.asarray(grad_total_dv_wrt_times(problem, result.times, free))
+    f = lambda t_: float(total_dv_of_times(problem, t_, free))
+    h = 1e-2
+    fd = np.array([(f(result.times + h * e) - f(result.times - h * e)) / (2 * h) for e in np.eye(problem.impulses)])
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
+
+
+def test_dynamics_shortcuts_and_the_epoch_of_the_model():
+    problem, _ = load_scenario(None, dynamics="j2")
+    assert problem.dynamics.gravity == "J2" and problem.dynamics.epoch == problem.epoch
+    assert problem.dynamics.table_span_days[1] >= problem.horizon_s / 86400.0
+    assert load_scenario(None, dynamics="two-body")[0].dynamics == "two-body"
+    with pytest.raises(ValueError, match="choose from two-body, j2, full"):
+        load_scenario(None, dynamics="j4")
+    with pytest.raises(ValueError, match="dynamics must be"):
+        RendezvousProblem(problem.chaser_state0, problem.target_state0, dynamics="j2")

@@ -21,7 +21,8 @@ from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
 from ..lambert.izzo import lambert_izzo
 from ..lambert.perturbed import _shoot, steps_for
 
-STEP_S = 120.0  # longest RK8 step of the optimiser's flights (about 4 mm over 36 h of LEO in J2)
+STEP_S = 120.0  # RK8 step of the optimiser's flights at STEP_RADIUS_KM (4 mm over 36 h there in J2)
+STEP_RADIUS_KM = 7000.0
 NEWTON_TOL_KM = 1e-6
 NEWTON_MAX_ITER = 12
 _INVALID_DV = 1e3
@@ -41,18 +42,30 @@ def steps_for_horizon(problem) -> ModelSteps:
     return ModelSteps((n,) * (problem.impulses - 2), n)
 
 
-def steps_for_candidates(problem, times) -> ModelSteps:
-    """Steps sized for candidates with impulse times (K, N), with room for the arcs to grow."""
-    spans = np.max(np.diff(np.asarray(times), axis=-1), axis=0) * _MARGIN
-    spans = np.minimum(spans, problem.horizon_s)
-    return ModelSteps(tuple(steps_for(float(s), STEP_S) for s in spans[:-1]), steps_for(float(spans[-1]), STEP_S))
+def steps_for_candidates(problem, plans) -> ModelSteps:
+    """Steps sized for candidates whose two-body plans (`evaluate_plan`, batched over K) are given, with room
+    for the arcs to grow: each arc's step is STEP_S scaled by (perigee radius / STEP_RADIUS_KM)^1.5, the
+    time scale of its fastest part."""
+    times, before, dv = (np.asarray(plans[k]) for k in ("times", "states_before", "dv"))
+    after = before[:, :-1].copy()
+    after[..., 3:] += dv[:, :-1]
+    mu = problem.central.mu
+    h = np.linalg.norm(np.cross(after[..., :3], after[..., 3:]), axis=-1)
+    r, v2 = np.linalg.norm(after[..., :3], axis=-1), np.sum(after[..., 3:] ** 2, axis=-1)
+    ecc = np.sqrt(np.maximum(0.0, 1.0 + (v2 - 2 * mu / r) * h * h / mu**2))
+    perigee = np.maximum(h * h / (mu * (1.0 + ecc)), problem.central.radius)
+    step = STEP_S * (perigee / STEP_RADIUS_KM) ** 1.5
+    spans = np.minimum(np.diff(times, axis=-1) * _MARGIN, problem.horizon_s)
+    counts = [steps_for(float(np.max(spans[:, k] / step[:, k])), 1.0) for k in range(spans.shape[1])]
+    return ModelSteps(tuple(counts[:-1]), counts[-1])
 
 
 @lru_cache(maxsize=8)
 def ephemerides(problem) -> tuple[Ephemeris, Ephemeris]:
     """The chaser's initial orbit and the target, flown in the model over the horizon."""
     grid = jax.jit(lambda x: ephemeris(problem.dynamics, x, problem.horizon_s, STEP_S))
-    return grid(jnp.asarray(problem.chaser_state0)), grid(jnp.asarray(problem.target_state0))
+    with jax.ensure_compile_time_eval():  # concrete arrays even when first asked for under a trace
+        return grid(jnp.asarray(problem.chaser_state0)), grid(jnp.asarray(problem.target_state0))
 
 
 def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None):

@@ -121,3 +121,30 @@ def dynamics_name(dynamics) -> str:
     parts += [name for name in ("drag", "srp") if getattr(dynamics, name) is not None]
     parts += ["relativity"] if dynamics.relativity else []
     return " + ".join(parts)
+
+
+def dynamics_dict(problem) -> dict:
+    """Everything needed to fly the plan again: the model's fields and the constants it used."""
+    central = problem.central
+    out = {"model": dynamics_name(problem.dynamics), "central": central.name, "mu_km3_s2": central.mu,
+           "frame": "GCRF", "time_scale": "UTC epoch, SI seconds"}
+    model = problem.dynamics
+    if not isinstance(model, ForceModel):
+        return out
+    out.update(epoch=model.epoch, third_bodies=list(model.third_bodies), ephemeris=model.ephemeris,
+               relativity=model.relativity, user_terms=len(model.extra))
+    if isinstance(model.gravity, str):
+        out.update(gravity=model.gravity, zonal=list(central.zonal[: model.zonal_degree - 1]),
+                   zonal_reference_radius_km=central.gravity_radius, pole="GCRF z axis")
+    elif isinstance(model.gravity, tuple):
+        f = model._field
+        out.update(gravity=list(model.gravity), field=f.name or "EIGEN-6S", field_mu_km3_s2=f.mu,
+                   field_reference_radius_km=f.radius, body_frame="ITRF (IAU 2006/2000A, IERS EOP)")
+    else:
+        out.update(gravity=None)
+    if model.drag is not None:
+        out["drag"] = {"cd_area_over_mass_m2_kg": model.drag.cd_area_over_mass_m2_kg, "density": model.drag.density,
+                       "harris_priester_n": model.drag.harris_priester_n}
+    if model.srp is not None:
+        out["srp"] = {"cr_area_over_mass_m2_kg": model.srp.cr_area_over_mass_m2_kg, "shadow": model.srp.shadow}
+    return out

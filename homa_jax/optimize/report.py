@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import __version__
+
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .plan import _kepler_samples, dynamics_name, fly_plan
+from .plan import _kepler_samples, dynamics_dict, dynamics_name, fly_plan
 from .run import RendezvousResult
 
 
@@ -43,9 +45,12 @@ def format_table(result: RendezvousResult) -> str:
 def plan_dict(result: RendezvousResult) -> dict:
     """The plan in the format of ../shared/API.md (plan.json), plus checks and provenance."""
     p = result.problem
-    return {
+    return _strict({
+        "version": __version__,
         "epoch": p.epoch,
+        "frame": "GCRF",
         "mu_km3_s2": p.central.mu,
+        "dynamics": dynamics_dict(p),
         "chaser_state0": list(p.chaser_state0),
         "target_state0": list(p.target_state0),
         "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv]} for t, dv in zip(result.times, result.dv)],
@@ -55,16 +60,28 @@ def plan_dict(result: RendezvousResult) -> dict:
         "horizon_s": p.horizon_s,
         "r_min_km": p.r_min_km,
         "verification": result.verification,
+        "perturbed_stage": result.stage or None,
         "evaluations": int(result.evaluations),
         "seconds": float(result.seconds),
-    }
+    })
+
+
+def _strict(value):
+    """JSON-safe: non-finite numbers become null (JSON has no NaN or Infinity)."""
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
 
 
 def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     j = out / "plan.json"
-    j.write_text(json.dumps(plan_dict(result), indent=2))
+    j.write_text(json.dumps(plan_dict(result), indent=2, allow_nan=False))
     c = out / "plan.csv"
     with c.open("w", newline="") as f:
         w = csv.writer(f)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache, partial
 from pathlib import Path
 
@@ -14,7 +14,7 @@ import numpy as np
 
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_init, de_run
-from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
+from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates, steps_for_horizon
 from .plan import Flight, fly_plan, verify_plan
 from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
@@ -47,7 +47,8 @@ def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
     """Total delta-v (km/s) of the plan with impulse times (N,) and free burns 1..N-2 (N-2, 3) in RTN km/s.
 
     Pure and differentiable: `jax.grad(total_dv_of_times, argnums=1)` gives d(total dv)/d(times). The final
-    Lambert arc is the cheapest option at these times, as in the optimiser."""
+    Lambert arc is the cheapest option at these times, as in the optimiser; for a problem in a force model
+    every arc is flown in it and the final arc shot to the target there."""
     times = jnp.asarray(times, jnp.float64)
     n = problem.impulses
     if times.shape != (n,) or jnp.shape(dv_free_rtn) != (n - 2, 3):
@@ -58,6 +59,8 @@ def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
     intervals = jnp.diff(jnp.concatenate([jnp.zeros(1), times]))
     u = jnp.asarray(dv_free_rtn, jnp.float64).reshape(-1) / problem.dv_max_km_s
     x = jnp.concatenate([jnp.atleast_1d(t_final / problem.horizon_s), intervals / t_final, u])
+    if isinstance(problem.dynamics, ForceModel):  # flown in the model, steps sized for the whole horizon
+        return evaluate_plan_in_model(problem, x, steps_for_horizon(problem), ephemerides(problem))["total_dv"]
     return evaluate_plan(problem, x)["total_dv"]
 
 
@@ -144,7 +147,7 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
 
 def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 600, seed: int = 0,
                refine_top: int = 32, refine_steps: int = 2000, memetic_steps: int = 100, chunk: int = 20,
-               model_steps: int = 200,
+               model_steps: int = 20,
                checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
                devices=None) -> RendezvousResult:
     """Optimise an N-impulse rendezvous.
@@ -170,7 +173,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     if population % len(devices):
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
-    init, advance, memetic, polish_on_one_device, shard = _compiled(problem, population, refine_top, tuple(devices),
+    search = replace(problem, dynamics="two-body")  # the same compiled search whatever the force model
+    init, advance, memetic, polish_on_one_device, shard = _compiled(search, population, refine_top, tuple(devices),
                                                                     memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
@@ -195,7 +199,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
-                _progress(int(state.generation), generations, best, problem, state.population[jnp.argmin(state.fitness)])
+                _progress(int(state.generation), generations, best, search, state.population[jnp.argmin(state.fitness)])
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations)
     except KeyboardInterrupt:
@@ -217,15 +221,15 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     if refine_steps > 0:
         xr, _ = polish_on_one_device(xr, refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
-    best = _pick(problem, np.asarray(xr), _evaluate_batch(problem))
+    best = _pick(problem, np.asarray(xr), _evaluate_batch(search))
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
-        xr, seconds, steps = _model_stage(problem, xr, model_steps)
+        xr, compile_s, run_s, steps = _model_stage(problem, xr, model_steps)
         evaluations += (model_steps + 2) * len(picks)
         best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps))
         best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
-                      "seconds": seconds, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
+                      "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
     if not best.feasible:
         warnings.warn(f"no feasible plan found: the best one misses the target by "
@@ -234,9 +238,13 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     return best
 
 
-@lru_cache(maxsize=8)
 def _evaluate_batch(problem):
-    return jax.jit(jax.vmap(partial(evaluate_plan, problem)))
+    """Two-body plans of candidates (K, D), one by one with the single-candidate program that the progress
+    line compiles anyway."""
+    def evaluate(xs):
+        plans = [jax.tree_util.tree_map(np.asarray, _evaluate(problem, x)) for x in xs]
+        return {k: np.stack([p[k] for p in plans]) for k in plans[0]}
+    return evaluate
 
 
 @lru_cache(maxsize=8)
@@ -246,22 +254,28 @@ def _model_evaluator(problem, steps):
 
 
 @lru_cache(maxsize=8)
-def _model_refiner(problem, steps):
+def _model_refiner(problem, steps, shape):
+    """The perturbed stage's refinement compiled for candidates of `shape`, and its compile time (s)."""
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
 
-    @jax.jit
     def run(x, eph, n):
         one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT)["fitness"]
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
-    return run
+
+    t0 = time.perf_counter()
+    compiled = jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0).compile()
+    return compiled, time.perf_counter() - t0
 
 
 def _model_stage(problem, x, n_steps):
-    """The perturbed stage: the candidates x (K, D) refined by gradients through the force model."""
+    """The perturbed stage: the candidates x (K, D) refined by gradients through the force model.
+    Returns (refined x, seconds of compilation, seconds of refinement, steps)."""
+    steps = steps_for_candidates(problem, _evaluate_batch(replace(problem, dynamics="two-body"))(jnp.asarray(x)))
+    compiled, compile_s = _model_refiner(problem, steps, tuple(np.shape(x)))
     t0 = time.perf_counter()
-    steps = steps_for_candidates(problem, np.asarray(problem.decode_times(jnp.asarray(x))))
-    xr, _ = _model_refiner(problem, steps)(jnp.asarray(x), ephemerides(problem), n_steps)
-    return xr, time.perf_counter() - t0, steps
+    xr, _ = compiled(jnp.asarray(x), ephemerides(problem), n_steps)
+    xr.block_until_ready()
+    return xr, compile_s, time.perf_counter() - t0, steps
 
 
 def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousResult:

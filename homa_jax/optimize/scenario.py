@@ -14,14 +14,25 @@ from ..time import parse_epoch
 from .problem import RendezvousProblem
 
 TOP_KEYS = {"name", "epoch", "central", "impulses", "horizon_s", "dv_max_km_s", "r_min_km", "max_revs",
-            "chaser", "target", "optimizer"}
+            "chaser", "target", "optimizer", "dynamics"}
+DYNAMICS_KEYS = {"gravity", "third_bodies", "drag", "srp", "relativity", "ephemeris"}
+DRAG_KEYS = {"cd_area_over_mass_m2_kg", "density", "harris_priester_n"}
+SRP_KEYS = {"cr_area_over_mass_m2_kg", "shadow"}
+# `--dynamics` shortcuts; "full": 20x20 EIGEN-6S, Sun, Moon, Harris-Priester drag and SRP for a spacecraft of
+# Cd A/m = 2.2 x 0.01 m^2/kg and Cr A/m = 1.5 x 0.01 m^2/kg
+DYNAMICS_PRESETS = {
+    "two-body": None,
+    "j2": {"gravity": "J2"},
+    "full": {"gravity": [20, 20], "third_bodies": ["sun", "moon"], "drag": {"cd_area_over_mass_m2_kg": 0.022},
+             "srp": {"cr_area_over_mass_m2_kg": 0.015}},
+}
 ORBIT_KINDS = {"coe_deg", "state", "case", "tle", "tle_file"}
 ORBIT_KEYS = ORBIT_KINDS | {"satellite"}  # satellite: name or catalogue number within tle_file
 TLE_EPOCH_WARNING_DAYS = 30.0  # SGP4 errors grow by about 1-3 km per day away from the element set's epoch
-OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk"}
+OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk",
+                  "model_steps"}
 OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 600, "seed": 0, "refine_top": 32, "refine_steps": 2000,
-                      "memetic_steps": 100,
-                      "chunk": 20}
+                      "memetic_steps": 100, "chunk": 20, "model_steps": 20}
 
 # The HOMA paper, Sec. 5.3, Table 1 (see ../shared/REFERENCES.md): 8 impulses, final time <= 131,700 s.
 # The paper gives no impulse limit; 1.0 km/s is this project's default.
@@ -100,6 +111,42 @@ def _orbit_state(where: str, spec, mu: float, epoch: str, tle) -> np.ndarray:
     return np.asarray(coe_to_rv(validate_coe(coe, f"[{where}] elements"), mu))
 
 
+def dynamics_from_dict(d) -> object:
+    """A `ForceModel` from a [dynamics] table (its fields; drag and srp as tables of their fields), or
+    "two-body" for None. Unknown keys are named with the valid ones."""
+    from ..dynamics import Drag, ForceModel, SolarRadiationPressure
+
+    if d is None:
+        return "two-body"
+    if not isinstance(d, dict):
+        raise ValueError(f"[dynamics] must be a table with any of: {', '.join(sorted(DYNAMICS_KEYS))}")
+    _check_keys("[dynamics]", d, DYNAMICS_KEYS)
+    kwargs = dict(d)
+    if isinstance(kwargs.get("gravity"), list):
+        kwargs["gravity"] = tuple(kwargs["gravity"])
+    kwargs["third_bodies"] = tuple(kwargs.get("third_bodies", ()))
+    for key, cls, allowed in (("drag", Drag, DRAG_KEYS), ("srp", SolarRadiationPressure, SRP_KEYS)):
+        if key in kwargs:
+            if not isinstance(kwargs[key], dict):
+                raise ValueError(f"[dynamics.{key}] must be a table with: {', '.join(sorted(allowed))}")
+            _check_keys(f"[dynamics.{key}]", kwargs[key], allowed)
+            try:
+                kwargs[key] = cls(**kwargs[key])
+            except TypeError as exc:
+                raise ValueError(f"[dynamics.{key}]: {exc}") from None
+    try:
+        return ForceModel(**kwargs)
+    except TypeError as exc:
+        raise ValueError(f"[dynamics]: {exc}") from None
+
+
+def dynamics_preset(name: str) -> dict | None:
+    """The [dynamics] table of a `--dynamics` shortcut."""
+    if name not in DYNAMICS_PRESETS:
+        raise ValueError(f"--dynamics {name!r}: choose from {', '.join(DYNAMICS_PRESETS)}")
+    return DYNAMICS_PRESETS[name]
+
+
 def scenario_from_dict(d: dict, base_dir: Path | str = ".") -> tuple[RendezvousProblem, dict]:
     """(problem, optimizer settings) from a scenario dictionary (the TOML file's content).
 
@@ -133,20 +180,27 @@ def scenario_from_dict(d: dict, base_dir: Path | str = ".") -> tuple[RendezvousP
             kwargs[key] = cast(value)
     problem = RendezvousProblem(_orbit_state("chaser", d["chaser"], central.mu, epoch, tles["chaser"]),
                                 _orbit_state("target", d["target"], central.mu, epoch, tles["target"]),
-                                epoch=epoch, central=central,
+                                epoch=epoch, central=central, dynamics=dynamics_from_dict(d.get("dynamics")),
                                 name=str(d.get("name", "rendezvous")), **kwargs)
     return problem, opt
 
 
-def load_scenario(path: str | Path | None) -> tuple[RendezvousProblem, dict]:
-    """Read a TOML scenario; None gives the built-in HOMA Table 1 case."""
+def load_scenario(path: str | Path | None, dynamics: str | None = None) -> tuple[RendezvousProblem, dict]:
+    """Read a TOML scenario; None gives the built-in HOMA Table 1 case. dynamics: a `--dynamics` shortcut
+    ("two-body", "j2", "full") that replaces the file's [dynamics] table."""
     if path is None:
-        return scenario_from_dict(TABLE1)
-    path = Path(path)
-    if not path.exists():
-        raise ValueError(f"scenario file {path} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"scenario file {path} is not valid TOML: {exc}") from None
-    return scenario_from_dict(data, base_dir=path.parent)
+        data, base = dict(TABLE1), Path(".")
+    else:
+        path = Path(path)
+        if not path.exists():
+            raise ValueError(f"scenario file {path} does not exist")
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"scenario file {path} is not valid TOML: {exc}") from None
+        base = path.parent
+    if dynamics is not None:
+        data = {k: v for k, v in data.items() if k != "dynamics"}
+        if dynamics_preset(dynamics) is not None:
+            data["dynamics"] = dynamics_preset(dynamics)
+    return scenario_from_dict(data, base_dir=base)

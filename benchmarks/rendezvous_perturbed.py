@@ -1,0 +1,121 @@
+"""Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
+
+Run: python benchmarks/rendezvous_perturbed.py [--skip-full]
+1. `hj.lambert_perturbed` on 10^4 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
+   rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
+   compile time, the largest miss of our v1 when scipy flies it.
+2. HOMA Table 1 with seed 0 in two-body and in J2 (`--dynamics j2`): total dv, the two-body plan's miss
+   in J2, the J2 plan flown by scipy DOP853 (its own J2 field: mu 398600.4418, J2 1.08262668355e-3,
+   Re 6378.1363 km, pole along z), the perturbed stage's compile time and run time.
+3. The same in the full model (20x20, Sun, Moon, Harris-Priester drag, SRP): miss when verify_plan
+   reflies it with adaptive Dopri8.
+"""
+import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
+
+import sys
+import time
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import root
+
+import homa_jax as hj
+
+MU, RE, J2 = 398600.4418, 6378.1363, 1.08262668355e-3
+
+
+def j2_field(t, y):
+    r = np.linalg.norm(y[:3])
+    z2, k = (y[2] / r) ** 2, 1.5 * J2 * (RE / r) ** 2
+    return np.concatenate([y[3:], -MU * y[:3] / r**3 * np.array([1 + k * (1 - 5 * z2)] * 2 + [1 + k * (3 - 5 * z2)])])
+
+
+def scipy_flight(y, dt):
+    return solve_ivp(j2_field, (0.0, dt), y, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] if dt > 0 else y
+
+
+def arcs(n, seed=0):
+    rng = np.random.default_rng(seed)
+    def orbit(a_lo, a_hi):
+        return np.stack([rng.uniform(a_lo, a_hi, n), rng.uniform(0, 0.1, n), rng.uniform(0, 1.5, n),
+                         *rng.uniform(0, 2 * np.pi, (3, n))], axis=1)
+    r1 = np.asarray(hj.coe_to_rv(orbit(6800, 8000), MU))[:, :3]
+    r2 = np.asarray(hj.coe_to_rv(orbit(7000, 42164), MU))[:, :3]
+    return r1, r2, rng.uniform(8640.0, 86400.0, n)
+
+
+def lambert_side(n=10_000, n_scipy=20):
+    model = hj.ForceModel(gravity="J2")
+    r1, r2, tof = arcs(n)
+    t = time.perf_counter()
+    hj.lambert_perturbed(r1[:8], r2[:8], tof[:8], model, steps=1024)[0].block_until_ready()
+    compile_s = time.perf_counter() - t
+    t = time.perf_counter()
+    v1, v2, status = hj.lambert_perturbed(r1, r2, tof, model, steps=1024)
+    v1.block_until_ready()
+    run_s = time.perf_counter() - t
+    ok = np.asarray(status) == 0
+    v1 = np.asarray(v1)
+    guess, _ = hj.lambert(r1[:n_scipy], r2[:n_scipy], tof[:n_scipy], MU)
+    t = time.perf_counter()
+    misses, solved = [], 0
+    for i in range(n_scipy):
+        sol = root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], np.asarray(guess[i]), tol=1e-12)
+        solved += bool(sol.success)
+        if ok[i]:
+            misses.append(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i])[:3] - r2[i]))
+    scipy_s = (time.perf_counter() - t) / n_scipy
+    print(f"lambert_perturbed, J2, {n:,} arcs of 0.1-1 day (1024 RK8 steps each): {n / run_s:,.0f} solves/s "
+          f"({ok.sum():,} ok, {run_s:.2f} s; compile {compile_s:.1f} s); scipy shooting {1 / scipy_s:.2f} solves/s "
+          f"on one core ({solved}/{n_scipy} converged): {scipy_s * n / run_s:,.0f}x, "
+          f"{scipy_s * n / run_s / 2:,.0f}x per core; our v1 flown by scipy misses r2 by at most "
+          f"{max(misses) * 1e6:.2f} mm")
+
+
+def table1(dynamics):
+    from homa_jax.optimize.scenario import load_scenario
+
+    problem, opt = load_scenario(None, dynamics=dynamics)
+    t = time.perf_counter()
+    result = hj.optimize.rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=0,
+                                    progress=False)
+    wall = time.perf_counter() - t
+    line = f"{dynamics:>8s}: total dv {result.total_dv:.4f} km/s, feasible {result.feasible}, wall {wall:.0f} s"
+    v = result.verification
+    line += (f"; verify_plan ({v['dynamics']}): miss {v['position_error_km'] * 1e3:.3g} m, "
+             f"{v['velocity_error_km_s'] * 1e6:.3g} mm/s, max impulse {v['max_impulse_km_s']:.4f} km/s, "
+             f"min radius {v['min_radius_km']:.1f} km, final time {v['final_time_s']:.0f} s")
+    if result.stage:
+        st = result.stage
+        line += (f"\n          two-body start {st['two_body_total_dv_km_s']:.4f} km/s misses by "
+                 f"{st['two_body_miss_in_model_km']:.1f} km in this model; perturbed stage {st['seconds']:.1f} s after "
+                 f"{st['compile_s']:.1f} s of compilation ({opt['model_steps']} Adam steps on {opt['refine_top']} plans, "
+                 f"{st['rk8_steps_per_plan']} RK8 steps per plan)")
+    if dynamics == "j2":
+        chaser, t0 = np.asarray(problem.chaser_state0), 0.0
+        for t_k, dv_k in zip(result.times, result.dv):
+            chaser = scipy_flight(chaser, t_k - t0)
+            chaser[3:] += dv_k
+            t0 = t_k
+        target = scipy_flight(np.asarray(problem.target_state0), t0)
+        line += (f"\n          flown by scipy DOP853 (rtol 1e-12, own J2 field): miss "
+                 f"{np.linalg.norm(chaser[:3] - target[:3]) * 1e3:.3g} m, "
+                 f"{np.linalg.norm(chaser[3:] - target[3:]) * 1e6:.3g} mm/s")
+    print(line, flush=True)
+    return result
+
+
+def main():
+    from _common import machine
+
+    print(f"machine: {machine()}")
+    lambert_side()
+    two_body = table1("two-body")
+    j2 = table1("j2")
+    print(f"J2 plan against the two-body optimum of the same seed: {j2.total_dv / two_body.total_dv - 1:+.2%}")
+    if "--skip-full" not in sys.argv:
+        table1("full")
+
+
+if __name__ == "__main__":
+    main()
