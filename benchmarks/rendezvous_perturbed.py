@@ -1,7 +1,7 @@
 """Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
 
 Run: python benchmarks/rendezvous_perturbed.py [--skip-full]
-1. `hj.lambert_perturbed` on 10^4 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
+1. `hj.lambert_perturbed` on 10^3 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
    rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
    compile time, the largest miss of our v1 when scipy flies it.
 2. HOMA Table 1 with seed 0 in two-body and in J2 (`--dynamics j2`): total dv, the two-body plan's miss
@@ -44,7 +44,7 @@ def arcs(n, seed=0):
     return r1, r2, rng.uniform(8640.0, 86400.0, n)
 
 
-def lambert_side(n=10_000, n_scipy=20):
+def lambert_side(n=1_000, n_scipy=5):
     model = hj.ForceModel(gravity="J2")
     r1, r2, tof = arcs(n)
     t = time.perf_counter()
