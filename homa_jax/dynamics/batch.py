@@ -73,7 +73,7 @@ class BatchResult(NamedTuple):
     event_t_s: jax.Array     # (N,) time of the event (inf where none)
 
 
-def rk8_step(f, t, y, h):
+def _rk8_step(f, t, y, h):
     ks = [f(t, y)]
     for c, a in zip(_C, _A):
         ks.append(f(t + c * h, y + h * sum(a_j * k for a_j, k in zip(a, ks) if a_j != 0.0)))
@@ -172,7 +172,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             y_new = y + h * (am[0] * f(t + h, y_pred) + sums[1])
             history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), jnp.mod(i, ADAMS_ORDER), 0)
         else:
-            y_new = rk8_step(f, t, y, h)
+            y_new = _rk8_step(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
         finite = all_finite(y_new)
@@ -194,7 +194,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
             return (), status
         history, yb, bad = [f(0.0, y)], y, jnp.zeros_like(status, dtype=bool)
         for j in range(1, ADAMS_ORDER):
-            yb = rk8_step(f, -(j - 1) * h, yb, -h)
+            yb = _rk8_step(f, -(j - 1) * h, yb, -h)
             history.append(f(-j * h, yb))
             bad = bad | ~all_finite(yb) | (radius(yb) < r_min)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K

@@ -20,6 +20,7 @@ from .._array import f64, norm
 from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
 from ..lambert.izzo import lambert_izzo
 from ..lambert.perturbed import _shoot, steps_for
+from .problem import _rtn_to_inertial
 
 STEP_S = 120.0  # RK8 step of the optimiser's flights at STEP_RADIUS_KM (4 mm over 36 h there in J2)
 STEP_RADIUS_KM = 7000.0
@@ -73,8 +74,6 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
 
     Adds `final_miss_km` (the shooting's miss at the target) and `converged`; a candidate whose final arc
     does not converge gets the fitness of a missing Lambert solution."""
-    from .problem import _rtn_to_inertial
-
     model, mu, n = problem.dynamics, problem.central.mu, problem.impulses
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
     x = f64(x)
