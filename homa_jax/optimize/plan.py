@@ -78,7 +78,7 @@ def lowest_point(ts, radii) -> tuple[float, float]:
     i = int(np.argmin(radii))
     if i == 0 or i == len(radii) - 1:
         return float(radii[i]), float(ts[i])
-    (t0, t1, t2), (r0, r1, r2) = ts[i - 1:i + 2], radii[i - 1:i + 2]
+    (t0, t1, _), (r0, r1, r2) = ts[i - 1:i + 2], radii[i - 1:i + 2]
     h = t1 - t0
     curvature = r0 - 2 * r1 + r2
     if curvature <= 0:
