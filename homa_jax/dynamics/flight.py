@@ -30,7 +30,7 @@ _C_FULL = np.concatenate([[0.0], _C])
 
 
 def rk8_step(f, t, y, h):
-    """One step of Dormand and Prince's RK8 (the tableau of `batch.rk8_step`) with its 13 stages in a loop:
+    """One step of Dormand and Prince's RK8 (the tableau of `batch._rk8_step`, which unrolls them) with its 13 stages in a loop:
     a small program to compile and to differentiate, where the unrolled stages take ten times longer."""
     a, c = jnp.asarray(_A_FULL), jnp.asarray(_C_FULL)
 

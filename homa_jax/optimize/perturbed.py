@@ -20,7 +20,7 @@ from .._array import f64, norm
 from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
 from ..lambert.izzo import lambert_izzo
 from ..lambert.perturbed import _shoot, steps_for
-from .problem import _rtn_to_inertial
+from .problem import _rtn_to_inertial, final_arc_groups
 
 STEP_S = 120.0  # RK8 step of the optimiser's flights at STEP_RADIUS_KM (4 mm over 36 h there in J2)
 STEP_RADIUS_KM = 7000.0
@@ -115,12 +115,9 @@ def _cheapest_two_body_start(problem, state, target, tof):
     the shooting's start; its choice is not differentiated."""
     state, target, tof = (jax.lax.stop_gradient(a) for a in (state, target, tof))
     mu = problem.central.mu
-    options = [(0, False, True), (0, False, False)]
-    options += [(m, right, pro) for m in range(1, problem.max_revs + 1) for right in (False, True) for pro in (True, False)]
     starts, costs = [], []
-    for m in sorted({o[0] for o in options}):
-        lanes = [o for o in options if o[0] == m]
-        right, pro = jnp.array([o[1] for o in lanes]), jnp.array([o[2] for o in lanes])
+    for m, lanes in final_arc_groups(problem.max_revs):
+        right, pro = jnp.array([o[0] for o in lanes]), jnp.array([o[1] for o in lanes])
         r1 = jnp.broadcast_to(state[:3], (len(lanes), 3))
         v1, v2, ok = lambert_izzo(r1, target[:3], tof, mu, m, pro, right)
         cost = norm(v1 - state[3:]) + norm(target[3:] - v2)

@@ -41,7 +41,8 @@ class RendezvousProblem:
     dv_max_km_s: limit on each impulse; r_min_km: minimum radius along every arc after the first burn
     (default: central body radius + 200 km); max_revs: revolutions allowed on the final
     Lambert arc; dynamics: "two-body" or a `ForceModel` (re-anchored to `epoch` and `central`) in which
-    both spacecraft move and the plan is optimised and verified. Frozen and hashable (states as tuples) so that it is a static argument under jit."""
+    both spacecraft move and the plan is optimised and verified. Frozen and hashable (states as tuples)
+    so that it is a static argument under jit."""
 
     chaser_state0: tuple
     target_state0: tuple
@@ -159,6 +160,12 @@ def _rtn_to_inertial(state, dv_rtn):
     return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
 
 
+def final_arc_groups(max_revs: int) -> list:
+    """The options of the final Lambert arc grouped by revolutions: [(revs, [(right branch, prograde), ...])]."""
+    groups = [(0, [(False, True), (False, False)])]
+    return groups + [(m, [(right, pro) for right in (False, True) for pro in (True, False)]) for m in range(1, max_revs + 1)]
+
+
 def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     """Everything about one decoded candidate (x of shape (D,); vmap for populations).
 
@@ -188,8 +195,7 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     r1, r2 = state[:3], target_final[:3]
     # every option of the final arc, (revs, right branch, prograde), in one Lambert call per revs with one
     # lane per (branch, direction): the solver is compiled once per revs instead of once per option
-    groups = [(0, [(False, True), (False, False)])]
-    groups += [(m, [(right, pro) for right in (False, True) for pro in (True, False)]) for m in range(1, problem.max_revs + 1)]
+    groups = final_arc_groups(problem.max_revs)
     costs, v1s, v2s, penalties = [], [], [], []
     for m, lanes in groups:
         right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
