@@ -179,18 +179,20 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     x = f64(x)
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
-    state = kepler(jnp.asarray(problem.chaser_state0), times[0], mu)
-    before, dvs, radius_short = [], [], []
-    for k in range(n - 2):  # free burns 1..N-2, each followed by a coast to the next burn
-        before.append(state)
-        dv = _rtn_to_inertial(state, dv_free[k])
-        dvs.append(dv)
+    # the chaser's first coast and the target's whole flight in one two-lane Kepler call
+    starts = kepler(jnp.stack([jnp.asarray(problem.chaser_state0), jnp.asarray(problem.target_state0)]),
+                    jnp.stack([times[0], times[-1]]), mu)
+    target_final = starts[1]
+
+    def free_burn(state, burn):  # burn k of 1..N-2, then the coast to the next burn: one compiled body
+        dv_rtn, dt = burn
+        dv = _rtn_to_inertial(state, dv_rtn)
         after = state.at[3:].add(dv)
-        dt = times[k + 1] - times[k]
-        state = kepler(after, dt, mu)
-        radius_short.append(jnp.maximum(0.0, problem.r_min_km - arc_min_radius(after, dt, mu, state)))
-    before.append(state)
-    target_final = kepler(jnp.asarray(problem.target_state0), times[-1], mu)
+        end = kepler(after, dt, mu)
+        return end, (state, dv, jnp.maximum(0.0, problem.r_min_km - arc_min_radius(after, dt, mu, end)))
+
+    state, (before_free, dv_free_inertial, radius_short) = jax.lax.scan(free_burn, starts[0],
+                                                                         (dv_free, jnp.diff(times)[: n - 2]))
     tof = times[-1] - times[-2]
     r1, r2 = state[:3], target_final[:3]
     # every option of the final arc, (revs, right branch, prograde), in one Lambert call per revs with one
@@ -217,14 +219,11 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     costs = jnp.concatenate(costs)
     best = jnp.argmin(costs)
     v1, v2 = jnp.concatenate(v1s)[best], jnp.concatenate(v2s)[best]
-    dvs.append(v1 - state[3:])
-    dvs.append(target_final[3:] - v2)
-    before.append(jnp.concatenate([r2, v2]))
-    dv = jnp.stack(dvs)
+    dv = jnp.concatenate([dv_free_inertial, jnp.stack([v1 - state[3:], target_final[3:] - v2])])
     dv_norm = norm(dv)
     total = jnp.sum(dv_norm)
     limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    radius_violation = jnp.max(jnp.stack(radius_short + [jnp.concatenate(penalties)[best]]))  # coasts and final arc
+    radius_violation = jnp.max(jnp.append(radius_short, jnp.concatenate(penalties)[best]))  # coasts and final arc
     fitness = total + weight * (limit_violation + radius_violation / 1000.0)
     fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
@@ -232,7 +231,8 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
     return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
                 limit_violation=limit_violation, radius_violation=radius_violation,
-                states_before=jnp.stack(before), final_revs=option_revs[best], final_right=option_right[best],
+                states_before=jnp.concatenate([before_free, jnp.stack([state, jnp.concatenate([r2, v2])])]),
+                final_revs=option_revs[best], final_right=option_right[best],
                 final_prograde=option_prograde[best])
 
 

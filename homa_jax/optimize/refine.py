@@ -28,8 +28,8 @@ def refine(fitness_one, x0, lo, hi, steps, learning_rate: float = 2e-3):
         x = jnp.clip(optax.apply_updates(x, updates), lo, hi)
         return x, opt_state, best_x, best_f
 
-    f0 = jax.vmap(fitness_one)(x0)
-    x, _, best_x, best_f = jax.lax.fori_loop(0, steps, step, (x0, opt.init(x0), x0, f0))
-    f_last = jax.vmap(fitness_one)(x)
-    take_last = f_last < best_f
-    return jnp.where(take_last[:, None], x, best_x), jnp.where(take_last, f_last, best_f)
+    # steps + 1 evaluations see x_0 .. x_steps (the last update is not used): the best point visited comes
+    # out of the one compiled gradient evaluation, without separate forward copies of the fitness
+    inf = jnp.full(x0.shape[:1], jnp.inf)
+    _, _, best_x, best_f = jax.lax.fori_loop(0, steps + 1, step, (x0, opt.init(x0), x0, inf))
+    return best_x, best_f
