@@ -30,7 +30,7 @@ def final_state(b):
 
 
 nominal = np.asarray(final_state(B0))
-d_state = np.asarray(jax.jacrev(final_state)(B0))  # (6,) per (m^2/kg)
+d_state = np.asarray(jax.jit(jax.jacrev(final_state))(B0))  # (6,) per (m^2/kg), compiled once
 along = nominal[3:] / np.linalg.norm(nominal[3:])   # along-track unit vector at the end
 print(f"B = {B0} m^2/kg over {DURATION_S / 3600:.0f} h: d(position)/dB = {np.linalg.norm(d_state[:3]):,.1f} km "
       f"per m^2/kg, {d_state[:3] @ along:,.1f} km along-track")

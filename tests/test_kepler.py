@@ -108,3 +108,16 @@ def test_kepler_jit_does_not_recompile():
 
 def test_kepler_zero_position_gives_nan():
     assert np.all(np.isnan(kepler(np.array([0.0, 0, 0, 1, 0, 0]), 10.0, MU)))
+
+
+def test_calls_from_python_compile_one_program_per_padded_batch_size(caplog):
+    # batches of 5..8 lanes share the program padded to 8 lanes; the results are those of the jitted kepler
+    x0 = np.asarray(hj.coe_to_rv(np.array(CASES["molniya"]), MU))
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        out = [hj.kepler(x0, np.linspace(100.0, 9000.0, n), MU) for n in (5, 6, 7, 8)]
+    compiles = [r for r in caplog.records if "Compiling" in r.getMessage() and "_kepler" in r.getMessage()]
+    assert len(compiles) == 1, [r.getMessage()[:80] for r in compiles]
+    for n, x in zip((5, 6, 7, 8), out):
+        assert x.shape == (n, 6)
+        np.testing.assert_allclose(x, kepler(x0, np.linspace(100.0, 9000.0, n), MU), rtol=1e-14, atol=1e-12)
+    assert hj.kepler(x0[None], 10.0, MU).shape == (1, 6) and hj.kepler(x0, 10.0, MU).shape == (6,)

@@ -474,7 +474,9 @@ def test_jitted_lambert_does_not_recompile():
 def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
     from homa_jax.lambert import api
 
-    api._compiled.cache_clear()
+    from homa_jax import _compiled
+
+    _compiled._program.cache_clear()
     jit, compilations = jax.jit, []
     monkeypatch.setattr(jax, "jit", lambda *a, **k: compilations.append(k.get("compiler_options")) or jit(*a, **k))
     r1, r2, tof = np.array(DER_R1), np.array(DER_R2), 36000.0

@@ -12,6 +12,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._array import f64, implicit_root, norm
+from .._compiled import compiled_call
 
 _SERIES_LIMIT = 0.1  # |z| below which the Stumpff functions use their series (no cancellation)
 _MAX_LAGUERRE = 60
@@ -86,7 +87,12 @@ def kepler(state, dt, mu):
     """Two-body state after `dt` seconds (negative allowed) from `state` `[r, v]` (km, km/s).
 
     Shapes broadcast: state (..., 6) with dt (...) -> (..., 6). Any conic. Jit, vmap and grad compose;
-    derivatives are those of the exact solution. A zero position gives NaN."""
+    derivatives are those of the exact solution. A zero position gives NaN. Called from Python, it runs
+    as one compiled program per padded batch size (`homa_jax._compiled`)."""
+    return compiled_call(_kepler, state, dt, mu, core_ndims=(1, 0, 0))
+
+
+def _kepler(state, dt, mu):
     state, dt = f64(state), f64(dt)
     state, dt = jnp.broadcast_arrays(state, dt[..., None])
     dt = dt[..., 0]

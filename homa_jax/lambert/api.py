@@ -13,39 +13,25 @@ Float32 inputs are promoted to float64 (the whole core computes in float64).
 """
 from __future__ import annotations
 
-from functools import lru_cache, partial
-
 import jax
-import jax.extend.core
 import jax.numpy as jnp
 import numpy as np
 
 from .._array import check_finite, check_last_axis, f64, is_concrete
+from .._compiled import compiled_call
 from .izzo import lambert_izzo
 
 _BRANCHES = ("left", "right")
 # XLA combines a call's temporary memory into one block (80 MB at 10^6 lanes), which glibc maps afresh at
 # every call and the kernel faults in page by page; blocks of at most 4 MB are served from memory malloc
-# already holds (10^6 lanes: 1.1-1.4x faster; smaller batches: no consistent difference; BENCHMARKS.md).
-# Only a top-level jit can carry compiler options.
+# already holds (BENCHMARKS.md, Lambert).
 _SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
-_EVAL_TRACE = type(jax.extend.core.find_top_trace(()))  # the trace in effect outside jit, grad, vmap...
-
-
-@lru_cache(maxsize=None)
-def _compiled(fn, static: tuple, backend: str):
-    return jax.jit(partial(fn, **dict(static)), compiler_options=_SPLIT_HEAPS if backend == "cpu" else None)
 
 
 def _call(fn, *arrays, **static):
-    """fn(*arrays, **static): from Python as one compiled program (with _SPLIT_HEAPS on the CPU; run
-    eagerly, the solver would go operation by operation, a quarter of a second for one transfer); under a
-    trace (the caller's jit, grad or vmap) inline, as part of the caller's program, whose compilation
-    decides the options (JAX refuses them on a nested jit). A jit with constant arguments is a trace
-    with no tracer among them, hence the look at the trace in effect."""
-    if isinstance(jax.extend.core.find_top_trace(()), _EVAL_TRACE) and is_concrete(*arrays):
-        return _compiled(fn, tuple(sorted(static.items())), jax.default_backend())(*arrays)
-    return fn(*arrays, **static)
+    """fn(*arrays, **static) as one compiled program from Python (split heaps on the CPU), inline under a trace."""
+    return compiled_call(fn, *arrays, compiler_options=_SPLIT_HEAPS if jax.default_backend() == "cpu" else None,
+                         **static)
 
 
 def _check_static(revs, branch):

@@ -1,0 +1,67 @@
+"""Calls from Python as compiled programs.
+
+Run eagerly, a core function goes operation by operation (a Kepler step or one Lambert transfer takes a
+quarter to half a second that way, against well under a millisecond compiled). `compiled_call` runs it
+as one jitted program when called from Python, and inline when called under a trace (the caller's jit,
+grad or vmap), where the caller's compilation decides. With `core_ndims`, the batch is flattened and
+padded to the next power of two, so that a new batch size reuses one of a few compiled programs.
+"""
+from __future__ import annotations
+
+from functools import lru_cache, partial
+
+import jax
+import jax.extend.core
+import numpy as np
+
+from ._array import is_concrete
+
+_EVAL_TRACE = type(jax.extend.core.find_top_trace(()))  # the trace in effect outside jit, grad, vmap...
+
+
+def under_trace(*arrays) -> bool:
+    """True under the caller's jit, grad or vmap. A jit with constant arguments is a trace with no tracer
+    among them, hence the look at the trace in effect."""
+    return not (isinstance(jax.extend.core.find_top_trace(()), _EVAL_TRACE) and is_concrete(*arrays))
+
+
+@lru_cache(maxsize=None)
+def _program(fn, static: tuple, options: tuple | None):
+    return jax.jit(partial(fn, **dict(static)), compiler_options=dict(options) if options else None)
+
+
+def bucket(n: int) -> int:
+    """The padded batch size of n lanes: the next power of two."""
+    return 1 << max(n - 1, 0).bit_length()
+
+
+def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options: dict | None = None, **static):
+    """fn(*arrays, **static), compiled once per static arguments (and per padded shape) from Python.
+
+    core_ndims, one per array (e.g. (1, 0) for a state (..., 6) and a time (...)), turns on padding: the
+    arrays are broadcast over their leading (batch) axes, flattened to n lanes and padded to `bucket(n)`
+    with copies of the last lane; arrays without batch axes pass as they are. Outputs must have the
+    padded lanes as their leading axis; they come back cut and reshaped to the batch. compiler_options
+    apply to the top-level program only (JAX refuses them on a nested jit)."""
+    if under_trace(*arrays):
+        return fn(*arrays, **static)
+    options = tuple(sorted(compiler_options.items())) if compiler_options else None
+    program = _program(fn, tuple(sorted(static.items())), options)
+    if core_ndims is None:
+        return program(*arrays)
+    arrays = [np.asarray(a) for a in arrays]
+    batch = np.broadcast_shapes(*(a.shape[: a.ndim - c] for a, c in zip(arrays, core_ndims)))
+    n = int(np.prod(batch))
+    if not batch or n == 0:
+        return program(*arrays)
+    lanes = bucket(n)
+    padded = []
+    for a, c in zip(arrays, core_ndims):
+        if a.ndim == c:
+            padded.append(a)
+            continue
+        flat = np.broadcast_to(a, batch + a.shape[a.ndim - c:]).reshape((n,) + a.shape[a.ndim - c:])
+        padded.append(np.concatenate([flat, np.repeat(flat[-1:], lanes - n, axis=0)]) if lanes > n else flat)
+    out = program(*padded)
+    # cut on the host: slicing a device array would compile a program for every n
+    return jax.tree_util.tree_map(lambda y: jax.device_put(np.asarray(y)[:n].reshape(batch + y.shape[1:])), out)
