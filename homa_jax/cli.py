@@ -11,9 +11,19 @@ import numpy as np
 DEFAULT_CASE = "homa-sec5.1"
 
 
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("homa_jax")  # without importing jax
+    except PackageNotFoundError:
+        return "unknown (not installed)"
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="homa", description="homa_jax: orbit propagation, analysis and rendezvous "
                                 "design (a JAX rebuild of the HOMA toolbox).")
+    p.add_argument("--version", action="version", version=f"homa_jax {_version()}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
     o = sub.add_parser("orbit", help="convert and propagate one orbit, print every representation, write figures",
                        description="Give the orbit as a named case, classical elements or a state vector "
@@ -237,6 +247,9 @@ def main(argv=None) -> int:
         return _fail(str(exc))
     except KeyError as exc:
         return _fail(exc.args[0])
+    except KeyboardInterrupt:
+        print("homa: interrupted", file=sys.stderr)
+        return 130
     parser.error(f"unknown command {args.command!r}")
     return 2
 

@@ -90,8 +90,51 @@ def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
     rendezvous(problem, generations=10, checkpoint=ckpt, **kw)
     resumed = rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **kw)
     np.testing.assert_array_equal(resumed.x, full.x)
-    with pytest.raises(ValueError, match="population"):
+    # another problem, other settings, a damaged file, a foreign file: each refused in one line that says why
+    with pytest.raises(ValueError, match="population 64 there, 128 here"):
         rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **{**kw, "population": 128})
+    with pytest.raises(ValueError, match="belongs to another run .* horizon_s 30000.0 there, 29000.0 here"):
+        rendezvous(dataclasses.replace(problem, horizon_s=29000.0), generations=20, checkpoint=ckpt, resume=True, **kw)
+    damaged = tmp_path / "damaged.npz"
+    damaged.write_bytes(ckpt.read_bytes()[:500])
+    (tmp_path / "text.npz").write_text("population = 64\n")
+    np.savez(tmp_path / "foreign.npz", population=np.zeros((64, problem.dimension)))
+    for name in ("damaged.npz", "text.npz", "foreign.npz"):
+        with pytest.raises(ValueError, match="is damaged or not a homa_jax rendezvous checkpoint"):
+            rendezvous(problem, generations=20, checkpoint=tmp_path / name, resume=True, **kw)
+    with pytest.raises(ValueError, match="population must be at least 20"):
+        rendezvous(problem, generations=20, **{**kw, "population": 10})
+
+
+def test_an_interrupt_inside_the_memetic_step_resumes_to_the_uninterrupted_plan(tmp_path, monkeypatch):
+    # Ctrl-C arrives while the second chunk's memetic step runs: the checkpoint holds the first chunk's end,
+    # and the resumed run ends bit for bit where the uninterrupted one does
+    from homa_jax.optimize import run
+
+    problem = small_problem()
+    kw = dict(seed=5, refine_steps=0, **SMALL_RUN)
+    full = rendezvous(problem, generations=20, **kw)
+    compiled = run._compiled
+
+    def interrupted(*args):
+        init, advance, memetic, polish, shard = compiled(*args)
+        calls = []
+
+        def memetic_then_interrupt(state):
+            calls.append(memetic(state))
+            if len(calls) == 2:
+                raise KeyboardInterrupt
+            return calls[-1]
+        return init, advance, memetic_then_interrupt, polish, shard
+
+    monkeypatch.setattr(run, "_compiled", interrupted)
+    ckpt = tmp_path / "ckpt.npz"
+    with pytest.raises(KeyboardInterrupt):
+        rendezvous(problem, generations=20, checkpoint=ckpt, **kw)
+    assert int(np.load(ckpt)["generation"]) == SMALL_RUN["chunk"]
+    monkeypatch.setattr(run, "_compiled", compiled)
+    resumed = rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **kw)
+    np.testing.assert_array_equal(resumed.x, full.x)
 
 
 def test_sharded_over_two_devices_gives_the_same_answer():
@@ -134,6 +177,8 @@ def test_sharded_over_two_devices_gives_the_same_answer():
     ({"dv_max_km_s": 0.0}, "impulse limit"),
     ({"horizon_s": -5.0}, "horizon_s must be positive"),
     ({"dv_max_km_s": 0.2}, "too small for any plan of 8 impulses"),
+    ({"horizon_s": 600.0}, r"horizon_s 600 s is too short: .* needs at least 1357 s"),
+    ({"chaser": {"coe_deg": [3000, 0, 0, 0, 0, 0]}}, "chaser_state0 is 3000.0 km from the centre of earth, inside it"),
     ({"colour": "red"}, "unknown key"),
     ({"chaser": {"coe_deg": [7000, 1.5, 0, 0, 0, 0]}}, "hyperbola"),
     ({"chaser": {"tle": "x"}}, "tle must be two strings"),
@@ -189,6 +234,10 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
     assert set(plan) >= {"epoch", "mu_km3_s2", "chaser_state0", "target_state0", "impulses", "total_dv_km_s"}
     assert len(plan["impulses"]) == 3 and "impulse" in r.stdout
     assert abs(sum(np.linalg.norm(i["dv_km_s"]) for i in plan["impulses"]) - plan["total_dv_km_s"]) < 1e-12
+    assert plan["seed"] == 0 and plan["optimizer"]["population"] == 64 and plan["scenario"] == "s"
+    for i in plan["impulses"]:  # the RTN components are the same impulse
+        assert abs(np.linalg.norm(i["dv_rtn_km_s"]) - np.linalg.norm(i["dv_km_s"])) < 1e-12
+    assert (tmp_path / "o" / "plan.csv").read_text().startswith("# s: epoch 2024-01-01T00:00:00Z, frame GCRF")
 
 
 def test_tle_chaser_and_target_start_from_sgp4_states_at_the_epoch(tmp_path):

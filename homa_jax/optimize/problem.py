@@ -76,7 +76,17 @@ class RendezvousProblem:
             raise ValueError(f"r_min_km must be positive, got {self.r_min_km}")
         if isinstance(self.max_revs, bool) or not isinstance(self.max_revs, (int, np.integer)) or self.max_revs < 0:
             raise ValueError(f"max_revs must be a non-negative integer, got {self.max_revs!r}")
+        for label in ("chaser_state0", "target_state0"):
+            r = float(np.linalg.norm(getattr(self, label)[:3]))
+            if r <= self.central.radius:
+                raise ValueError(f"{label} is {r:.1f} km from the centre of {self.central.name}, inside it (radius "
+                                 f"{self.central.radius:.1f} km): positions are in km from the body's centre")
         object.__setattr__(self, "dynamics", self._anchored_dynamics())
+        t_min = self.lower_bound_time_s()
+        if t_min > self.horizon_s:
+            raise ValueError(f"horizon_s {self.horizon_s:g} s is too short: the chaser, {self._separation_km():.0f} km from "
+                             f"the target, needs at least {t_min:.0f} s to reach it even at the highest speed "
+                             f"{self.impulses} impulses of {self.dv_max_km_s} km/s allow")
         bound = self.lower_bound_dv()
         if bound > self.impulses * self.dv_max_km_s:
             raise ValueError(f"the impulse limit {self.dv_max_km_s} km/s is too small for any plan of {self.impulses} "
@@ -133,6 +143,30 @@ class RendezvousProblem:
         dh = np.linalg.norm(np.cross(xt[:3], xt[3:]) - np.cross(xc[:3], xc[3:]))
         dv_h = dh / r_max if np.isfinite(r_max) else 0.0
         return float(max(dv_energy, dv_h))
+
+    def _separation_km(self) -> float:
+        return float(np.linalg.norm(np.subtract(self.chaser_state0[:3], self.target_state0[:3])))
+
+    def lower_bound_time_s(self) -> float:
+        """A lower bound on the time any plan needs to meet the target (s), from the highest speeds possible.
+
+        Above a radius r_low a speed is at most sqrt(2 E + 2 mu / r_low); an impulse dv raises that bound
+        by exactly dv (energy grows by at most dv (v + dv / 2)), so the chaser never moves faster than its
+        initial bound plus N dv_max, the target never faster than its own bound, and their separation
+        closes at most at the sum. r_low is the lowest of r_min and both orbits' perigees. Coarse: it
+        refuses only hopeless horizons."""
+        mu = self.central.mu
+        def energy_perigee(x):
+            x = np.asarray(x)
+            e = 0.5 * x[3:] @ x[3:] - mu / np.linalg.norm(x[:3])
+            h = np.linalg.norm(np.cross(x[:3], x[3:]))
+            ecc = np.sqrt(max(0.0, 1 + 2 * e * h * h / mu**2))
+            return e, h * h / (mu * (1 + ecc))
+        (ec, pc), (et, pt) = energy_perigee(self.chaser_state0), energy_perigee(self.target_state0)
+        r_low = max(min(self.r_min_km, pc, pt), 1e-9)
+        v_chaser = np.sqrt(max(0.0, 2 * ec + 2 * mu / r_low)) + self.impulses * self.dv_max_km_s
+        v_target = np.sqrt(max(0.0, 2 * et + 2 * mu / r_low))
+        return float(self._separation_km() / (v_chaser + v_target))
 
     # ---- decoding -----------------------------------------------------------------------------
     def decode_times(self, x):

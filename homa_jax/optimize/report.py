@@ -53,7 +53,12 @@ def plan_dict(result: RendezvousResult) -> dict:
         "dynamics": dynamics_dict(p),
         "chaser_state0": list(p.chaser_state0),
         "target_state0": list(p.target_state0),
-        "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv]} for t, dv in zip(result.times, result.dv)],
+        "scenario": p.name,
+        "seed": result.settings.get("seed"),
+        "optimizer": result.settings,
+        "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv], "dv_rtn_km_s": [float(a) for a in rtn]}
+                     for t, dv, rtn in zip(result.times, result.dv, rtn_components(_states_at_impulses(result), result.dv))],
+        "rtn_frame": "radial, along-track (h x r), cross-track (h = r x v) of the chaser just before each burn",
         "total_dv_km_s": float(result.total_dv),
         "feasible": bool(result.feasible),
         "impulse_limit_km_s": p.dv_max_km_s,
@@ -64,6 +69,16 @@ def plan_dict(result: RendezvousResult) -> dict:
         "evaluations": int(result.evaluations),
         "seconds": float(result.seconds),
     })
+
+
+def rtn_components(states, dv):
+    """Impulses dv (N, 3) inertial as radial, along-track, cross-track components at the states (N, 6) before them."""
+    r, v = states[:, :3], states[:, 3:]
+    ur = r / np.linalg.norm(r, axis=1, keepdims=True)
+    h = np.cross(r, v)
+    un = h / np.linalg.norm(h, axis=1, keepdims=True)
+    ut = np.cross(un, ur)
+    return np.stack([np.sum(dv * u, axis=1) for u in (ur, ut, un)], axis=1)
 
 
 def _strict(value):
@@ -84,6 +99,8 @@ def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
     j.write_text(json.dumps(plan_dict(result), indent=2, allow_nan=False))
     c = out / "plan.csv"
     with c.open("w", newline="") as f:
+        f.write(f"# {result.problem.name}: epoch {result.problem.epoch}, frame GCRF, times in s from the epoch, "
+                f"dynamics {dynamics_name(result.problem.dynamics)}, homa_jax {__version__}\n")
         w = csv.writer(f)
         w.writerow(["impulse", "t_s", "dvx_km_s", "dvy_km_s", "dvz_km_s", "dv_km_s", "lat_deg", "lon_deg", "alt_km"])
         for r in impulse_table(result):

@@ -1,6 +1,7 @@
 """`rendezvous(problem, ...)`: evolutionary search, gradient refinement, verification; checkpoints and resume."""
 from __future__ import annotations
 
+import json
 import sys
 import time
 import warnings
@@ -20,6 +21,7 @@ from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
+MIN_POPULATION = 20
 MODEL_LEARNING_RATE = 5e-4  # the perturbed stage starts next to a two-body optimum: smaller Adam steps
 _evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
@@ -40,6 +42,7 @@ class RendezvousResult:
     seconds: float = 0.0
     flight: Flight | None = None  # the plan flown by `fly_plan`, as verified
     stage: dict = field(default_factory=dict)  # the perturbed stage: two-body start, its miss in the model, time
+    settings: dict = field(default_factory=dict)  # the optimiser settings of the run, seed included
 
 
 @partial(jax.jit, static_argnames="problem")
@@ -77,22 +80,44 @@ def _population_sharding(devices):
     return NamedSharding(mesh, P("pop")), NamedSharding(mesh, P("pop", None)), NamedSharding(mesh, P())
 
 
-def _save_checkpoint(path: Path, state: DEState, history, evaluations):
+# settings that shape the search between checkpoints: a resume must use the same ones to continue exactly
+_SEARCH_SETTINGS = ("population", "refine_top", "memetic_steps", "chunk", "seed")
+
+
+def _identity(problem: RendezvousProblem, settings: dict) -> dict:
+    """What a checkpoint belongs to: the problem's numbers and the search settings (JSON-able)."""
+    return dict(chaser_state0=list(problem.chaser_state0), target_state0=list(problem.target_state0),
+                impulses=problem.impulses, horizon_s=problem.horizon_s, dv_max_km_s=problem.dv_max_km_s,
+                r_min_km=problem.r_min_km, epoch=problem.epoch, central=problem.central.name,
+                max_revs=problem.max_revs, penalty_weight=problem.penalty_weight, **settings)
+
+
+def _save_checkpoint(path: Path, state: DEState, history, evaluations, identity: dict, name: str):
     tmp = path.with_suffix(".tmp.npz")
     np.savez(tmp, population=np.asarray(state.population), fitness=np.asarray(state.fitness),
              key=np.asarray(jax.random.key_data(state.key)), generation=int(state.generation),
-             history=np.asarray(history, float).reshape(-1, 3), evaluations=evaluations)
+             history=np.asarray(history, float).reshape(-1, 3), evaluations=evaluations,
+             identity=json.dumps(identity), name=name)
     tmp.replace(path)
 
 
-def _load_checkpoint(path: Path, problem: RendezvousProblem, population: int):
-    d = np.load(path)
-    if d["population"].shape != (population, problem.dimension):
-        raise ValueError(f"checkpoint {path} holds a population of shape {d['population'].shape}, but this run "
-                         f"needs ({population}, {problem.dimension}): same scenario and --population to resume")
-    state = DEState(jnp.asarray(d["population"]), jnp.asarray(d["fitness"]),
-                    jax.random.wrap_key_data(jnp.asarray(d["key"])), jnp.asarray(int(d["generation"])))
-    return state, [tuple(h) for h in d["history"]], int(d["evaluations"])
+def _load_checkpoint(path: Path, identity: dict, name: str):
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            d = {k: d[k] for k in d.files}
+        saved = json.loads(str(d["identity"]))
+        state = DEState(jnp.asarray(d["population"], jnp.float64), jnp.asarray(d["fitness"], jnp.float64),
+                        jax.random.wrap_key_data(jnp.asarray(d["key"])), jnp.asarray(int(d["generation"])))
+        history, evaluations, saved_name = [tuple(h) for h in d["history"]], int(d["evaluations"]), str(d["name"])
+    except Exception as exc:  # a truncated file, another program's npz, a text file: one clear line
+        raise ValueError(f"checkpoint {path} is damaged or not a homa_jax rendezvous checkpoint "
+                         f"({type(exc).__name__}); delete it or run without --resume") from None
+    differ = [k for k in sorted(set(saved) | set(identity)) if saved.get(k) != identity.get(k)]
+    if differ:
+        shown = "; ".join(f"{k} {saved.get(k)!r} there, {identity.get(k)!r} here" for k in differ[:4])
+        raise ValueError(f"checkpoint {path} belongs to another run (scenario {saved_name!r}; this one is {name!r}): "
+                         f"{shown}. Resume with the same scenario and settings, or start afresh without --resume")
+    return state, history, evaluations
 
 
 @lru_cache(maxsize=8)
@@ -165,8 +190,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
     `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
-    if population < 8:
-        raise ValueError(f"population must be at least 8, got {population}")
+    if population < MIN_POPULATION:
+        raise ValueError(f"population must be at least {MIN_POPULATION} (each mutation draws from the best 10 %, "
+                         f"at least two candidates), got {population}; the Table 1 default is 4096")
     if generations < 0 or refine_steps < 0 or memetic_steps < 0 or model_steps < 0:
         raise ValueError("generations, refine_steps, memetic_steps and model_steps must be non-negative")
     devices = list(devices) if devices is not None else jax.devices()
@@ -178,12 +204,14 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
                                                                     memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
+    identity = _identity(problem, dict(population=population, refine_top=refine_top, memetic_steps=memetic_steps,
+                                       chunk=chunk, seed=seed))
     history, evaluations = [], 0
     t_start = time.perf_counter()
     if resume:
         if ckpt is None or not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
-        state, history, evaluations = _load_checkpoint(ckpt, problem, population)
+        state, history, evaluations = _load_checkpoint(ckpt, identity, problem.name)
         state = shard(state)
     else:
         state = shard(init(jax.random.key(seed)))
@@ -191,21 +219,24 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     try:
         while int(state.generation) < generations:
             n = min(chunk, generations - int(state.generation))
-            state = advance(state, n)
-            evaluations += n * population
+            # the state is replaced only once a whole chunk (generations and memetic step) is done, so that an
+            # interrupt anywhere saves a chunk boundary, from which a resume continues exactly
+            nxt = advance(state, n)
             if memetic_steps > 0:
-                state = memetic(state)
-                evaluations += (memetic_steps + 2) * refine_top
+                nxt = memetic(nxt)
+            state = nxt
+            evaluations += n * population + ((memetic_steps + 2) * refine_top if memetic_steps > 0 else 0)
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
                 _progress(int(state.generation), generations, best, search, state.population[jnp.argmin(state.fitness)])
             if ckpt is not None:
-                _save_checkpoint(ckpt, state, history, evaluations)
+                _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
     except KeyboardInterrupt:
         if ckpt is not None:
-            _save_checkpoint(ckpt, state, history, evaluations)
-            print(f"\ninterrupted: checkpoint saved to {ckpt}; continue with --resume", file=sys.stderr)
+            _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
+            print(f"\ninterrupted: checkpoint saved to {ckpt} at generation {int(state.generation)}; "
+                  "continue with --resume", file=sys.stderr)
         raise
     if progress:
         print(file=sys.stderr)
@@ -225,12 +256,14 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
         xr, compile_s, run_s, steps = _model_stage(problem, xr, model_steps)
-        evaluations += (model_steps + 2) * len(picks)
+        evaluations += (model_steps + 1) * len(picks)
         best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps))
         best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
                       "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
+    best.settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
+                         refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps)
     if not best.feasible:
         warnings.warn(f"no feasible plan found: the best one misses the target by "
                       f"{best.verification['position_error_km']:.3g} km in {best.verification['dynamics']} "

@@ -199,6 +199,7 @@ def load_scenario(path: str | Path | None, dynamics: str | None = None) -> tuple
         except tomllib.TOMLDecodeError as exc:
             raise ValueError(f"scenario file {path} is not valid TOML: {exc}") from None
         base = path.parent
+        data.setdefault("name", path.stem)  # a scenario without a name is known by its file's
     if dynamics is not None:
         data = {k: v for k, v in data.items() if k != "dynamics"}
         if dynamics_preset(dynamics) is not None:
