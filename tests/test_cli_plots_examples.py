@@ -80,14 +80,6 @@ def test_figures_save_png(tmp_path):
     assert (tmp_path / "a.png").exists() and fig is not None
 
 
-@pytest.mark.parametrize("script", sorted(p.name for p in (ROOT / "examples").glob("0[1-468]_*.py")))
-def test_examples_run(script, tmp_path):
-    r = subprocess.run([sys.executable, str(ROOT / "examples" / script), str(tmp_path)], capture_output=True,
-                       text=True, timeout=300)
-    assert r.returncode == 0, r.stderr[-2000:]
-    assert list(tmp_path.glob("*.png"))
-
-
 def test_user_catalogue_saves_and_finds_orbits(tmp_path, monkeypatch, capsys):
     from homa_jax.cases import Case, get_case, save_case
 

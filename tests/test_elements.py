@@ -5,7 +5,6 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 import homa_jax as hj
-from conftest import ONE_METRE
 
 MU = hj.EARTH.mu
 deg = np.radians

@@ -1,7 +1,6 @@
 """Spherical-harmonic gravity (EIGEN-6S) and the precise Earth rotation, against Orekit, ERFA and scipy."""
 from pathlib import Path
 
-import erfa
 import jax
 import jax.numpy as jnp
 import numpy as np

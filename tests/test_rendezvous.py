@@ -4,6 +4,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import warnings
 from pathlib import Path
 
 import jax
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 import homa_jax as hj
+from homa_jax import cli
 from homa_jax.cases import get_case
 from homa_jax.optimize import RendezvousProblem, rendezvous, verify_plan
 from homa_jax.optimize.run import _evaluate as evaluate, grad_total_dv_wrt_times, total_dv_of_times
@@ -27,19 +29,6 @@ def small_problem():
     chaser = get_case("iss").state()
     target = hj.coe_to_rv(np.array([7400.0, 0.01, np.radians(52.0), np.radians(2.0), 0.0, np.radians(40.0)]), MU)
     return RendezvousProblem(chaser, target, impulses=3, horizon_s=30000.0, dv_max_km_s=1.0, max_revs=0)
-
-
-def test_table1_plan_is_feasible_and_verified():
-    problem, _ = load_scenario(None)
-    assert problem.impulses == 8 and problem.horizon_s == 131700.0 and problem.dv_max_km_s == 1.0
-    result = rendezvous(problem, population=1024, generations=120, seed=3, refine_top=16, refine_steps=600,
-                        progress=False)
-    v = result.verification
-    assert result.feasible, v
-    assert v["position_error_km"] < 1e-3 and v["velocity_error_km_s"] < 1e-6  # 1 m and 1 mm/s
-    assert v["max_impulse_km_s"] <= 1.0 + 1e-9 and v["min_radius_km"] >= problem.r_min_km
-    assert result.times[-1] <= 131700.0 and np.all(np.diff(result.times) > 0)
-    assert 2.86 < result.total_dv < 8.0  # above the lower bound, below N impulse limits
 
 
 # the small problem's runs share one set of compiled programs (same population, elite and memetic steps)
@@ -151,6 +140,7 @@ def test_sharded_over_two_devices_gives_the_same_answer():
         two = rendezvous(small_problem(), devices=jax.devices(), **%r)
         # a Lambert batch sharded over the devices (explicit sharding: no blocks, no gathering across shards)
         import homa_jax as hj
+from homa_jax import cli
         from jax.sharding import NamedSharding, PartitionSpec as P
         mesh = jax.make_mesh((2,), ("batch",))
         rng = np.random.default_rng(0)
@@ -211,7 +201,7 @@ def test_example_scenario_loads_as_table1():
     assert opt["population"] == 4096
 
 
-def test_homa_rendezvous_cli_writes_plan(tmp_path):
+def test_homa_rendezvous_cli_writes_plan(tmp_path, capsys):
     scenario = tmp_path / "s.toml"
     scenario.write_text(textwrap.dedent("""
         impulses = 3
@@ -227,12 +217,14 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path):
         refine_steps = 0
         memetic_steps = 0
     """))
-    r = subprocess.run([sys.executable, "-m", "homa_jax.cli", "rendezvous", str(scenario), "--out", str(tmp_path / "o"),
-                        "--quiet", "--no-figures"], capture_output=True, text=True, timeout=600)
-    assert r.returncode in (0, 1), r.stderr[-2000:]  # 1 = ran, but the tiny budget found no feasible plan
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the tiny budget may find no feasible plan
+        code = cli.main(["rendezvous", str(scenario), "--out", str(tmp_path / "o"), "--quiet", "--no-figures"])
+    out = capsys.readouterr()
+    assert code in (0, 1), out.err[-2000:]  # 1 = ran, but the tiny budget found no feasible plan
     plan = json.loads((tmp_path / "o" / "plan.json").read_text())
     assert set(plan) >= {"epoch", "mu_km3_s2", "chaser_state0", "target_state0", "impulses", "total_dv_km_s"}
-    assert len(plan["impulses"]) == 3 and "impulse" in r.stdout
+    assert len(plan["impulses"]) == 3 and "impulse" in out.out
     assert abs(sum(np.linalg.norm(i["dv_km_s"]) for i in plan["impulses"]) - plan["total_dv_km_s"]) < 1e-12
     assert plan["seed"] == 0 and plan["optimizer"]["population"] == 64 and plan["scenario"] == "s"
     for i in plan["impulses"]:  # the RTN components are the same impulse

@@ -1,6 +1,5 @@
 """TLE/OMM reading and writing, SGP4 propagation and TEME frames against published references."""
 import json
-import warnings
 from importlib.resources import files
 
 import numpy as np

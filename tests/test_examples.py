@@ -1,0 +1,20 @@
+import runpy
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# the rendezvous examples (07, 09) run the full optimiser for minutes; the CLI and rendezvous tests cover them
+SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("0[1-468]_*.py"))
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
+def test_examples_run(script, tmp_path, monkeypatch):
+    # in this process, as `python examples/SCRIPT OUT` would run it: the compiled programs are shared
+    monkeypatch.setattr("sys.argv", [str(ROOT / "examples" / script), str(tmp_path)])
+    try:
+        runpy.run_path(str(ROOT / "examples" / script), run_name="__main__")
+    finally:
+        plt.close("all")
+    assert list(tmp_path.glob("*.png"))
