@@ -50,6 +50,9 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     if core_ndims is None:
         return program(*arrays)
     arrays = [np.asarray(a) for a in arrays]
+    for i, (a, c) in enumerate(zip(arrays, core_ndims)):
+        if a.ndim < c:
+            raise ValueError(f"argument {i + 1} of {fn.__name__} must have at least {c} axis, got shape {a.shape}")
     batch = np.broadcast_shapes(*(a.shape[: a.ndim - c] for a, c in zip(arrays, core_ndims)))
     n = int(np.prod(batch))
     if not batch or n == 0:

@@ -41,3 +41,13 @@ def scipy_flight(r1, v1, tof):
     """The state (6,) after tof seconds in J2 from [r1, v1], by scipy's DOP853 at rtol = atol = 1e-12."""
     y0 = np.concatenate([r1, v1])
     return solve_ivp(j2_field, (0.0, tof), y0, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] if tof > 0 else y0
+
+
+# heaviest files first: with per-file distribution (pyproject) the two workers start on them and the
+# light files fill in at the end, which balances the workers
+_FIRST = ("test_rendezvous.py", "test_lambert.py", "test_rendezvous_table1.py", "test_examples.py", "test_batch.py")
+
+
+def pytest_collection_modifyitems(config, items):
+    rank = {name: i for i, name in enumerate(_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(_FIRST)))

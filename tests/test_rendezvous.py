@@ -69,10 +69,12 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.abs(g).max())
 
 
-def test_same_seed_same_result_and_resume_continues_exactly(tmp_path):
+def test_same_seed_same_result_and_resume_continues_exactly(tmp_path, capsys):
     problem = small_problem()
     kw = dict(seed=5, refine_steps=0, **SMALL_RUN)
-    full = rendezvous(problem, generations=20, **kw)
+    full = rendezvous(problem, generations=20, **{**kw, "progress": True})
+    log = capsys.readouterr().err.splitlines()  # not a terminal: plain lines, the last at the end
+    assert log[-1].startswith("generation 20/20  best ") and " km/s " in log[-1] and "\r" not in "".join(log)
     again = rendezvous(problem, generations=20, **kw)
     np.testing.assert_array_equal(full.x, again.x)
     ckpt = tmp_path / "ckpt.npz"
@@ -140,7 +142,6 @@ def test_sharded_over_two_devices_gives_the_same_answer():
         two = rendezvous(small_problem(), devices=jax.devices(), **%r)
         # a Lambert batch sharded over the devices (explicit sharding: no blocks, no gathering across shards)
         import homa_jax as hj
-from homa_jax import cli
         from jax.sharding import NamedSharding, PartitionSpec as P
         mesh = jax.make_mesh((2,), ("batch",))
         rng = np.random.default_rng(0)

@@ -28,10 +28,10 @@ _BRANCHES = ("left", "right")
 _SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
 
 
-def _call(fn, *arrays, **static):
+def _call(fn, *arrays, core_ndims=None, **static):
     """fn(*arrays, **static) as one compiled program from Python (split heaps on the CPU), inline under a trace."""
-    return compiled_call(fn, *arrays, compiler_options=_SPLIT_HEAPS if jax.default_backend() == "cpu" else None,
-                         **static)
+    return compiled_call(fn, *arrays, core_ndims=core_ndims,
+                         compiler_options=_SPLIT_HEAPS if jax.default_backend() == "cpu" else None, **static)
 
 
 def _check_static(revs, branch):
@@ -63,11 +63,13 @@ def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
     K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, 2 right, ...]."""
     _check_static(max_revs, "left")
     plan = ((0, False),) + tuple((m, right) for m in range(1, max_revs + 1) for right in (False, True))
-    v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, plan=plan, prograde=bool(prograde))
+    # padded to power-of-two batches from Python: every option is a solver copy, so compilations are dear
+    # (the direction is an argument, not static: both directions share the program)
+    v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, np.asarray(bool(prograde)), core_ndims=(1, 1, 0, 0, 0), plan=plan)
     return v1, v2, ok, np.array([m for m, _ in plan]), np.array([r for _, r in plan])
 
 
-def _solve_all(r1, r2, tof, mu, plan, prograde):
+def _solve_all(r1, r2, tof, mu, prograde, plan):
     outs = [_solve(r1, r2, tof, mu, m, prograde, right) for m, right in plan]
     return (jnp.stack([o[0] for o in outs], axis=-2), jnp.stack([o[1] for o in outs], axis=-2),
             jnp.stack([o[2] for o in outs], axis=-1))

@@ -214,8 +214,12 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
         state, history, evaluations = _load_checkpoint(ckpt, identity, problem.name)
         state = shard(state)
     else:
+        if progress:
+            print("compiling the search (about a minute the first time; compiled programs are cached for later "
+                  "runs)...", file=sys.stderr, flush=True)
         state = shard(init(jax.random.key(seed)))
         evaluations = population
+    start_gen, reported = int(state.generation), -1
     try:
         while int(state.generation) < generations:
             n = min(chunk, generations - int(state.generation))
@@ -229,7 +233,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
-                _progress(int(state.generation), generations, best, search, state.population[jnp.argmin(state.fitness)])
+                reported = _progress(int(state.generation), generations, search, state.population[jnp.argmin(state.fitness)],
+                                     time.perf_counter() - t_start, start_gen, reported)
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
     except KeyboardInterrupt:
@@ -238,7 +243,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             print(f"\ninterrupted: checkpoint saved to {ckpt} at generation {int(state.generation)}; "
                   "continue with --resume", file=sys.stderr)
         raise
-    if progress:
+    if progress and sys.stderr.isatty():
         print(file=sys.stderr)
 
     # final refinement of the best distinct candidates, padded with the next best to refine_top rows so
@@ -331,10 +336,24 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     return tried[0]
 
 
-def _progress(gen, total, best, problem, best_x):
-    width = 30
-    done = int(width * gen / max(total, 1))
+def _progress(gen, total, problem, best_x, elapsed_s, start_gen, last_line):
+    """One progress report: the best candidate's total delta-v and whether it is within every limit (its
+    penalised fitness is not a delta-v), elapsed time and an estimate of the rest. On a terminal one line
+    redrawn in place; otherwise (a log) a plain line at each tenth of the run. Returns the tenth reported."""
     plan = _evaluate(problem, best_x)
-    feasible = float(plan["limit_violation"]) == 0.0 and float(plan["radius_violation"]) == 0.0
-    print(f"\r[{'#' * done}{'.' * (width - done)}] generation {gen}/{total}  best {best:8.4f} km/s  "
-          f"{'feasible' if feasible else 'infeasible'}  ", end="", file=sys.stderr, flush=True)
+    total_dv = float(plan["total_dv"])
+    over = float(plan["limit_violation"])
+    below = float(plan["radius_violation"])
+    status = "feasible" if over == 0.0 and below == 0.0 else f"infeasible ({over:.3f} km/s over a limit, {below:.0f} km below r_min)"
+    done = max(gen - start_gen, 1)
+    eta = elapsed_s / done * (total - gen)
+    text = f"generation {gen}/{total}  best {total_dv:.4f} km/s {status}  {elapsed_s:.0f} s, about {eta:.0f} s left"
+    if sys.stderr.isatty():
+        width = 30
+        bar = int(width * gen / max(total, 1))
+        print(f"\r[{'#' * bar}{'.' * (width - bar)}] {text}   ", end="", file=sys.stderr, flush=True)
+        return last_line
+    tenth = int(10 * gen / max(total, 1))
+    if tenth > last_line or gen == total:
+        print(text, file=sys.stderr, flush=True)
+    return tenth
