@@ -1,6 +1,6 @@
 """Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
 
-Run: python benchmarks/rendezvous_perturbed.py [--skip-full]
+Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert] [--skip-full]
 1. `hj.lambert_perturbed` on 10^3 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
    rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
    compile time, the largest miss of our v1 when scipy flies it.
@@ -109,7 +109,8 @@ def main():
     from _common import machine
 
     print(f"machine: {machine()}")
-    lambert_side()
+    if "--skip-lambert" not in sys.argv:
+        lambert_side()
     two_body = table1("two-body")
     j2 = table1("j2")
     print(f"J2 plan against the two-body optimum of the same seed: {j2.total_dv / two_body.total_dv - 1:+.2%}")

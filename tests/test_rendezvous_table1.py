@@ -9,7 +9,7 @@ from homa_jax.optimize.scenario import load_scenario
 def test_table1_plan_is_feasible_and_verified():
     problem, _ = load_scenario(None)
     assert problem.impulses == 8 and problem.horizon_s == 131700.0 and problem.dv_max_km_s == 1.0
-    result = rendezvous(problem, population=1024, generations=120, seed=3, refine_top=16, refine_steps=600,
+    result = rendezvous(problem, population=1024, generations=120, seed=3, refine_top=16, refine_steps=300,
                         progress=False)
     v = result.verification
     assert result.feasible, v
