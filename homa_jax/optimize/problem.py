@@ -128,17 +128,10 @@ class RendezvousProblem:
         the total |dv| must cover both differences. A coarse bound, used only to refuse hopeless limits."""
         mu = self.central.mu
         xc, xt = np.asarray(self.chaser_state0), np.asarray(self.target_state0)
-        def energy(x):
-            return 0.5 * x[3:] @ x[3:] - mu / np.linalg.norm(x[:3])
-        def apo(x):
-            e = energy(x)
-            h = np.linalg.norm(np.cross(x[:3], x[3:]))
-            a = -mu / (2 * e) if e < 0 else np.inf
-            ecc = np.sqrt(max(0.0, 1 + 2 * e * h * h / mu**2))
-            return a * (1 + ecc)
-        r_max = max(apo(xc), apo(xt))
+        (ec, _, apo_c), (et, _, apo_t) = _energy_and_apsides(xc, mu), _energy_and_apsides(xt, mu)
+        r_max = max(apo_c, apo_t)
         v_max = np.sqrt(2 * mu / self.r_min_km)
-        d_energy = abs(energy(xt) - energy(xc))
+        d_energy = abs(et - ec)
         dv_energy = -v_max + np.sqrt(v_max**2 + 2 * d_energy)  # solves dv (v_max + dv/2) = dE
         dh = np.linalg.norm(np.cross(xt[:3], xt[3:]) - np.cross(xc[:3], xc[3:]))
         dv_h = dh / r_max if np.isfinite(r_max) else 0.0
@@ -156,13 +149,7 @@ class RendezvousProblem:
         closes at most at the sum. r_low is the lowest of r_min and both orbits' perigees. Coarse: it
         refuses only hopeless horizons."""
         mu = self.central.mu
-        def energy_perigee(x):
-            x = np.asarray(x)
-            e = 0.5 * x[3:] @ x[3:] - mu / np.linalg.norm(x[:3])
-            h = np.linalg.norm(np.cross(x[:3], x[3:]))
-            ecc = np.sqrt(max(0.0, 1 + 2 * e * h * h / mu**2))
-            return e, h * h / (mu * (1 + ecc))
-        (ec, pc), (et, pt) = energy_perigee(self.chaser_state0), energy_perigee(self.target_state0)
+        (ec, pc, _), (et, pt, _) = (_energy_and_apsides(np.asarray(x), mu) for x in (self.chaser_state0, self.target_state0))
         r_low = max(min(self.r_min_km, pc, pt), 1e-9)
         v_chaser = np.sqrt(max(0.0, 2 * ec + 2 * mu / r_low)) + self.impulses * self.dv_max_km_s
         v_target = np.sqrt(max(0.0, 2 * et + 2 * mu / r_low))
@@ -183,6 +170,15 @@ class RendezvousProblem:
         u = x[..., n + 1 :].reshape(x.shape[:-1] + (n - 2, 3))
         scale = jnp.maximum(1.0, norm(u, keepdims=True))
         return self.dv_max_km_s * u / scale
+
+
+def _energy_and_apsides(x, mu):
+    """Specific energy, perigee and apogee radii (inf for open orbits) of the conic through state x (6,)."""
+    e = 0.5 * x[3:] @ x[3:] - mu / np.linalg.norm(x[:3])
+    h = np.linalg.norm(np.cross(x[:3], x[3:]))
+    ecc = np.sqrt(max(0.0, 1 + 2 * e * h * h / mu**2))
+    a = -mu / (2 * e) if e < 0 else np.inf
+    return e, h * h / (mu * (1 + ecc)), a * (1 + ecc)
 
 
 def _rtn_to_inertial(state, dv_rtn):
