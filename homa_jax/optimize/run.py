@@ -219,7 +219,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
                   "runs)...", file=sys.stderr, flush=True)
         state = shard(init(jax.random.key(seed)))
         evaluations = population
-    start_gen, reported = int(state.generation), -1
+    first, reported = None, -1
     try:
         while int(state.generation) < generations:
             n = min(chunk, generations - int(state.generation))
@@ -233,8 +233,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
+                elapsed = time.perf_counter() - t_start
+                first = first or (int(state.generation), elapsed)
                 reported = _progress(int(state.generation), generations, search, state.population[jnp.argmin(state.fitness)],
-                                     time.perf_counter() - t_start, start_gen, reported)
+                                     elapsed, first, reported)
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
     except KeyboardInterrupt:
@@ -248,7 +250,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
 
     # final refinement of the best distinct candidates, padded with the next best to refine_top rows so
     # that it reuses the compiled `polish` of the memetic steps
-    pop, fit = np.asarray(state.population), np.asarray(state.fitness)
+    fit = np.asarray(state.fitness)
     order = np.argsort(fit, kind="stable")
     _, first = np.unique(np.round(fit[order], 9), return_index=True)
     distinct = order[np.sort(first)]
@@ -336,18 +338,18 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     return tried[0]
 
 
-def _progress(gen, total, problem, best_x, elapsed_s, start_gen, last_line):
+def _progress(gen, total, problem, best_x, elapsed_s, first, last_line):
     """One progress report: the best candidate's total delta-v and whether it is within every limit (its
-    penalised fitness is not a delta-v), elapsed time and an estimate of the rest. On a terminal one line
-    redrawn in place; otherwise (a log) a plain line at each tenth of the run. Returns the tenth reported."""
+    penalised fitness is not a delta-v), elapsed time and, from the pace since the first report (which
+    includes compilation), an estimate of the rest. On a terminal one line redrawn in place; otherwise
+    (a log) a plain line at each tenth of the run. Returns the tenth reported."""
     plan = _evaluate(problem, best_x)
-    total_dv = float(plan["total_dv"])
-    over = float(plan["limit_violation"])
-    below = float(plan["radius_violation"])
-    status = "feasible" if over == 0.0 and below == 0.0 else f"infeasible ({over:.3f} km/s over a limit, {below:.0f} km below r_min)"
-    done = max(gen - start_gen, 1)
-    eta = elapsed_s / done * (total - gen)
-    text = f"generation {gen}/{total}  best {total_dv:.4f} km/s {status}  {elapsed_s:.0f} s, about {eta:.0f} s left"
+    over, below = float(plan["limit_violation"]), float(plan["radius_violation"])
+    status = "feasible" if over == 0.0 and below == 0.0 else \
+        f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
+    gen0, t0 = first
+    eta = f", about {(elapsed_s - t0) / (gen - gen0) * (total - gen):.0f} s left" if gen > gen0 else ""
+    text = f"generation {gen}/{total}  best {float(plan['total_dv']):.4f} km/s {status}  {elapsed_s:.0f} s{eta}"
     if sys.stderr.isatty():
         width = 30
         bar = int(width * gen / max(total, 1))
