@@ -181,12 +181,17 @@ def _energy_and_apsides(x, mu):
     return e, h * h / (mu * (1 + ecc)), a * (1 + ecc)
 
 
-def _rtn_to_inertial(state, dv_rtn):
+def rtn_basis(state):
+    """Unit vectors (..., 3) radial, along-track (h x r) and cross-track (h = r x v) at states (..., 6)."""
     r, v = state[..., :3], state[..., 3:]
     ur = r / norm(r, keepdims=True)
     h = jnp.cross(r, v)
     un = h / norm(h, keepdims=True)
-    ut = jnp.cross(un, ur)
+    return ur, jnp.cross(un, ur), un
+
+
+def _rtn_to_inertial(state, dv_rtn):
+    ur, ut, un = rtn_basis(state)
     return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
 
 

@@ -5,6 +5,7 @@ import csv
 import json
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 
 from .. import __version__
@@ -12,6 +13,7 @@ from .. import __version__
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
 from .plan import _kepler_samples, dynamics_dict, dynamics_name, fly_plan
+from .problem import rtn_basis
 from .run import RendezvousResult
 
 
@@ -73,12 +75,7 @@ def plan_dict(result: RendezvousResult) -> dict:
 
 def rtn_components(states, dv):
     """Impulses dv (N, 3) inertial as radial, along-track, cross-track components at the states (N, 6) before them."""
-    r, v = states[:, :3], states[:, 3:]
-    ur = r / np.linalg.norm(r, axis=1, keepdims=True)
-    h = np.cross(r, v)
-    un = h / np.linalg.norm(h, axis=1, keepdims=True)
-    ut = np.cross(un, ur)
-    return np.stack([np.sum(dv * u, axis=1) for u in (ur, ut, un)], axis=1)
+    return np.stack([np.sum(dv * np.asarray(u), axis=1) for u in rtn_basis(jnp.asarray(states))], axis=1)
 
 
 def _strict(value):

@@ -204,8 +204,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
                                                                     memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
-    identity = _identity(problem, dict(population=population, refine_top=refine_top, memetic_steps=memetic_steps,
-                                       chunk=chunk, seed=seed))
+    settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
+                    refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps)
+    identity = _identity(problem, {k: settings[k] for k in _SEARCH_SETTINGS})
     history, evaluations = [], 0
     t_start = time.perf_counter()
     if resume:
@@ -219,7 +220,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
                   "runs)...", file=sys.stderr, flush=True)
         state = shard(init(jax.random.key(seed)))
         evaluations = population
-    first, reported = None, -1
+    pace_from, reported = None, -1  # (generation, seconds) of the first report; the last tenth printed
     try:
         while int(state.generation) < generations:
             n = min(chunk, generations - int(state.generation))
@@ -234,9 +235,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
                 elapsed = time.perf_counter() - t_start
-                first = first or (int(state.generation), elapsed)
+                pace_from = pace_from or (int(state.generation), elapsed)
                 reported = _progress(int(state.generation), generations, search, state.population[jnp.argmin(state.fitness)],
-                                     elapsed, first, reported)
+                                     elapsed, pace_from, reported)
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
     except KeyboardInterrupt:
@@ -269,8 +270,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generation
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
                       "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
-    best.settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
-                         refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps)
+    best.settings = settings
     if not best.feasible:
         warnings.warn(f"no feasible plan found: the best one misses the target by "
                       f"{best.verification['position_error_km']:.3g} km in {best.verification['dynamics']} "
@@ -338,7 +338,7 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     return tried[0]
 
 
-def _progress(gen, total, problem, best_x, elapsed_s, first, last_line):
+def _progress(gen, total, problem, best_x, elapsed_s, pace_from, last_line):
     """One progress report: the best candidate's total delta-v and whether it is within every limit (its
     penalised fitness is not a delta-v), elapsed time and, from the pace since the first report (which
     includes compilation), an estimate of the rest. On a terminal one line redrawn in place; otherwise
@@ -347,7 +347,7 @@ def _progress(gen, total, problem, best_x, elapsed_s, first, last_line):
     over, below = float(plan["limit_violation"]), float(plan["radius_violation"])
     status = "feasible" if over == 0.0 and below == 0.0 else \
         f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
-    gen0, t0 = first
+    gen0, t0 = pace_from
     eta = f", about {(elapsed_s - t0) / (gen - gen0) * (total - gen):.0f} s left" if gen > gen0 else ""
     text = f"generation {gen}/{total}  best {float(plan['total_dv']):.4f} km/s {status}  {elapsed_s:.0f} s{eta}"
     if sys.stderr.isatty():
