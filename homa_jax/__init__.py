@@ -56,3 +56,4 @@ from .lambert import lambert_with_status as lambert_with_status, solve_lambert a
 from .lambert import lambert_perturbed as lambert_perturbed  # noqa: E402
 from . import optimize as optimize  # noqa: E402
 from . import sgp4 as sgp4  # noqa: E402
+from . import ccsds as ccsds  # noqa: E402

@@ -142,17 +142,20 @@ def cmd_orbit(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "orbit.json").write_text(json.dumps({"label": label, "epoch": epoch, **info}, indent=2))
-    if args.no_figures:
-        return 0
-    import matplotlib.pyplot as plt
-
-    from homa_jax import plot
-
     if tle_lines is None:
         ts, traj = two_body_history(state0, duration, args.points, central)
     else:  # SGP4 (osculating states in GCRF), as the HOMA paper's Figs. 16-21
         ts = np.linspace(0.0, duration, args.points)
         traj = hj.sgp4.states(hj.sgp4.load(*tle_lines), ts / 60.0, frame="gcrf")[0]
+    hj.ccsds.write_oem(out / "orbit.oem", epoch, ts, traj, object_name=label, center=central.name,
+                       comments=[f"{'SGP4, osculating' if tle_lines else 'two-body'}; written by homa_jax"])
+    if args.no_figures:
+        print(f"wrote {out}/orbit.json and {out}/orbit.oem")
+        return 0
+    import matplotlib.pyplot as plt
+
+    from homa_jax import plot
+
     coe_hist = np.asarray(hj.rv_to_coe(traj, central.mu))
     written = [plot.plot_orbit_3d(traj, central, labels=[label], points=traj[:1], point_labels=["t0"],
                                   path=out / "orbit_3d.png"),
@@ -169,7 +172,7 @@ def cmd_orbit(args) -> int:
                                            hj.flight_path_angle(nu, e), path=out / "anomalies.png"))
     for fig in written:
         plt.close(fig)
-    print(f"wrote {out}/orbit.json and {len(written)} figures to {out}/")
+    print(f"wrote {out}/orbit.json, {out}/orbit.oem and {len(written)} figures to {out}/")
     return 0
 
 
@@ -191,7 +194,7 @@ def _enable_compilation_cache():
 def cmd_rendezvous(args) -> int:
     _enable_compilation_cache()
     from homa_jax.optimize import rendezvous
-    from homa_jax.optimize.report import figures, format_table, write_plan
+    from homa_jax.optimize.report import figures, format_table, write_ephemerides, write_plan
     from homa_jax.optimize.scenario import load_scenario
 
     from homa_jax.optimize.plan import dynamics_name
@@ -227,7 +230,7 @@ def cmd_rendezvous(args) -> int:
           f"min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
     print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")
     j, c = write_plan(result, out)
-    written = [j, c] + ([] if args.no_figures else figures(result, out))
+    written = [j, c, *write_ephemerides(result, out)] + ([] if args.no_figures else figures(result, out))
     print(f"wrote {', '.join(str(w) for w in written)}")
     return 0 if result.feasible else 1
 

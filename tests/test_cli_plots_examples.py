@@ -24,6 +24,9 @@ def test_homa_orbit_default_is_homa_sec5_1(tmp_path, capsys):
     assert "homa-sec5.1" in text and "16485.5" in text
     info = json.loads((tmp_path / "orbit.json").read_text())
     np.testing.assert_allclose(info["state_km_km_s"][:3], [-3592.04, -20371.47, 0.0], atol=0.01)
+    oem = hj.ccsds.read_oem(tmp_path / "orbit.oem")  # one revolution, 721 samples, from the state printed
+    assert oem.states.shape == (721, 6) and oem.t_s[-1] == pytest.approx(16485.535, abs=1e-3)
+    np.testing.assert_allclose(oem.states[0], info["state_km_km_s"], rtol=1e-15)
 
 
 def test_homa_orbit_writes_figures(tmp_path):

@@ -231,6 +231,16 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path, capsys):
     for i in plan["impulses"]:  # the RTN components are the same impulse
         assert abs(np.linalg.norm(i["dv_rtn_km_s"]) - np.linalg.norm(i["dv_km_s"])) < 1e-12
     assert (tmp_path / "o" / "plan.csv").read_text().startswith("# s: epoch 2024-01-01T00:00:00Z, frame GCRF")
+    chaser, target = (hj.ccsds.read_oem(tmp_path / "o" / f"{name}.oem") for name in ("chaser", "target"))
+    times = [i["t_s"] for i in plan["impulses"]]
+    starts = [seg.t_s[0] for seg in chaser.segments]  # one coast per segment, split at the burns
+    np.testing.assert_allclose(starts, ([0.0] if times[0] > 0 else []) + times[:-1], atol=1e-6)
+    if times[0] > 0:
+        np.testing.assert_allclose(chaser.states[0], plan["chaser_state0"], rtol=0, atol=0)
+    np.testing.assert_allclose(target.states[0], plan["target_state0"], rtol=0, atol=0)
+    assert target.t_s[-1] == pytest.approx(times[-1], abs=1e-6) and chaser.epoch == "2024-01-01T00:00:00.000000Z"
+    opm = (tmp_path / "o" / "maneuvers.opm").read_text()
+    assert opm.count("MAN_EPOCH_IGNITION") == 3 and "REF_FRAME = GCRF" in opm
 
 
 def test_tle_chaser_and_target_start_from_sgp4_states_at_the_epoch(tmp_path):

@@ -8,7 +8,7 @@ from pathlib import Path
 import jax.numpy as jnp
 import numpy as np
 
-from .. import __version__
+from .. import __version__, ccsds
 
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
@@ -103,6 +103,26 @@ def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
         for r in impulse_table(result):
             w.writerow([r["impulse"], r["t_s"], *r["dv_vector_km_s"], r["dv_km_s"], r["lat_deg"], r["lon_deg"], r["alt_km"]])
     return j, c
+
+
+def write_ephemerides(result: RendezvousResult, out: str | Path) -> list[Path]:
+    """chaser.oem (one segment per coast, split at the burns), target.oem and maneuvers.opm (CCSDS, UTC, GCRF)."""
+    out = Path(out)
+    p, flight = result.problem, _flight(result)
+    arcs = [(t, x) for t, x in flight.arcs if t[-1] > t[0]]  # a burn at the epoch has no coast before it
+    note = [f"{p.name}: {len(result.times)} impulses, total dv {result.total_dv:.6f} km/s, "
+            f"dynamics {dynamics_name(p.dynamics)}, written by homa_jax {__version__}"]
+    center = p.central.name.upper()
+    paths = [ccsds.write_oem(out / "chaser.oem", p.epoch, [t for t, _ in arcs], [x for _, x in arcs],
+                             object_name="chaser", center=center, comments=note)]
+    t_target = np.concatenate([t if k == 0 else t[1:] for k, (t, _) in enumerate(flight.target_arcs)])
+    x_target = np.concatenate([x if k == 0 else x[1:] for k, (_, x) in enumerate(flight.target_arcs)])
+    keep = np.concatenate([[True], np.diff(t_target) > 0])
+    paths.append(ccsds.write_oem(out / "target.oem", p.epoch, t_target[keep], x_target[keep], object_name="target",
+                                 center=center, comments=note))
+    paths.append(ccsds.write_opm_maneuvers(out / "maneuvers.opm", p.epoch, p.chaser_state0, result.times, result.dv,
+                                           object_name="chaser", center=center, comments=note))
+    return paths
 
 
 def _flight(result):
