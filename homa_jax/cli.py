@@ -46,12 +46,15 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--points", type=int, default=721, help="output samples (default 721)")
     o.add_argument("--out", default="out/orbit", help="folder for the figures and report (default out/orbit)")
     o.add_argument("--no-figures", action="store_true", help="print the report only")
+    o.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
+                   "track (MP4 with ffmpeg, else GIF)")
 
     r = sub.add_parser("rendezvous", help="optimise a multi-impulse rendezvous (default: the HOMA paper's Table 1)",
                        description="Evolutionary search over impulse plans, gradient refinement, verification. "
                                    "With no scenario file it runs the HOMA paper's Table 1 case: 8 impulses, "
                                    "impulse limit 1 km/s, final time <= 131,700 s. Writes plan.json, plan.csv, "
-                                   "Figs. 11-15 and a checkpoint to --out.")
+                                   "report.html, Figs. 11-15, CCSDS chaser.oem, target.oem, maneuvers.opm and a "
+                                   "checkpoint to --out.")
     r.add_argument("scenario", nargs="?", help="scenario TOML file (see examples/rendezvous_scenario.toml)")
     r.add_argument("--out", default="out/rendezvous", help="output folder (default out/rendezvous)")
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
@@ -64,7 +67,14 @@ def _parser() -> argparse.ArgumentParser:
                         "else two-body); full = 20x20 gravity, Sun, Moon, drag and SRP")
     r.add_argument("--model-steps", type=int, help="Adam steps of the perturbed stage (default 20)")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
+    r.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
+                   "track (MP4 with ffmpeg, else GIF)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
+    v = sub.add_parser("view", help="write the interactive report.html of a rendezvous or orbit result",
+                       description="Writes report.html (3D view with a time slider, ground track, histories, "
+                                   "impulse table; self-contained, works offline) next to the result.")
+    v.add_argument("path", help="an output folder of homa rendezvous or homa orbit, a plan.json or an OEM file")
+    v.add_argument("--open", action="store_true", help="open the report in the web browser")
     return p
 
 
@@ -172,7 +182,19 @@ def cmd_orbit(args) -> int:
                                            hj.flight_path_angle(nu, e), path=out / "anomalies.png"))
     for fig in written:
         plt.close(fig)
-    print(f"wrote {out}/orbit.json, {out}/orbit.oem and {len(written)} figures to {out}/")
+    from homa_jax.plot.viewer import write_orbit_report
+
+    write_orbit_report(out / "report.html", label, epoch, central, ts, traj)
+    print(f"wrote {out}/orbit.json, {out}/orbit.oem, {out}/report.html and {len(written)} figures to {out}/")
+    if args.animate:
+        from homa_jax.plot.animation import animate_3d, animate_ground_track
+        from homa_jax.plot.viewer import Track
+
+        tracks = [Track("satellite", ts, np.asarray(traj))]
+        movies = [animate_3d(out / "animation_3d", tracks, central, epoch, title=label)]
+        if central.name == "earth":
+            movies.append(animate_ground_track(out / "animation_ground_track", tracks, epoch, title=label))
+        print(f"wrote {', '.join(str(m) for m in movies)}")
     return 0
 
 
@@ -194,7 +216,8 @@ def _enable_compilation_cache():
 def cmd_rendezvous(args) -> int:
     _enable_compilation_cache()
     from homa_jax.optimize import rendezvous
-    from homa_jax.optimize.report import figures, format_table, write_ephemerides, write_plan
+    from homa_jax.optimize.report import (figures, format_table, write_animations, write_ephemerides, write_plan,
+                                          write_report)
     from homa_jax.optimize.scenario import load_scenario
 
     from homa_jax.optimize.plan import dynamics_name
@@ -230,9 +253,48 @@ def cmd_rendezvous(args) -> int:
           f"min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
     print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")
     j, c = write_plan(result, out)
-    written = [j, c, *write_ephemerides(result, out)] + ([] if args.no_figures else figures(result, out))
+    written = [j, c, *write_ephemerides(result, out)]
+    if not args.no_figures:
+        written += [write_report(result, out), *figures(result, out)]
+    if args.animate:
+        written += write_animations(result, out)
     print(f"wrote {', '.join(str(w) for w in written)}")
     return 0 if result.feasible else 1
+
+
+def cmd_view(args) -> int:
+    """report.html for a rendezvous folder (plan.json), an orbit folder (orbit.oem) or either file."""
+    path = Path(args.path)
+    if path.is_dir():
+        found = [path / name for name in ("plan.json", "orbit.oem") if (path / name).exists()]
+        if not found:
+            return _fail(f"{path} holds neither plan.json (homa rendezvous) nor orbit.oem (homa orbit)")
+        path = found[0]
+    elif not path.exists():
+        return _fail(f"no such file or folder: {path}")
+    if path.suffix == ".json":
+        from homa_jax.optimize.report import read_plan, write_report
+
+        result = read_plan(path)
+        report = write_report(result, path.parent)
+        print(f"{result.problem.name}: total dv {result.total_dv:.4f} km/s, "
+              f"{'feasible' if result.feasible else 'NOT feasible'} when flown again")
+    else:
+        import homa_jax as hj
+        from homa_jax.plot.viewer import write_orbit_report
+
+        oem = hj.ccsds.read_oem(path)
+        meta = oem.segments[0].metadata
+        if meta["REF_FRAME"] != "GCRF":
+            return _fail(f"{path}: the viewer draws GCRF states; this file is in {meta['REF_FRAME']}")
+        report = write_orbit_report(path.with_name("report.html"), meta["OBJECT_NAME"], oem.epoch,
+                                    hj.constants.body(meta["CENTER_NAME"].lower()), oem.t_s, oem.states)
+    print(f"wrote {report}")
+    if args.open:
+        import webbrowser
+
+        webbrowser.open(report.resolve().as_uri())
+    return 0
 
 
 def main(argv=None) -> int:
@@ -246,6 +308,8 @@ def main(argv=None) -> int:
             return cmd_orbit(args)
         if args.command == "rendezvous":
             return cmd_rendezvous(args)
+        if args.command == "view":
+            return cmd_view(args)
     except (ValueError, TypeError, NotImplementedError, FileNotFoundError, RuntimeError) as exc:
         return _fail(str(exc))
     except KeyError as exc:

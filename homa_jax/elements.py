@@ -77,7 +77,12 @@ def validate_coe(coe, name: str = "coe"):
 
 def rv_to_coe(state, mu):
     """Classical elements `[a, e, i, raan, argp, nu]` from a state; see the module doc for conventions."""
-    state = f64(state)
+    from ._compiled import compiled_call
+
+    return compiled_call(_rv_to_coe, f64(state), f64(mu), core_ndims=(1, 0))
+
+
+def _rv_to_coe(state, mu):
     r, v = state[..., :3], state[..., 3:]
     rn = norm(r)
     h = jnp.cross(r, v)

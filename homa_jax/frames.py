@@ -93,8 +93,14 @@ def geodetic(states_gcrf, epoch, ts):
 
     states_gcrf (..., 6) or (..., 3) at times ts (s from the UTC epoch), broadcast against
     states.shape[:-1]; e.g. a trajectory (N, 6) with ts (N,)."""
-    states_gcrf = f64(states_gcrf)
-    R = gcrf_to_itrf_matrix(epoch, f64(ts))
+    from ._compiled import compiled_call
+
+    epoch = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
+    return compiled_call(_geodetic, f64(states_gcrf), f64(ts), core_ndims=(1, 0), epoch=epoch)
+
+
+def _geodetic(states_gcrf, ts, epoch):
+    R = gcrf_to_itrf_matrix(epoch, ts)
     r = jnp.einsum("...ij,...j->...i", R, states_gcrf[..., :3])
     lat, lon, alt = itrf_to_geodetic(r)
     lon_deg = jnp.mod(jnp.degrees(lon) + 180.0, 360.0) - 180.0

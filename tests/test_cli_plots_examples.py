@@ -1,4 +1,5 @@
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -30,10 +31,23 @@ def test_homa_orbit_default_is_homa_sec5_1(tmp_path, capsys):
 
 
 def test_homa_orbit_writes_figures(tmp_path):
-    assert cli.main(["orbit", "--case", "molniya", "--out", str(tmp_path), "--points", "200"]) == 0
+    assert cli.main(["orbit", "--case", "molniya", "--out", str(tmp_path), "--points", "200", "--animate"]) == 0
     for name in ("orbit_3d", "ground_track", "state_history", "element_history", "anomalies"):
         f = tmp_path / f"{name}.png"
         assert f.exists() and f.stat().st_size > 10_000, name
+    report = (tmp_path / "report.html").read_text()
+    assert 'id="fig-scene"' in report and 'id="fig-ground"' in report and "molniya" in report
+    from PIL import Image
+
+    for name in ("animation_3d", "animation_ground_track"):
+        if shutil.which("ffmpeg"):
+            assert (tmp_path / f"{name}.mp4").stat().st_size > 10_000, name
+            continue
+        movie = Image.open(tmp_path / f"{name}.gif")
+        assert movie.n_frames == 120, name
+        first = np.asarray(movie.convert("RGB"), int)
+        movie.seek(60)
+        assert np.sum(np.any(np.abs(np.asarray(movie.convert("RGB"), int) - first) > 40, axis=-1)) > 50, name
 
 
 def test_homa_orbit_from_state_and_elements(tmp_path, capsys):

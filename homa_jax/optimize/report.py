@@ -12,8 +12,8 @@ from .. import __version__, ccsds
 
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .plan import _kepler_samples, dynamics_dict, dynamics_name, fly_plan
-from .problem import rtn_basis
+from .plan import _kepler_samples, dynamics_dict, dynamics_name, fly_plan, verify_plan
+from .problem import RendezvousProblem, rtn_basis
 from .run import RendezvousResult
 
 
@@ -125,6 +125,57 @@ def write_ephemerides(result: RendezvousResult, out: str | Path) -> list[Path]:
     return paths
 
 
+PLAN_KEYS = ("version", "epoch", "mu_km3_s2", "dynamics", "chaser_state0", "target_state0", "impulses",
+             "impulse_limit_km_s", "horizon_s", "r_min_km")
+
+
+def read_plan(path: str | Path) -> RendezvousResult:
+    """A plan.json written by `write_plan`, flown again (`fly_plan`) and verified.
+
+    Raises ValueError naming what is wrong: not JSON, a missing key, a newer version, a model that cannot
+    be rebuilt (user-defined force terms)."""
+    from ..constants import BODIES
+    from .scenario import DYNAMICS_KEYS, dynamics_from_dict
+
+    path = Path(path)
+    try:
+        d = json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path} is not a plan.json (not JSON: {exc})") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{path} is not a plan.json (no object at the top)")
+    for key in PLAN_KEYS:
+        if key not in d:
+            raise ValueError(f"{path}: the plan has no {key!r}; is it a homa_jax plan.json?")
+    if _version_tuple(d["version"]) > _version_tuple(__version__):
+        raise ValueError(f"{path}: 'version' {d['version']} is newer than this homa_jax ({__version__}); upgrade it")
+    dyn = d["dynamics"]
+    central = BODIES.get(dyn.get("central", "earth"))
+    if central is None or abs(central.mu - d["mu_km3_s2"]) > 1e-9 * central.mu:
+        raise ValueError(f"{path}: 'mu_km3_s2' {d['mu_km3_s2']} is no known central body's")
+    if dyn.get("user_terms"):
+        raise ValueError(f"{path}: the plan's model has user-defined force terms, which a file cannot rebuild")
+    model = "two-body" if dyn.get("model", "two-body") == "two-body" else dynamics_from_dict(
+        {k: v for k, v in dyn.items() if k in DYNAMICS_KEYS})
+    try:
+        times = np.array([i["t_s"] for i in d["impulses"]], float)
+        dv = np.array([i["dv_km_s"] for i in d["impulses"]], float).reshape(len(times), 3)
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{path}: 'impulses' must be a list of {{\"t_s\": ..., \"dv_km_s\": [3 numbers]}}") from None
+    problem = RendezvousProblem(d["chaser_state0"], d["target_state0"], impulses=len(times),
+                                horizon_s=d["horizon_s"], dv_max_km_s=d["impulse_limit_km_s"], r_min_km=d["r_min_km"],
+                                epoch=d["epoch"], central=central, name=d.get("scenario", path.parent.name),
+                                dynamics=model)
+    flight = fly_plan(problem, times, dv)
+    check = verify_plan(problem, times, dv, flight)
+    return RendezvousResult(problem, np.zeros(0), times, dv, float(np.linalg.norm(dv, axis=1).sum()), check["ok"],
+                            check, flight=flight, settings=d.get("optimizer") or {})
+
+
+def _version_tuple(text) -> tuple:
+    return tuple(int(p) if p.isdigit() else 0 for p in str(text).split("."))
+
+
 def _flight(result):
     return result.flight if result.flight is not None else fly_plan(result.problem, result.times, result.dv)
 
@@ -142,6 +193,65 @@ def chaser_history(result: RendezvousResult):
     return ts, np.concatenate([x for _, x in flight.arcs]), np.concatenate([x for _, x in flight.target_arcs])
 
 
+def write_report(result: RendezvousResult, out: str | Path) -> Path:
+    """report.html: the interactive 3D view, ground track, histories and impulse table of the plan."""
+    from ..plot.viewer import Burn, write_report_html
+
+    p = result.problem
+    rows = impulse_table(result)
+    rtn = rtn_components(_states_at_impulses(result), result.dv)
+    burns, table = [], []
+    for r, d, x in zip(rows, rtn, _states_at_impulses(result)):
+        burns.append(Burn(r["t_s"], x[:3], np.asarray(r["dv_vector_km_s"]),
+                          f"impulse {r['impulse']}<br>t = {r['t_s']:.1f} s<br>|dv| = {r['dv_km_s']:.4f} km/s<br>"
+                          f"RTN = ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f}) km/s<br>altitude {r['alt_km']:.1f} km<br>"
+                          f"lat {r['lat_deg']:.3f} deg, lon {r['lon_deg']:.3f} deg"))
+        table.append({"t_s": r["t_s"], "impulse": r["impulse"], "t (s)": f"{r['t_s']:.1f}",
+                      "|dv| (km/s)": f"{r['dv_km_s']:.5f}", "R (km/s)": f"{d[0]:.5f}", "T (km/s)": f"{d[1]:.5f}",
+                      "N (km/s)": f"{d[2]:.5f}", "alt (km)": f"{r['alt_km']:.1f}", "lat (deg)": f"{r['lat_deg']:.3f}",
+                      "lon (deg)": f"{r['lon_deg']:.3f}"})
+    verdict = "feasible" if result.feasible else "NOT feasible"
+    v = result.verification
+    return write_report_html(
+        Path(out) / "report.html", title=f"{p.name}: {len(result.times)}-impulse rendezvous",
+        summary=f"total dv {result.total_dv:.4f} km/s, {verdict}; dynamics {dynamics_name(p.dynamics)}; "
+                f"epoch {p.epoch}; miss {v['position_error_km'] * 1e3:.3g} m at t = {result.times[-1]:.0f} s",
+        epoch=p.epoch, central=p.central,
+        tracks=_tracks(result),
+        burns=burns, table_rows=table,
+        orbits=[("initial orbit", _one_orbit(p.chaser_state0, p.central.mu)),
+                ("target orbit", _one_orbit(p.target_state0, p.central.mu))])
+
+
+def _tracks(result):
+    """The chaser (split at the burns) and the target as viewer tracks."""
+    from ..plot.viewer import Track
+
+    ts, chaser, target = chaser_history(result)
+    keep = np.concatenate([[True], np.diff(ts) > 0])  # the arcs share their end points
+    return [Track("chaser", ts[keep], chaser[keep], tuple(float(t) for t in result.times)),
+            Track("target", ts[keep], target[keep])]
+
+
+def write_animations(result: RendezvousResult, out: str | Path) -> list[Path]:
+    """The 3D view and (for the Earth) the ground track as the spacecraft fly: MP4 with ffmpeg, else GIF."""
+    from ..plot.animation import animate_3d, animate_ground_track
+
+    p, out = result.problem, Path(out)
+    tracks = _tracks(result)
+    paths = [animate_3d(out / "animation_3d", tracks, p.central, p.epoch, title=p.name)]
+    if p.central.name == "earth":
+        paths.append(animate_ground_track(out / "animation_ground_track", tracks, p.epoch, burns=result.times,
+                                          title=p.name))
+    return paths
+
+
+def _one_orbit(state, mu):
+    state = np.asarray(state, float)
+    T = float(period(rv_to_coe(state, mu)[0], mu))
+    return np.asarray(_kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
+
+
 def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
     """The paper's Figs. 11-15 as PNG files in `out`."""
     import matplotlib.pyplot as plt
@@ -152,12 +262,9 @@ def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
     p, mu = result.problem, result.problem.central.mu
     ts, chaser, target = chaser_history(result)
     burns = _states_at_impulses(result)
-    def orbit(state):
-        T = float(period(rv_to_coe(state, mu)[0], mu))
-        return np.asarray(_kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
     paths = []
     labels = [f"{k + 1}" for k in range(len(result.times))]
-    fig = plot.plot_orbit_3d([orbit(np.asarray(p.chaser_state0)), orbit(np.asarray(p.target_state0)), chaser],
+    fig = plot.plot_orbit_3d([_one_orbit(p.chaser_state0, mu), _one_orbit(p.target_state0, mu), chaser],
                              p.central, labels=["initial (chaser) orbit", "final (target) orbit", "transfer"],
                              points=burns[:, :3], point_labels=labels,
                              title=f"{p.name} ({dynamics_name(p.dynamics)}): total dv {result.total_dv:.3f} km/s",
