@@ -84,22 +84,28 @@ def _chromium():
                 "(.ci/run does)")
 
 
-def _open(report, fragment, shot):
-    """Open report.html#fragment in headless Chromium (software WebGL); the screenshot and the page's status."""
-    out = subprocess.run([_chromium(), "--headless", "--no-sandbox", "--enable-unsafe-swiftshader",
-                          "--use-angle=swiftshader", "--hide-scrollbars", f"--window-size={WINDOW[0]},{WINDOW[1]}",
-                          "--virtual-time-budget=6000", f"--screenshot={shot}", "--dump-dom",
-                          f"{report.resolve().as_uri()}#{fragment}"], capture_output=True, text=True, timeout=120)
-    body = re.search(r"<body[^>]*>", out.stdout)
-    assert body, out.stderr[-2000:]
+def _open(report, fragments, folder):
+    """Open report.html#fragment for each fragment in headless Chromium (software WebGL), all at once; the
+    screenshots and the page's <body> tag (its status) of each."""
+    runs = [subprocess.Popen([_chromium(), "--headless", "--no-sandbox", "--enable-unsafe-swiftshader",
+                              "--use-angle=swiftshader", "--hide-scrollbars", f"--window-size={WINDOW[0]},{WINDOW[1]}",
+                              "--virtual-time-budget=6000", f"--screenshot={folder / f'{k}.png'}", "--dump-dom",
+                              f"--user-data-dir={folder / f'profile{k}'}", f"{report.resolve().as_uri()}#{fragment}"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            for k, fragment in enumerate(fragments)]
     from PIL import Image
 
-    return np.asarray(Image.open(shot).convert("RGB")).astype(int), body.group(0)
+    out = []
+    for k, run in enumerate(runs):
+        stdout, stderr = run.communicate(timeout=180)
+        body = re.search(r"<body[^>]*>", stdout)
+        assert body, stderr[-2000:]
+        out.append((np.asarray(Image.open(folder / f"{k}.png").convert("RGB")).astype(int), body.group(0)))
+    return out
 
 
 def test_report_draws_the_scene_and_the_slider_moves_the_spacecraft(report, tmp_path):
-    start, body0 = _open(report, "t=0", tmp_path / "start.png")
-    later, body1 = _open(report, "t=0.5", tmp_path / "later.png")
+    (start, body0), (later, body1) = _open(report, ["t=0", "t=0.5"], tmp_path)
     for body, frame in ((body0, 0), (body1, 300)):
         assert 'data-status="ready"' in body, body  # no error in the console, every plot drawn
         assert f'data-frame="{frame}"' in body
