@@ -10,8 +10,21 @@ from .elements import period, rv_to_coe, rv_to_equinoctial
 
 
 def describe(state, central: Body) -> dict:
-    """State, classical (degrees) and equinoctial elements, period, apsides and energy of one orbit."""
+    """State, classical (degrees) and equinoctial elements, period, apsides and energy of one orbit.
+
+    Raises ValueError for a state with no orbit: non-finite, inside the central body, or without angular
+    momentum (zero or purely radial velocity). "warnings" lists what is possible but worth a word (a
+    perigee below the surface)."""
     state = np.asarray(state, float)
+    if state.shape != (6,) or not np.all(np.isfinite(state)):
+        raise ValueError(f"the state must be 6 finite numbers [x, y, z, vx, vy, vz] (km, km/s), got {state}")
+    r = np.linalg.norm(state[:3])
+    if r < central.radius:
+        raise ValueError(f"the position is inside the {central.name}: |r| = {r:.1f} km < its radius "
+                         f"{central.radius:.1f} km")
+    if np.linalg.norm(np.cross(state[:3], state[3:])) <= 1e-12 * r * max(np.linalg.norm(state[3:]), 1e-300):
+        raise ValueError("the state has no angular momentum (zero or purely radial velocity): a straight-line "
+                         "fall or climb has no orbital elements")
     coe = np.asarray(rv_to_coe(state, central.mu))
     eq = np.asarray(rv_to_equinoctial(state, central.mu))
     a, e = coe[0], coe[1]
@@ -25,7 +38,12 @@ def describe(state, central: Body) -> dict:
         "equinoctial": dict(zip(["p_km", "f", "g", "h", "k", "L_deg"], list(eq[:5]) + [np.degrees(eq[5])])),
         "energy_km2_s2": float(0.5 * state[3:] @ state[3:] - central.mu / np.linalg.norm(state[:3])),
         "flight_path_angle_deg": float(np.degrees(flight_path_angle(coe[5], e))),
+        "warnings": [],
     }
+    perigee = a * (1 - e) if e < 1 else -a * (e - 1)  # a < 0 for hyperbolas
+    if perigee < central.radius:
+        out["warnings"].append(f"the perigee radius {perigee:.1f} km is below the {central.name}'s surface "
+                               f"({central.radius:.1f} km): this orbit meets the ground")
     if e < 1:
         out["period_s"] = float(period(a, central.mu))
         out["perigee_radius_km"] = a * (1 - e)

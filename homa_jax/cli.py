@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -137,7 +138,15 @@ def cmd_orbit(args) -> int:
         print(f"saved {args.save_as!r} to {save_case(saved)}")
     info = describe(state0, central)
     print(f"# {label}  (epoch {epoch})")
+    if tle_lines is not None:
+        t = hj.sgp4.load(*tle_lines).tles[0]
+        print(f"# TLE mean elements (SGP4 theory, TEME): i = {t.inclination_deg:.4f} deg, RAAN = {t.raan_deg:.4f} "
+              f"deg, e = {t.eccentricity:.7f}, argp = {t.argp_deg:.4f} deg, M = {t.mean_anomaly_deg:.4f} deg, "
+              f"n = {t.mean_motion_rev_day:.8f} rev/day")
+        print("# below: the osculating state and elements in GCRF from SGP4 at the TLE epoch (not the mean elements)")
     print(format_report(info))
+    for warning in info["warnings"]:
+        print(f"homa: warning: {warning}", file=sys.stderr)
     if args.duration is not None:
         duration = args.duration
     elif "period_s" in info:
@@ -317,6 +326,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("homa: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # output piped into `head` and the like: stop quietly
+        sys.stderr = open(os.devnull, "w")
+        return 0
     parser.error(f"unknown command {args.command!r}")
     return 2
 

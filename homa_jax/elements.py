@@ -18,6 +18,7 @@ k = tan(i/2) sin raan, L = raan + argp + nu; the prograde set, singular only at 
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
 from ._array import check_finite, check_last_axis, f64, is_concrete, norm
 
@@ -36,9 +37,24 @@ def _rotation_perifocal_to_inertial(raan, inc, argp):
 def coe_to_rv(coe, mu):
     """State `[x, y, z, vx, vy, vz]` (km, km/s) from classical elements `[a, e, i, raan, argp, nu]`.
 
-    Inside jit an impossible set (e >= 1 with a > 0, a point beyond a hyperbola's asymptote) gives NaN;
-    use `validate_coe` at the edges for a clear error."""
-    coe = f64(coe)
+    Called with concrete values, an impossible set (e >= 1 with a > 0, a point beyond a hyperbola's
+    asymptote, i outside [0, pi]) raises ValueError (`validate_coe`); inside jit it gives NaN."""
+    from ._compiled import compiled_call, under_trace
+
+    check_last_axis("coe", coe, 6)
+    if not under_trace(coe, mu):
+        validate_coe(coe)
+        _check_mu(mu)
+    return compiled_call(_coe_to_rv, f64(coe), f64(mu), core_ndims=(1, 0))
+
+
+def _check_mu(mu):
+    m = np.asarray(mu, float)
+    if not (np.all(np.isfinite(m)) and np.all(m > 0)):
+        raise ValueError(f"mu must be positive and finite (km^3/s^2), got {mu}")
+
+
+def _coe_to_rv(coe, mu):
     a, e, inc, raan, argp, nu = (coe[..., j] for j in range(6))
     p = a * (1.0 - e * e)
     p = jnp.where(p > 0.0, p, jnp.nan)
@@ -56,29 +72,31 @@ def validate_coe(coe, name: str = "coe"):
     """Edge check of classical elements; raises ValueError naming what is wrong. Returns float64 array."""
     check_last_axis(name, coe, 6)
     check_finite(name, coe)
-    c = jnp.asarray(coe, dtype=jnp.float64)
-    if not is_concrete(c):
-        return c
-    a, e = c[..., 0], c[..., 1]
-    if jnp.any(e < 0):
+    if not is_concrete(coe):
+        return f64(coe)
+    c = np.asarray(coe, dtype=np.float64)
+    a, e, inc = c[..., 0], c[..., 1], c[..., 2]
+    if np.any(e < 0):
         raise ValueError(f"{name}: eccentricity must be >= 0, got {e[e < 0]}")
-    if jnp.any((e < 1) & (a <= 0)):
+    if np.any((e < 1) & (a <= 0)):
         raise ValueError(f"{name}: an ellipse (e < 1) needs a semi-major axis a > 0, got a = {a[(e < 1) & (a <= 0)]} km")
-    if jnp.any((e > 1) & (a >= 0)):
+    if np.any((e > 1) & (a >= 0)):
         raise ValueError(f"{name}: a hyperbola (e > 1) needs a < 0 (a = -mu/(2*energy)), got a = {a[(e > 1) & (a >= 0)]} km")
-    if jnp.any(e == 1):
+    if np.any(e == 1):
         raise ValueError(f"{name}: e = 1 (parabola) has no finite semi-major axis; use equinoctial elements (p)")
-    nu, ecc = c[..., 5], e
-    beyond = (ecc > 1) & (1.0 + ecc * jnp.cos(nu) <= 0)
-    if jnp.any(beyond):
+    if np.any((inc < 0) | (inc > np.pi)):
+        raise ValueError(f"{name}: inclination must be in [0, 180] deg, got {np.degrees(inc[(inc < 0) | (inc > np.pi)])} deg")
+    beyond = (e > 1) & (1.0 + e * np.cos(c[..., 5]) <= 0)
+    if np.any(beyond):
         raise ValueError(f"{name}: true anomaly beyond the hyperbola's asymptotes (|nu| >= arccos(-1/e))")
-    return c
+    return f64(c)
 
 
 def rv_to_coe(state, mu):
     """Classical elements `[a, e, i, raan, argp, nu]` from a state; see the module doc for conventions."""
     from ._compiled import compiled_call
 
+    check_last_axis("state", state, 6)
     return compiled_call(_rv_to_coe, f64(state), f64(mu), core_ndims=(1, 0))
 
 

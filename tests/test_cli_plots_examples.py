@@ -64,10 +64,26 @@ def test_homa_orbit_from_state_and_elements(tmp_path, capsys):
     (["orbit", "--central", "vulcan"], "unknown body"),
     (["orbit", "--epoch", "2024-02-30T00:00:00Z"], "day is out of range"),
     (["orbit", "--duration", "-5"], "positive"),
+    (["orbit", "--coe", "3000", "0", "51.6", "30", "40", "0"], "the position is inside the earth"),
+    (["orbit", "--coe", "7000", "0.01", "200", "0", "0", "0"], "inclination must be in [0, 180] deg"),
+    (["orbit", "--state", "7000", "0", "0", "0", "0", "0"], "no angular momentum"),
+    (["orbit", "--state", "7000", "0", "0", "1", "0", "0"], "no angular momentum"),
 ])
 def test_homa_orbit_bad_input_is_named(argv, message, capsys, tmp_path):
     assert cli.main(argv + ["--out", str(tmp_path), "--no-figures"]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_homa_orbit_warns_of_a_perigee_below_the_surface(capsys, tmp_path):
+    assert cli.main(["orbit", "--coe", "7000", "0.1", "51.6", "0", "0", "90", "--out", str(tmp_path),
+                     "--no-figures"]) == 0
+    assert "warning: the perigee radius 6300.0 km is below the earth's surface" in capsys.readouterr().err
+
+
+def test_homa_orbit_of_a_tle_says_which_elements_are_mean_and_which_osculating(capsys, tmp_path):
+    assert cli.main(["orbit", "--case", "iridium-162", "--out", str(tmp_path), "--no-figures"]) == 0
+    out = capsys.readouterr().out
+    assert "TLE mean elements (SGP4 theory, TEME): i = 86.4" in out and "osculating state and elements in GCRF" in out
 
 
 def test_console_script_runs():

@@ -124,10 +124,24 @@ def test_float32_input_gives_float64():
     ([7000.0, 1.0, 0, 0, 0, 0], "parabola"),
     ([7000.0, np.nan, 0, 0, 0, 0], "NaN"),
     ([-7000.0, 2.0, 0, 0, 0, 3.0], "asymptotes"),
+    ([7000.0, 0.01, np.radians(200.0), 0, 0, 0], r"inclination must be in \[0, 180\] deg"),
 ])
 def test_validate_coe_rejects_bad_elements(coe, match):
     with pytest.raises(ValueError, match=match):
         hj.validate_coe(np.array(coe))
+    with pytest.raises(ValueError, match=match):  # the same check when called from Python
+        hj.coe_to_rv(np.array(coe), MU)
+
+
+def test_public_functions_refuse_a_wrong_last_axis_and_a_bad_mu():
+    with pytest.raises(ValueError, match=r"coe must have shape \(..., 6\), got shape \(5,\)"):
+        hj.coe_to_rv(np.ones(5), MU)
+    with pytest.raises(ValueError, match=r"state must have shape \(..., 6\), got shape \(4,\)"):
+        hj.kepler(np.full(4, 7000.0), 10.0, MU)
+    with pytest.raises(ValueError, match=r"state must have shape \(..., 6\)"):
+        hj.rv_to_coe(np.ones((3, 5)), MU)
+    with pytest.raises(ValueError, match="mu must be positive"):
+        hj.coe_to_rv(np.array([7000.0, 0.1, 0.5, 0, 0, 0]), -MU)
 
 
 def test_validate_coe_rejects_wrong_shape():

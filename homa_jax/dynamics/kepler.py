@@ -11,7 +11,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 from jax import lax
 
-from .._array import f64, implicit_root, norm
+from .._array import check_last_axis, f64, implicit_root, norm
 from .._compiled import compiled_call
 
 _SERIES_LIMIT = 0.1  # |z| below which the Stumpff functions use their series (no cancellation)
@@ -89,6 +89,7 @@ def kepler(state, dt, mu):
     Shapes broadcast: state (..., 6) with dt (...) -> (..., 6). Any conic. Jit, vmap and grad compose;
     derivatives are those of the exact solution. A zero position gives NaN. Called from Python, it runs
     as one compiled program per padded batch size (`homa_jax._compiled`)."""
+    check_last_axis("state", state, 6)
     return compiled_call(_kepler, state, dt, mu, core_ndims=(1, 0, 0))
 
 

@@ -13,6 +13,8 @@ Float32 inputs are promoted to float64 (the whole core computes in float64).
 """
 from __future__ import annotations
 
+import warnings
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -42,8 +44,15 @@ def _check_static(revs, branch):
 
 
 def lambert_with_status(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
-    """(v1, v2, ok): velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions."""
+    """(v1, v2, ok): velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions.
+
+    ok is False (and v1, v2 NaN) where there is no solution: tof <= 0, r1 or r2 zero or non-finite, a
+    transfer angle of exactly 0 or 180 degrees, too short a tof for `revs` revolutions."""
     _check_static(revs, branch)
+    check_last_axis("r1", r1, 3)
+    check_last_axis("r2", r2, 3)
+    if is_concrete(mu) and not (np.all(np.isfinite(np.asarray(mu, float))) and np.all(np.asarray(mu, float) > 0)):
+        raise ValueError(f"mu must be positive and finite (km^3/s^2), got {mu}")
     return _call(_solve, r1, r2, tof, mu, revs=int(revs), prograde=bool(prograde), right=branch == "right")
 
 
@@ -52,8 +61,18 @@ def _solve(r1, r2, tof, mu, revs, prograde, right):
 
 
 def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
-    """(v1, v2) in km/s; NaN where there is no solution (see `lambert_with_status` for the flag)."""
-    v1, v2, _ = lambert_with_status(r1, r2, tof, mu, revs, prograde, branch)
+    """(v1, v2) in km/s; NaN where there is no solution (see `lambert_with_status` for the flag).
+
+    Called from Python, a RuntimeWarning says how many problems have no solution; `solve_lambert` raises
+    instead, saying why."""
+    v1, v2, ok = lambert_with_status(r1, r2, tof, mu, revs, prograde, branch)
+    if is_concrete(ok):
+        bad = int(np.size(ok) - np.count_nonzero(np.asarray(ok)))
+        if bad:
+            warnings.warn(f"{bad} of {np.size(ok)} Lambert problems have no solution (NaN): tof <= 0, a zero or "
+                          "non-finite position, a transfer angle of 0 or 180 deg, or too short a tof for the "
+                          "revolutions; lambert_with_status flags each, solve_lambert says why",
+                          RuntimeWarning, stacklevel=2)
     return v1, v2
 
 
