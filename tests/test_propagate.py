@@ -128,3 +128,22 @@ def test_orekit_j2_only_table4_orbit_over_one_period():
     model = hj.ForceModel(gravity="J2", epoch="2024-01-01T00:00:00Z")
     traj = np.asarray(hj.propagate(d["states"][0], d["t_s"][1:], model, rtol=1e-13, atol=1e-13))
     assert np.linalg.norm(traj[:, :3] - d["states"][1:, :3], axis=1).max() < 2 * ONE_MM
+
+
+def test_harris_priester_density_goes_on_below_100_km():
+    """Below the table's 100 km the density follows Vallado's exponential model (Table 8-4: 3.396e-6 kg/m^3
+    at 90 km), met continuously at 100 km, and keeps rising towards the ground."""
+    from homa_jax.dynamics.nongravitational import harris_priester_density
+
+    r, sun = jnp.array([7000.0, 0.0, 0.0]), jnp.array([1.5e8, 0.0, 0.0])
+    h = jnp.array([0.0, 50.0, 90.0, 100.0 - 1e-6, 100.0, 100.0 + 1e-6, 150.0])
+    rho = np.asarray(harris_priester_density(h, r, sun))
+    assert np.all(np.diff(rho) < 0) and rho[0] > 1.0
+    assert rho[3] / rho[4] == pytest.approx(1.0, abs=1e-5) and rho[5] / rho[4] == pytest.approx(1.0, abs=1e-5)
+    assert rho[2] == pytest.approx(3.396e-6, rel=0.1)
+
+
+def test_propagate_warns_when_the_trajectory_goes_through_the_earth():
+    falling = np.array([6500.0, 0.0, 0.0, 0.0, 5.0, 0.0])  # apogee 6,500 km: it falls through the Earth
+    with pytest.warns(RuntimeWarning, match=r"below the earth's surface .* by t = 500.0 s"):
+        hj.propagate(falling, np.linspace(0.0, 2000.0, 5), hj.ForceModel())

@@ -275,3 +275,18 @@ def test_states_hand_over_to_the_core_and_osculating_elements():
     lat_i, lon_i, _ = hj.frames.itrf_to_geodetic(itrf[:, :3])
     np.testing.assert_allclose(np.asarray(lat), np.degrees(lat_i), atol=0.01)
     np.testing.assert_allclose(np.asarray(lon), np.degrees(lon_i), atol=0.01)
+
+
+def test_vallados_own_file_loads_notes_after_column_69_ignored():
+    """SGP4-VER.TLE carries start/stop/step after column 69 of line 2; the line 1s of its three error-code
+    cases (satellites 33333-33335, lines 100-106) have checksums that do not match."""
+    path = files("sgp4") / "SGP4-VER.TLE"
+    cases, _ = _verification_set()
+    sats = hs.load(str(path), verify_checksum=False)
+    assert [t.satnum for t in sats.tles] == [Satrec.twoline2rv(l1, l2).satnum for l1, l2, _ in cases]
+    assert all(len(t.lines[1]) == 69 for t in sats.tles)
+    with pytest.warns(UserWarning, match="skipped 3 bad entries"):
+        checked = hs.load(str(path), on_error="skip")
+    assert len(checked.tles) == 30
+    assert [e.lineno for e in checked.rejected] == [100, 103, 106]
+    assert all("checksum" in e.reason for e in checked.rejected)

@@ -5,7 +5,9 @@ with rho from
   - "harris-priester": the modified Harris-Priester model (Montenbruck & Gill 2000, Sec. 3.5.2, Table 3.8
     for mean solar activity): exponential interpolation of the minimum and maximum densities in geodetic
     altitude, rho = rho_min + (rho_max - rho_min) cos^n(psi / 2), psi the angle from the apex of the
-    diurnal bulge, which trails the Sun by 30 degrees in right ascension; zero above 1000 km;
+    diurnal bulge, which trails the Sun by 30 degrees in right ascension; zero above 1000 km; below the
+    table's 100 km it goes on as Vallado's exponential model, scaled to meet the table at 100 km, so that
+    a decaying orbit keeps feeling drag;
   - "exponential": the static exponential model of Vallado (2013, Table 8-4): rho = rho0 exp(-(h - h0)/H).
 SRP: a = P (AU/d)^2 Cr (A/m) nu u, u the unit vector from the Sun, P = 4.56e-6 N/m^2 at 1 AU, nu the
 fraction of the Sun's disc seen past the Earth (conical shadow with penumbra, Montenbruck & Gill 3.4.2;
@@ -90,7 +92,9 @@ def harris_priester_density(altitude_km, r_inertial, sun_inertial, n: float = 4.
     cos_psi = jnp.sum(r_inertial * bulge, -1) / (jnp.linalg.norm(r_inertial, axis=-1) *
                                                  jnp.linalg.norm(bulge, axis=-1))
     cos_half_n = jnp.maximum(0.5 * (1.0 + cos_psi), 1e-12) ** (0.5 * n)
-    return lo + (hi - lo) * cos_half_n
+    # scaled by the exponential band that ends at 100 km (Vallado's bands do not quite meet there)
+    below = rho_min[0] / float(exponential_density(heights[0] - 1e-9)) * exponential_density(altitude_km)
+    return jnp.where(altitude_km < heights[0], below, lo + (hi - lo) * cos_half_n)
 
 
 def exponential_density(altitude_km):

@@ -6,6 +6,8 @@ states (..., 6) is solved lane by lane under `jax.vmap`, each lane with its own 
 """
 from __future__ import annotations
 
+import warnings
+
 from functools import partial
 from typing import NamedTuple
 
@@ -84,8 +86,17 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
         raise ValueError(f"step_s must be positive, got {step_s}")
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
-    return _propagate(f64(state0), f64(t0_s), ts, model.check_params(params), model, solver.strip().lower(), float(rtol),
-                      float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw))
+    out = _propagate(f64(state0), f64(t0_s), ts, model.check_params(params), model, solver.strip().lower(),
+                     float(rtol), float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw))
+    if is_concrete(out):
+        radii = np.linalg.norm(np.asarray(out)[..., :3], axis=-1)
+        low = radii < model.central.radius
+        if np.any(low):
+            first = np.asarray(ts)[np.argmax(np.any(low.reshape(-1, low.shape[-1]), axis=0))]
+            warnings.warn(f"the trajectory passes below the {model.central.name}'s surface (radius "
+                          f"{model.central.radius:.1f} km) by t = {first:.1f} s, and is integrated on through it; "
+                          "propagate_with_events stops at the impact", RuntimeWarning, stacklevel=2)
+    return out
 
 
 class PropagationResult(NamedTuple):

@@ -136,6 +136,13 @@ _BLANK_COLUMNS = {1: (2, 9, 18, 33, 44, 53, 62, 64), 2: (2, 8, 17, 26, 34, 43, 5
 _COMPILED = {n: [(f, a, b, re.compile(p)) for f, a, b, p in spec] for n, spec in ((1, _LINE1), (2, _LINE2))}
 
 
+def _record(line: str) -> str:
+    """The line without trailing whitespace and without notes after column 69 (Vallado's SGP4-VER.TLE puts
+    start, stop and step times there), which python-sgp4 ignores too."""
+    line = line.rstrip()
+    return line[:TLE_LINE_LENGTH] if len(line) > TLE_LINE_LENGTH and line[TLE_LINE_LENGTH] == " " else line
+
+
 def _fields(line: str, number: int, source: str, lineno: int | None, verify_checksum: bool) -> dict:
     if not line.isascii():
         raise TLEError(f"line {number} contains non-ASCII characters: {line!r}", source=source, lineno=lineno)
@@ -166,10 +173,11 @@ def _exponent_field(text: str) -> float:
 
 def parse_tle(line1: str, line2: str, name: str = "", *, source: str = "<string>", lineno: int | None = None,
               verify_checksum: bool = True) -> TLE:
-    """Read one element set from its two lines (trailing whitespace ignored); raises TLEError.
+    """Read one element set from its two lines (trailing whitespace and notes after column 69 ignored);
+    raises TLEError.
 
     `lineno` is the file line number of line 1, used in messages."""
-    line1, line2 = line1.rstrip(), line2.rstrip()
+    line1, line2 = _record(line1), _record(line2)
     f1 = _fields(line1, 1, source, lineno, verify_checksum)
     f2 = _fields(line2, 2, source, None if lineno is None else lineno + 1, verify_checksum)
     satnum = from_alpha5(f1["catalogue number"].strip())
