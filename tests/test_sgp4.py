@@ -290,3 +290,11 @@ def test_vallados_own_file_loads_notes_after_column_69_ignored():
     assert len(checked.tles) == 30
     assert [e.lineno for e in checked.rejected] == [100, 103, 106]
     assert all("checksum" in e.reason for e in checked.rejected)
+
+
+def test_the_shipped_sample_tle_file_is_read_and_holds_the_papers_iridium_162():
+    from homa_jax.cases import get_case
+
+    sats = hs.load(hs.SAMPLE_TLE)
+    assert [t.name for t in sats.tles] == ["IRIDIUM 162", "VANGUARD 1", "SGP4-VER 04632", "SGP4-VER 28626 GEO"]
+    assert sats.find("IRIDIUM 162").tles[0].lines == tuple(get_case("iridium-162").tle)
