@@ -29,7 +29,38 @@ def test_solver_catalogue_reaches_kepler(solver):
     ts = np.array([0.0, 3000.0])
     traj = hj.propagate(X0, ts, solver=solver, rtol=1e-9, atol=1e-9)
     err = float(jnp.linalg.norm(traj[-1, :3] - hj.kepler(X0, 3000.0, MU)[:3]))
-    assert err < 1e-2  # 10 m at rtol 1e-9 over 3000 s, every method
+    assert err < 1e-4  # 10 cm at rtol 1e-9 over 3000 s (the methods give 0.1 mm to 1 cm)
+
+
+@pytest.mark.parametrize("solver, step_s, low, high", [
+    ("ode45", 60.0, 4.3, 5.7),    # Dormand-Prince 5(4)
+    ("tsit5", 60.0, 4.3, 5.7),    # Tsitouras 5(4)
+    ("ode23", 20.0, 2.7, 3.3),    # Bogacki-Shampine 3(2)
+    ("ode113", 250.0, 7.0, 11.0),  # Dormand-Prince 8(5,3): before double precision's floor, above 8
+    ("heun", 20.0, 1.7, 2.3),     # a second-order method, which no MATLAB name may map to
+])
+def test_fixed_step_order_of_convergence_is_the_methods(solver, step_s, low, high):
+    """The order p from the errors at steps h and h/2 on a Kepler orbit, in one call: the second lane is the
+    first orbit scaled by 2^(2/3) in length and 2 in time, so that the step h is h/2 of its own time scale."""
+    x_a = np.asarray(hj.coe_to_rv(np.array([7000.0, 0.05, 0.9, 0.3, 0.5, 0.2]), MU))
+    scale = 2.0 ** (2.0 / 3.0)
+    x_b = np.concatenate([scale * x_a[:3], scale / 2.0 * x_a[3:]])
+    span = step_s * round(6000.0 / step_s)
+    traj = np.asarray(hj.propagate(np.stack([x_a, x_b]), np.array([0.0, span, 2 * span]), solver=solver,
+                                   step_s=step_s))
+    err_h = np.linalg.norm(traj[0, 1, :3] - np.asarray(hj.kepler(x_a, span, MU))[:3])
+    err_h2 = np.linalg.norm(traj[1, 2, :3] - np.asarray(hj.kepler(x_b, 2 * span, MU))[:3]) / scale
+    assert low < np.log2(err_h / err_h2) < high
+
+
+def test_matlab_names_give_the_documented_diffrax_solvers():
+    import diffrax
+    from homa_jax.dynamics.solvers import get_solver
+
+    expected = {"ode45": diffrax.Dopri5, "ode23": diffrax.Bosh3, "ode113": diffrax.Dopri8,
+                "ode15s": diffrax.Kvaerno5, "ode23s": diffrax.Kvaerno3, "ode23t": diffrax.Kvaerno3}
+    for name, cls in expected.items():
+        assert type(get_solver(name)) is cls, name
 
 
 def test_unknown_solver_lists_valid_names():
@@ -147,3 +178,28 @@ def test_propagate_warns_when_the_trajectory_goes_through_the_earth():
     falling = np.array([6500.0, 0.0, 0.0, 0.0, 5.0, 0.0])  # apogee 6,500 km: it falls through the Earth
     with pytest.warns(RuntimeWarning, match=r"below the earth's surface .* by t = 500.0 s"):
         hj.propagate(falling, np.linspace(0.0, 2000.0, 5), hj.ForceModel())
+
+
+def test_relativity_advances_the_perigee_by_the_schwarzschild_rate():
+    """The secular perigee advance of the Schwarzschild term: 6 pi mu / (c^2 a (1 - e^2)) per orbit (Einstein's
+    perihelion precession), from the orbit-averaged argument of perigee with the term on and off."""
+    c_km_s = 299792.458
+    a, e = 16000.0, 0.5
+    x0 = np.asarray(hj.coe_to_rv(np.array([a, e, 0.7, 0.4, 0.3, 0.0]), MU))
+    period, orbits, per_orbit = 2 * np.pi * np.sqrt(a**3 / MU), 20, 200
+    ts = np.linspace(0.0, orbits * period, orbits * per_orbit + 1)
+    mean_argp = []
+    for relativity in (False, True):
+        traj = hj.propagate(x0, ts, hj.ForceModel(relativity=relativity), rtol=1e-13, atol=1e-13)
+        argp = np.unwrap(np.asarray(hj.rv_to_coe(traj, MU))[:, 4])
+        mean_argp.append(argp[: orbits * per_orbit].reshape(orbits, per_orbit).mean(axis=1))
+    shift = mean_argp[1] - mean_argp[0]
+    per_orbit_advance = (shift[-1] - shift[0]) / (orbits - 1)
+    assert per_orbit_advance == pytest.approx(6 * np.pi * MU / (c_km_s**2 * a * (1 - e**2)), rel=1e-4)
+
+
+def test_exponential_density_between_the_knots_is_vallados_formula():
+    from homa_jax.dynamics.nongravitational import exponential_density
+
+    # Vallado (2013) Table 8-4, the 400-450 km band: rho0 = 3.725e-12 kg/m^3, H = 58.515 km
+    assert float(exponential_density(425.0)) == pytest.approx(3.725e-12 * np.exp(-25.0 / 58.515), rel=1e-12)
