@@ -35,6 +35,16 @@ def bucket(n: int) -> int:
     return 1 << max(n - 1, 0).bit_length()
 
 
+def fine_bucket(n: int) -> int:
+    """A padded batch size for work that grows with the lanes: the next of 1, 1.25, 1.5, 1.75 times a power
+    of two (at most 25 % of lanes wasted, four shapes an octave), a power of two up to 32. Every size from
+    32 up is a multiple of 8, so that no lane falls in a loop's scalar remainder, whose rounding differs."""
+    if n <= 32:
+        return bucket(n)
+    p = 1 << (n.bit_length() - 1)
+    return next(p * k // 4 for k in (4, 5, 6, 7, 8) if p * k // 4 >= n)
+
+
 def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options: dict | None = None, **static):
     """fn(*arrays, **static), compiled once per static arguments (and per padded shape) from Python.
 

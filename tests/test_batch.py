@@ -43,12 +43,16 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     batch = np.concatenate([x0[:8], radial[None], x0[8:], broken[None]])
     model = hj.ForceModel()
     res = propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
-    clean = propagate_batch(np.concatenate([x0[:8], x0[8:]]), 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
+    # the same batch with healthy orbits in place of the bad lanes: same shape, same places, so the same
+    # arithmetic (XLA's rounding may differ between batch shapes, which is not what this checks)
+    healthy = batch.copy()
+    healthy[[8, -1]] = x0[:2]
+    clean = propagate_batch(healthy, 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
     status = np.asarray(res.status)
     assert status[8] == IMPACT and status[-1] == NON_FINITE
     assert np.all(status[[*range(8), *range(9, 17)]] == OK)
     keep = [*range(8), *range(9, 17)]
-    np.testing.assert_array_equal(np.asarray(res.states)[keep], np.asarray(clean.states))
+    np.testing.assert_array_equal(np.asarray(res.states)[keep], np.asarray(clean.states)[keep])
     # the impact time agrees with Kepler's (radius = Earth radius) to a fraction of a step
     ts = np.linspace(0.0, 6000.0, 60001)
     r = np.linalg.norm(np.asarray(hj.kepler(radial, ts, MU))[:, :3], axis=-1)
@@ -136,3 +140,16 @@ def test_traced_parameters_the_model_cannot_use_are_refused():
         hj.propagate(x0, [0.0, 60.0], hj.ForceModel(drag=hj.Drag(0.01)), params={"cd": 1.0})
     with pytest.raises(ValueError, match="has no drag"):
         propagate_batch(x0, 60.0, hj.ForceModel(), params={"cd_area_over_mass_m2_kg": 0.01})
+
+
+def test_batch_sizes_from_python_share_padded_programs(caplog):
+    # 33 to 40 lanes all run the program padded to 40 lanes; each result is cut back to its own lanes
+    x0 = leo_population(40, seed=11)
+    model = hj.ForceModel()
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        out = [propagate_batch(x0[:n], 600.0, model, step_s=60.0, save_every=10) for n in (33, 36, 40)]
+    compiles = [r for r in caplog.records if "Compiling" in r.getMessage() and "jit(run)" in r.getMessage()]
+    assert len(compiles) == 1, [r.getMessage()[:100] for r in compiles]
+    for n, res in zip((33, 36, 40), out):
+        assert res.states.shape == (n, 2, 6) and res.status.shape == (n,) and res.event_t_s.shape == (n,)
+        np.testing.assert_array_equal(np.asarray(res.states), np.asarray(out[-1].states)[:n])

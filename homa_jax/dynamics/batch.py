@@ -34,6 +34,7 @@ import numpy as np
 from jax import lax
 
 from .._array import f64
+from .._compiled import fine_bucket, under_trace
 from .forces import ForceModel, _legendre
 
 OK, IMPACT, NON_FINITE = 0, 1, 2
@@ -105,7 +106,16 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = model.params_per_lane(params, y0.shape[:1])
-    return _compiled(model, float(h), n_steps // save_every, save_every, r_min, scheme)(y0, params)
+    program = _compiled(model, float(h), n_steps // save_every, save_every, r_min, scheme)
+    n = y0.shape[0]
+    if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
+        return program(y0, params)
+    # from Python: padded with copies of the last lane, so that batch sizes share a few compiled programs
+    # and every lane's arithmetic is the same whatever its place in the batch
+    lanes = fine_bucket(n)
+    pad = lambda a: np.concatenate([np.asarray(a), np.repeat(np.asarray(a)[-1:], lanes - n, axis=0)])  # noqa: E731
+    out = program(pad(y0), {k: pad(v) for k, v in params.items()})
+    return BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
 
 
 def _components_field(model: ForceModel):

@@ -92,9 +92,15 @@ def harris_priester_density(altitude_km, r_inertial, sun_inertial, n: float = 4.
     cos_psi = jnp.sum(r_inertial * bulge, -1) / (jnp.linalg.norm(r_inertial, axis=-1) *
                                                  jnp.linalg.norm(bulge, axis=-1))
     cos_half_n = jnp.maximum(0.5 * (1.0 + cos_psi), 1e-12) ** (0.5 * n)
-    # scaled by the exponential band that ends at 100 km (Vallado's bands do not quite meet there)
-    below = rho_min[0] / float(exponential_density(heights[0] - 1e-9)) * exponential_density(altitude_km)
+    below = rho_min[0] / _exponential_below(heights[0]) * exponential_density(altitude_km)
     return jnp.where(altitude_km < heights[0], below, lo + (hi - lo) * cos_half_n)
+
+
+def _exponential_below(h: float) -> float:
+    """Vallado's density just below h (NumPy): the band that ends at h (his bands do not quite meet)."""
+    t = _VALLADO_EXPONENTIAL
+    h0, rho0, scale = t[np.searchsorted(t[:, 0], h, side="left") - 1]
+    return float(rho0 * np.exp(-(h - h0) / scale))
 
 
 def exponential_density(altitude_km):
