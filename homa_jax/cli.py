@@ -196,13 +196,10 @@ def cmd_orbit(args) -> int:
     write_orbit_report(out / "report.html", label, epoch, central, ts, traj)
     print(f"wrote {out}/orbit.json, {out}/orbit.oem, {out}/report.html and {len(written)} figures to {out}/")
     if args.animate:
-        from homa_jax.plot.animation import animate_3d, animate_ground_track
+        from homa_jax.plot.animation import write_animations
         from homa_jax.plot.viewer import Track
 
-        tracks = [Track("satellite", ts, np.asarray(traj))]
-        movies = [animate_3d(out / "animation_3d", tracks, central, epoch, title=label)]
-        if central.name == "earth":
-            movies.append(animate_ground_track(out / "animation_ground_track", tracks, epoch, title=label))
+        movies = write_animations(out, [Track("satellite", ts, np.asarray(traj))], central, epoch, title=label)
         print(f"wrote {', '.join(str(m) for m in movies)}")
     return 0
 

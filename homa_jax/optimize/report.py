@@ -115,10 +115,8 @@ def write_ephemerides(result: RendezvousResult, out: str | Path) -> list[Path]:
     center = p.central.name.upper()
     paths = [ccsds.write_oem(out / "chaser.oem", p.epoch, [t for t, _ in arcs], [x for _, x in arcs],
                              object_name="chaser", center=center, comments=note)]
-    t_target = np.concatenate([t if k == 0 else t[1:] for k, (t, _) in enumerate(flight.target_arcs)])
-    x_target = np.concatenate([x if k == 0 else x[1:] for k, (_, x) in enumerate(flight.target_arcs)])
-    keep = np.concatenate([[True], np.diff(t_target) > 0])
-    paths.append(ccsds.write_oem(out / "target.oem", p.epoch, t_target[keep], x_target[keep], object_name="target",
+    target = _tracks(result)[1]
+    paths.append(ccsds.write_oem(out / "target.oem", p.epoch, target.t, target.states, object_name="target",
                                  center=center, comments=note))
     paths.append(ccsds.write_opm_maneuvers(out / "maneuvers.opm", p.epoch, p.chaser_state0, result.times, result.dv,
                                            object_name="chaser", center=center, comments=note))
@@ -235,15 +233,10 @@ def _tracks(result):
 
 def write_animations(result: RendezvousResult, out: str | Path) -> list[Path]:
     """The 3D view and (for the Earth) the ground track as the spacecraft fly: MP4 with ffmpeg, else GIF."""
-    from ..plot.animation import animate_3d, animate_ground_track
+    from ..plot.animation import write_animations as animate
 
-    p, out = result.problem, Path(out)
-    tracks = _tracks(result)
-    paths = [animate_3d(out / "animation_3d", tracks, p.central, p.epoch, title=p.name)]
-    if p.central.name == "earth":
-        paths.append(animate_ground_track(out / "animation_ground_track", tracks, p.epoch, burns=result.times,
-                                          title=p.name))
-    return paths
+    p = result.problem
+    return animate(out, _tracks(result), p.central, p.epoch, title=p.name, burns=result.times)
 
 
 def _one_orbit(state, mu):

@@ -135,6 +135,16 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
     return _save(fig, draw, frames, path)
 
 
+def write_animations(out, tracks: Sequence[Track], central: Body, epoch: str, title: str = "",
+                     burns: Sequence = ()) -> list[Path]:
+    """animation_3d and, about the Earth, animation_ground_track (.mp4 or .gif) in the folder `out`."""
+    out = Path(out)
+    paths = [animate_3d(out / "animation_3d", tracks, central, epoch, title=title)]
+    if central.name == EARTH.name:
+        paths.append(animate_ground_track(out / "animation_ground_track", tracks, epoch, burns=burns, title=title))
+    return paths
+
+
 def _save(fig, draw, frames: int, path) -> Path:
     """Render the frames (draw(i) updates and returns the moving artists) to MP4 (ffmpeg) or GIF (pillow)."""
     import shutil
