@@ -30,6 +30,14 @@ def check_last_axis(name: str, x, n: int):
         raise ValueError(f"{name} must have shape (..., {n}), got shape {shape}")
 
 
+def check_mu(mu):
+    """Raise a clear error unless a concrete gravitational parameter is positive and finite (edge check)."""
+    if is_concrete(mu):
+        m = np.asarray(mu, float)
+        if not (np.all(np.isfinite(m)) and np.all(m > 0)):
+            raise ValueError(f"mu must be positive and finite (km^3/s^2), got {mu}")
+
+
 def check_finite(name: str, x):
     """Raise a clear error if a concrete `x` holds NaN or inf (tracers pass: checks are for edges)."""
     if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):

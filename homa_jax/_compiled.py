@@ -35,6 +35,12 @@ def bucket(n: int) -> int:
     return 1 << max(n - 1, 0).bit_length()
 
 
+def pad_lanes(a, lanes: int) -> np.ndarray:
+    """a (n, ...) padded to `lanes` rows with copies of its last row (a real lane: no NaN, no special case)."""
+    a = np.asarray(a)
+    return np.concatenate([a, np.repeat(a[-1:], lanes - len(a), axis=0)]) if lanes > len(a) else a
+
+
 def fine_bucket(n: int) -> int:
     """A padded batch size for work that grows with the lanes: the next of 1, 1.25, 1.5, 1.75 times a power
     of two (at most 25 % of lanes wasted, four shapes an octave), a power of two up to 32. Every size from
@@ -74,7 +80,7 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
             padded.append(a)
             continue
         flat = np.broadcast_to(a, batch + a.shape[a.ndim - c:]).reshape((n,) + a.shape[a.ndim - c:])
-        padded.append(np.concatenate([flat, np.repeat(flat[-1:], lanes - n, axis=0)]) if lanes > n else flat)
+        padded.append(pad_lanes(flat, lanes))
     out = program(*padded)
     # cut on the host: slicing a device array would compile a program for every n
     return jax.tree_util.tree_map(lambda y: jax.device_put(np.asarray(y)[:n].reshape(batch + y.shape[1:])), out)

@@ -55,10 +55,19 @@ def _utc_strings(epoch, t_s) -> list[str]:
     jd1, jd2 = parse_epoch(epoch)
     tai1, tai2 = jd1, jd2 + float(tai_minus_utc(jd1 + jd2)) / SECONDS_PER_DAY  # homa_jax's own UTC convention
     t = np.asarray(t_s, float)
-    utc1, utc2 = erfa.taiutc(np.full(t.shape, tai1), tai2 + t / SECONDS_PER_DAY)
-    ymd = erfa.d2dtf("UTC", 6, utc1, utc2)
+    return _tai_to_utc_strings(np.full(t.shape, tai1), tai2 + t / SECONDS_PER_DAY)
+
+
+def _tai_to_utc_strings(tai1, tai2) -> list[str]:
+    """ISO UTC strings (microseconds; a leap second as second 60) of TAI two-part Julian dates (arrays)."""
+    ymd = erfa.d2dtf("UTC", 6, *erfa.taiutc(tai1, tai2))
     return [f"{y:04d}-{mo:02d}-{d:02d}T{h:02d}:{mi:02d}:{s:02d}.{f:06d}"
             for y, mo, d, (h, mi, s, f) in zip(*ymd[:3], ymd[3])]
+
+
+def _now() -> str:
+    """CREATION_DATE: the present UTC time to the second."""
+    return _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S")
 
 
 _EPOCH = re.compile(r"^(\d{4})-(?:(\d{2})-(\d{2})|(\d{3}))T(\d{2}):(\d{2}):(\d{2}(?:\.\d*)?)Z?$")
@@ -143,7 +152,7 @@ def write_oem(path, epoch, ts, states, object_name: str = "homa_jax object", obj
     format = format or ("xml" if path.suffix.lower() == ".xml" else "kvn")
     _check_choice("format", format, ("kvn", "xml"))
     segments = [(_utc_strings(epoch, t), _in_frame(x, frame)) for t, x in _segments(ts, states)]
-    header = {"CREATION_DATE": _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%dT%H:%M:%S"),
+    header = {"CREATION_DATE": _now(),
               "ORIGINATOR": originator}
     metas = [{"OBJECT_NAME": object_name, "OBJECT_ID": object_id, "CENTER_NAME": center.upper(),
               "REF_FRAME": frame, "TIME_SYSTEM": "UTC", "START_TIME": e[0], "STOP_TIME": e[-1]}
@@ -211,7 +220,7 @@ def write_opm_maneuvers(path, epoch, state0, times, dv, object_name: str = "homa
         raise ValueError(f"mass_kg must be positive, got {mass_kg}")
     epochs = _utc_strings(epoch, np.concatenate([[0.0], times]))
     lines = [f"CCSDS_OPM_VERS = {OPM_VERSION}"] + [f"COMMENT {c}" for c in comments]
-    lines += [f"CREATION_DATE = {_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%dT%H:%M:%S')}",
+    lines += [f"CREATION_DATE = {_now()}",
               f"ORIGINATOR = {originator}", "",
               f"OBJECT_NAME = {object_name}", f"OBJECT_ID = {object_id}", f"CENTER_NAME = {center.upper()}",
               "REF_FRAME = GCRF", "TIME_SYSTEM = UTC", "", f"EPOCH = {epochs[0]}"]
@@ -271,9 +280,7 @@ def read_oem(path) -> Oem:
         out.append(OemSegment(meta, comments, np.array(t), np.array(x)))
     if not out:
         raise ValueError(f"{path}: no segment (META_START ... META_STOP) found")
-    utc = erfa.taiutc(*tai0)
-    y, mo, d, (h, mi, s, f) = erfa.d2dtf("UTC", 6, *utc)
-    return Oem(header, f"{y:04d}-{mo:02d}-{d:02d}T{h:02d}:{mi:02d}:{s:02d}.{f:06d}Z", out)
+    return Oem(header, _tai_to_utc_strings(np.array([tai0[0]]), np.array([tai0[1]]))[0] + "Z", out)
 
 
 def _state_values(fields, where, path) -> list[float]:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
-from ._array import check_finite, check_last_axis, f64, is_concrete, norm
+from ._array import check_finite, check_last_axis, check_mu, f64, is_concrete, norm
 
 EPS = 1e-11  # below this e or sin(i), the angle it defines is replaced by the documented convention
 TWO_PI = 2.0 * jnp.pi
@@ -44,14 +44,8 @@ def coe_to_rv(coe, mu):
     check_last_axis("coe", coe, 6)
     if not under_trace(coe, mu):
         validate_coe(coe)
-        _check_mu(mu)
+        check_mu(mu)
     return compiled_call(_coe_to_rv, f64(coe), f64(mu), core_ndims=(1, 0))
-
-
-def _check_mu(mu):
-    m = np.asarray(mu, float)
-    if not (np.all(np.isfinite(m)) and np.all(m > 0)):
-        raise ValueError(f"mu must be positive and finite (km^3/s^2), got {mu}")
 
 
 def _coe_to_rv(coe, mu):

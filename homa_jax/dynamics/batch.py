@@ -34,7 +34,7 @@ import numpy as np
 from jax import lax
 
 from .._array import f64
-from .._compiled import fine_bucket, under_trace
+from .._compiled import fine_bucket, pad_lanes, under_trace
 from .forces import ForceModel, _legendre
 
 OK, IMPACT, NON_FINITE = 0, 1, 2
@@ -113,8 +113,7 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     # from Python: padded with copies of the last lane, so that batch sizes share a few compiled programs
     # and every lane's arithmetic is the same whatever its place in the batch
     lanes = fine_bucket(n)
-    pad = lambda a: np.concatenate([np.asarray(a), np.repeat(np.asarray(a)[-1:], lanes - n, axis=0)])  # noqa: E731
-    out = program(pad(y0), {k: pad(v) for k, v in params.items()})
+    out = program(pad_lanes(y0, lanes), {k: pad_lanes(v, lanes) for k, v in params.items()})
     return BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
 
 

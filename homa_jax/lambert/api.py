@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._array import check_finite, check_last_axis, f64, is_concrete
+from .._array import check_finite, check_last_axis, check_mu, f64, is_concrete
 from .._compiled import compiled_call
 from .izzo import lambert_izzo
 
@@ -51,8 +51,7 @@ def lambert_with_status(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, b
     _check_static(revs, branch)
     check_last_axis("r1", r1, 3)
     check_last_axis("r2", r2, 3)
-    if is_concrete(mu) and not (np.all(np.isfinite(np.asarray(mu, float))) and np.all(np.asarray(mu, float) > 0)):
-        raise ValueError(f"mu must be positive and finite (km^3/s^2), got {mu}")
+    check_mu(mu)
     return _call(_solve, r1, r2, tof, mu, revs=int(revs), prograde=bool(prograde), right=branch == "right")
 
 
@@ -102,8 +101,7 @@ def solve_lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch:
     for name, value in (("r1", r1), ("r2", r2), ("tof", tof), ("mu", mu)):
         check_finite(name, value)
     r1a, r2a, tofa = np.asarray(r1, float), np.asarray(r2, float), np.asarray(tof, float)
-    if not np.all(np.asarray(mu) > 0):
-        raise ValueError(f"mu must be positive, got {mu}")
+    check_mu(mu)
     if np.any(tofa <= 0):
         raise ValueError(f"tof must be positive, got {tofa[tofa <= 0]} s")
     if np.any(np.linalg.norm(r1a, axis=-1) == 0) or np.any(np.linalg.norm(r2a, axis=-1) == 0):

@@ -11,16 +11,12 @@ from typing import Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import _split_at_dateline, coastlines
-from .viewer import TRACK_COLOURS, Track, _thin
+from .figures import _split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
+from .viewer import TRACK_COLOURS, Track, _thin, itrf_to_gcrf_matrices, positions_at
 
 FRAMES = 120
 FPS = 20
 DPI = 90
-
-
-def _positions(tracks, frames_t):
-    return [np.stack([np.interp(frames_t, tr.t, tr.states[:, i]) for i in range(3)], 1) for tr in tracks]
 
 
 def animate_3d(path, tracks: Sequence[Track], central: Body = EARTH, epoch: str | None = None,
@@ -31,24 +27,17 @@ def animate_3d(path, tracks: Sequence[Track], central: Body = EARTH, epoch: str 
     Returns the path written."""
     import matplotlib.pyplot as plt
 
-    from .._compiled import compiled_call
-    from ..frames import gcrf_to_itrf_matrix
-    from ..time import parse_epoch
-
     t0, t1 = min(tr.t[0] for tr in tracks), max(tr.t[-1] for tr in tracks)
     frames_t = np.linspace(t0, t1, frames)
-    positions = _positions(tracks, frames_t)
+    positions = [positions_at(tr, frames_t) for tr in tracks]
     fig = plt.figure(figsize=(6.4, 6.4))
     ax = fig.add_subplot(projection="3d")
-    u, v = np.mgrid[0 : 2 * np.pi : 40j, 0 : np.pi : 20j]
     R = central.radius
-    ax.plot_surface(R * np.cos(u) * np.sin(v), R * np.sin(u) * np.sin(v), R * np.cos(v), color="tab:blue",
-                    alpha=0.3, linewidth=0)
+    ax.plot_surface(*sphere_grid(R), color="tab:blue", alpha=0.3, linewidth=0)
     coast = None
     if central.name == EARTH.name and epoch is not None:
-        lon, lat = (np.radians(a) for a in coastlines())
-        fixed = 1.003 * R * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], 1)
-        turn = np.swapaxes(np.asarray(compiled_call(gcrf_to_itrf_matrix, parse_epoch(epoch), frames_t)), -1, -2)
+        fixed = body_fixed_xyz(*coastlines(), 1.003 * R)
+        turn = itrf_to_gcrf_matrices(epoch, frames_t)
         coast_line, = ax.plot(*fixed.T, color="0.25", lw=0.5, animated=True)
         coast = (coast_line, fixed, turn)
     trails, dots = [], []
@@ -91,7 +80,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
 
     t0, t1 = min(tr.t[0] for tr in tracks), max(tr.t[-1] for tr in tracks)
     frames_t = np.linspace(t0, t1, frames)
-    lls = [tuple(np.asarray(a) for a in geodetic(pos, epoch, frames_t)[:2]) for pos in _positions(tracks, frames_t)]
+    lls = [tuple(np.asarray(a) for a in geodetic(pos, epoch, frames_t)[:2]) for pos in [positions_at(tr, frames_t) for tr in tracks]]
     dense = []
     for tr in tracks:
         t, x = _thin(tr.t, tr.states[:, :3])
@@ -107,7 +96,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
     burn_t = np.asarray([b for b in burns], float)
     if burn_t.size:
         blat, blon, _ = (np.asarray(a) for a in geodetic(
-            np.stack([np.interp(burn_t, tracks[0].t, tracks[0].states[:, i]) for i in range(3)], 1), epoch, burn_t))
+            positions_at(tracks[0], burn_t), epoch, burn_t))
     marks = ax.scatter(np.zeros(0), np.zeros(0), s=80, facecolors="none", edgecolors="red", lw=1.5, label="impulses",
                        animated=True)
     ax.set_xlim(-180, 180)

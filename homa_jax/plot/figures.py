@@ -35,6 +35,18 @@ def coastlines():
         return data["lon"].astype(float), data["lat"].astype(float)
 
 
+def sphere_grid(radius, n_lon=40, n_lat=20):
+    """x, y, z (n_lat, n_lon) of a sphere's surface, for drawing the central body."""
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, n_lon), np.linspace(0, np.pi, n_lat))
+    return radius * np.cos(u) * np.sin(v), radius * np.sin(u) * np.sin(v), radius * np.cos(v)
+
+
+def body_fixed_xyz(lon_deg, lat_deg, radius):
+    """(N, 3) body-fixed points at longitudes and latitudes (deg) on a sphere; NaN stays NaN."""
+    lon, lat = np.radians(lon_deg), np.radians(lat_deg)
+    return radius * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
+
+
 def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, point_labels=None,
                   title=None, path=None):
     """3D view of one or more trajectories (each (N, 6) or (N, 3), km) around the central body.
@@ -43,10 +55,8 @@ def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, po
     trajs = [np.asarray(t) for t in (trajectories if isinstance(trajectories, (list, tuple)) else [trajectories])]
     fig = plt.figure(figsize=(7, 7))
     ax = fig.add_subplot(projection="3d")
-    u, v = np.mgrid[0 : 2 * np.pi : 40j, 0 : np.pi : 20j]
     R = body.radius
-    ax.plot_surface(R * np.cos(u) * np.sin(v), R * np.sin(u) * np.sin(v), R * np.cos(v), color="tab:blue",
-                    alpha=0.35, linewidth=0)
+    ax.plot_surface(*sphere_grid(R), color="tab:blue", alpha=0.35, linewidth=0)
     for k, t in enumerate(trajs):
         label = labels[k] if labels is not None else None
         ax.plot(t[:, 0], t[:, 1], t[:, 2], lw=1.4, label=label)

@@ -14,7 +14,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import _split_at_dateline, coastlines
+from .figures import _split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
 
 FRAMES = 600  # animation frames over the whole span
 PATH_POINTS = 2500  # most samples drawn per trajectory
@@ -67,17 +67,22 @@ def _continuous_deg(angle_rad):
     return deg - 360.0 * np.floor(np.nanmedian(deg) / 360.0 + 1e-9)
 
 
-def _sphere(radius, n=48):
-    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, n), np.linspace(0, np.pi, n // 2))
-    return radius * np.cos(u) * np.sin(v), radius * np.sin(u) * np.sin(v), radius * np.cos(v)
+def positions_at(track: Track, ts) -> np.ndarray:
+    """(len(ts), 3) positions of a track at times ts, linear between its samples."""
+    return np.stack([np.interp(ts, track.t, track.states[:, i]) for i in range(3)], 1)
+
+
+def itrf_to_gcrf_matrices(epoch: str, ts) -> np.ndarray:
+    """(len(ts), 3, 3) rotations ITRF -> GCRF at ts: the ground tracks' frame model, turned around."""
+    from .._compiled import compiled_call
+    from ..frames import gcrf_to_itrf_matrix
+    from ..time import parse_epoch
+
+    return np.swapaxes(np.asarray(compiled_call(gcrf_to_itrf_matrix, parse_epoch(epoch), np.asarray(ts))), -1, -2)
 
 
 def _earth_fixed_lines(radius):
     """Coastlines and a 30-degree graticule as Earth-fixed points (NaN-separated), just above the surface."""
-    def xyz(lon, lat):
-        lon, lat = np.radians(lon), np.radians(lat)
-        r = radius * 1.004
-        return np.stack([r * np.cos(lat) * np.cos(lon), r * np.cos(lat) * np.sin(lon), r * np.sin(lat)], axis=-1)
     clon, clat = coastlines()
     lines = []
     for lat0 in range(-60, 61, 30):
@@ -85,7 +90,7 @@ def _earth_fixed_lines(radius):
     for lon0 in range(-180, 180, 30):
         lines += [np.stack([np.full(61, lon0), np.linspace(-90, 90, 61)], 1), [[np.nan, np.nan]]]
     grid = np.concatenate(lines)
-    return xyz(clon, clat), xyz(grid[:, 0], grid[:, 1])
+    return body_fixed_xyz(clon, clat, 1.004 * radius), body_fixed_xyz(grid[:, 0], grid[:, 1], 1.004 * radius)
 
 
 def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Sequence[Track],
@@ -106,10 +111,8 @@ def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Se
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
 
-    from .._compiled import compiled_call
     from ..elements import rv_to_coe
-    from ..frames import gcrf_to_itrf_matrix, geodetic
-    from ..time import parse_epoch
+    from ..frames import geodetic
 
     if not tracks:
         raise ValueError("tracks must hold at least one trajectory")
@@ -121,7 +124,7 @@ def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Se
 
     # --- 3D scene ---
     scene = go.Figure()
-    sx, sy, sz = _sphere(central.radius)
+    sx, sy, sz = sphere_grid(central.radius, 48, 24)
     scene.add_trace(go.Surface(x=sx, y=sy, z=sz, colorscale=[[0, "#1d4e89"], [1, "#2a6fb0"]], showscale=False,
                                hoverinfo="skip", name=central.name, lighting=dict(ambient=0.7, diffuse=0.5)))
     rotating = {}
@@ -169,7 +172,7 @@ def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Se
     movers = []
     positions = []
     for k, tr in enumerate(tracks):
-        pos = np.stack([np.interp(frames_t, tr.t, tr.states[:, i]) for i in range(3)], 1)
+        pos = positions_at(tr, frames_t)
         positions.append(pos)
         movers.append(len(scene.data))
         scene.add_trace(go.Scatter3d(x=pos[:1, 0], y=pos[:1, 1], z=pos[:1, 2], mode="markers", name=f"{tr.name} now",
@@ -272,9 +275,7 @@ def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Se
                                   for ax in axes])
     figs["elements"], figs["states"] = elements, states
 
-    matrices = None
-    if earth:  # ITRF -> GCRF, one per frame
-        matrices = np.swapaxes(np.asarray(compiled_call(gcrf_to_itrf_matrix, parse_epoch(epoch), frames_t)), -1, -2)
+    matrices = itrf_to_gcrf_matrices(epoch, frames_t) if earth else None  # one per frame
     data = {
         "t": _nan_list(frames_t), "epoch": epoch, "extent": extent,
         "movers": movers, "positions": [[_nan_list(p[:, i]) for i in range(3)] for p in positions],
