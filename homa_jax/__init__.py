@@ -47,6 +47,7 @@ from .elements import (  # noqa: E402
     validate_coe as validate_coe,
 )
 from .frames import geodetic as geodetic, gcrf_to_itrf as gcrf_to_itrf  # noqa: E402
+from .status import Status as Status  # noqa: E402
 
 __version__ = "0.1.0"
 

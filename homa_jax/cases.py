@@ -17,6 +17,7 @@ import numpy as np
 
 from .constants import EARTH, body as lookup_body
 from .elements import coe_to_rv, rv_to_coe, validate_coe
+from .time import DEFAULT_EPOCH
 
 # Geosynchronous radius from the WGS-84 rotation rate: a = (mu / omega^2)^(1/3)
 GEO_A_KM = (EARTH.mu / EARTH.rotation_rate**2) ** (1.0 / 3.0)
@@ -28,7 +29,7 @@ class Case:
     coe_deg: tuple[float, float, float, float, float, float] | None
     description: str
     central: str = "earth"
-    epoch: str = "2024-01-01T00:00:00Z"
+    epoch: str = DEFAULT_EPOCH
     tle: tuple[str, str] | None = None
 
     def __post_init__(self):

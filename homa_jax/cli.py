@@ -9,6 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .time import DEFAULT_EPOCH
+
 DEFAULT_CASE = "homa-sec5.1"
 
 
@@ -41,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--save-as", metavar="NAME", help="save this orbit to the user catalogue under NAME "
                    "($HOMA_JAX_ORBITS or ~/.config/homa_jax/orbits.json)")
     o.add_argument("--central", default=None, help="central body (default: earth, or the case's)")
-    o.add_argument("--epoch", default=None, help="UTC epoch, ISO 8601 (default 2024-01-01T00:00:00Z or the case's)")
+    o.add_argument("--epoch", default=None, help=f"UTC epoch, ISO 8601 (default {DEFAULT_EPOCH} or the case's)")
     o.add_argument("--revs", type=float, default=1.0, help="revolutions to propagate (ellipses; default 1)")
     o.add_argument("--duration", type=float, default=None, help="propagation span in seconds (overrides --revs)")
     o.add_argument("--points", type=int, default=721, help="output samples (default 721)")
@@ -102,12 +104,12 @@ def _orbit_from_args(args):
         coe[2:] = np.radians(coe[2:])
         central = hj.constants.body(args.central or "earth")
         state0 = np.asarray(hj.coe_to_rv(hj.validate_coe(coe, "--coe"), central.mu))
-        return "user elements", "", central, "2024-01-01T00:00:00Z", state0, None
+        return "user elements", "", central, DEFAULT_EPOCH, state0, None
     if args.state is not None:
         state0 = np.array(args.state, float)
         if not np.all(np.isfinite(state0)) or np.linalg.norm(state0[:3]) == 0:
             raise ValueError("--state must be finite with a non-zero position")
-        return "user state", "", hj.constants.body(args.central or "earth"), "2024-01-01T00:00:00Z", state0, None
+        return "user state", "", hj.constants.body(args.central or "earth"), DEFAULT_EPOCH, state0, None
     case = get_case(args.case or DEFAULT_CASE)
     central = hj.constants.body(args.central or case.central)
     return f"{case.name}: {case.description}", case.description, central, case.epoch, case.state(), case.tle

@@ -8,8 +8,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 SECONDS_PER_DAY = 86400.0
+DAYS_PER_JULIAN_CENTURY = 36525.0
+ARCSEC_RAD = 3.141592653589793 / 648000.0
+MJD_ZERO_JD = 2400000.5  # Julian date of MJD 0
 J2000_JD = 2451545.0  # TT Julian date of the J2000.0 epoch (IAU 1976 / IERS Conventions 2010)
 AU_KM = 149597870.7  # IAU 2012 Resolution B2
+SOLAR_PRESSURE_N_M2 = 4.56e-6  # solar radiation pressure at 1 AU (Montenbruck & Gill 2000, eq. 3.70)
+# the Earth's mean rotation rate for TEME <-> PEF velocities (Vallado 2013, Sec. 3.7: nominal length of day)
+EARTH_ROTATION_TEME_RAD_S = 7.292115146706979e-5
 
 
 @dataclass(frozen=True)

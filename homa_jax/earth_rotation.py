@@ -21,12 +21,10 @@ import erfa
 import jax.numpy as jnp
 import numpy as np
 
-from .constants import SECONDS_PER_DAY
+from .constants import ARCSEC_RAD, MJD_ZERO_JD, SECONDS_PER_DAY
 from .frames import rot3
-from .time import earth_rotation_angle, parse_epoch, tai_minus_utc
+from .time import earth_rotation_angle, parse_epoch, tai_minus_utc, utc_to_tt
 
-_ARCSEC = np.pi / 648000.0
-_MJD0 = 2400000.5
 GRID_DAYS = 1.0 / 32.0
 
 
@@ -46,40 +44,31 @@ def iers_finals(path=None):
     return tuple(np.array(c) for c in zip(*rows))
 
 
-def tt_from_utc(jd_utc1, jd_utc2):
-    """TT two-part Julian date from UTC, by ERFA (NumPy, any shape)."""
-    return erfa.taitt(*erfa.utctai(jd_utc1, jd_utc2))
-
-
-def _tai_minus_utc(jd_utc):
-    return np.asarray(tai_minus_utc(np.asarray(jd_utc, float)))
-
-
 @lru_cache(maxsize=None)
 def _ut1_minus_tai_table():
     mjd, _, _, dut1 = iers_finals()
-    return dut1 - _tai_minus_utc(mjd + _MJD0)
+    return dut1 - tai_minus_utc(mjd + MJD_ZERO_JD)
 
 
 def eop(jd_utc1, jd_utc2):
     """(xp_arcsec, yp_arcsec, ut1_utc_s) at UTC Julian dates; a clear error outside the table's days."""
     mjd_tab, xp, yp, dut1 = iers_finals()
-    mjd = (np.asarray(jd_utc1) - _MJD0) + np.asarray(jd_utc2)
+    mjd = (np.asarray(jd_utc1) - MJD_ZERO_JD) + np.asarray(jd_utc2)
     if np.any(mjd < mjd_tab[0]) or np.any(mjd > mjd_tab[-1]):
         raise ValueError(f"Earth orientation data covers MJD {mjd_tab[0]:.0f} ... {mjd_tab[-1]:.0f} (UTC); "
                          f"asked for {mjd.min():.2f} ... {mjd.max():.2f}; update astropy-iers-data")
     # UT1 - TAI is continuous across leap seconds; UT1 - UTC jumps by 1 s
     ut1_tai = np.interp(mjd, mjd_tab, _ut1_minus_tai_table())
-    dat = _tai_minus_utc(np.asarray(jd_utc1) + np.asarray(jd_utc2))
+    dat = tai_minus_utc(np.asarray(jd_utc1) + np.asarray(jd_utc2))
     return np.interp(mjd, mjd_tab, xp), np.interp(mjd, mjd_tab, yp), ut1_tai + dat
 
 
 def gcrf_to_itrf_matrix_erfa(jd_utc1, jd_utc2):
     """(..., 3, 3) GCRF -> ITRF by ERFA's c2t06a with IERS EOP: the reference that `EarthRotation` follows."""
     xp, yp, dut1 = eop(jd_utc1, jd_utc2)
-    tt = tt_from_utc(jd_utc1, jd_utc2)
-    return erfa.c2t06a(tt[0], tt[1], jd_utc1, np.asarray(jd_utc2) + dut1 / SECONDS_PER_DAY, xp * _ARCSEC,
-                       yp * _ARCSEC)
+    tt = utc_to_tt(jd_utc1, jd_utc2)
+    return erfa.c2t06a(tt[0], tt[1], jd_utc1, np.asarray(jd_utc2) + dut1 / SECONDS_PER_DAY, xp * ARCSEC_RAD,
+                       yp * ARCSEC_RAD)
 
 
 @dataclass(frozen=True, eq=False)
@@ -104,9 +93,9 @@ class EarthRotation:
         t = start_s + step * np.arange(int(np.ceil((stop_s - start_s) / step)) + 2)
         utc2 = jd2 + t / SECONDS_PER_DAY
         xp, yp, dut1 = eop(np.full_like(t, jd1), utc2)
-        tt = tt_from_utc(np.full_like(t, jd1), utc2)
+        tt = utc_to_tt(np.full_like(t, jd1), utc2)
         q = erfa.c2i06a(*tt)
-        w = erfa.pom00(xp * _ARCSEC, yp * _ARCSEC, erfa.sp00(*tt))
+        w = erfa.pom00(xp * ARCSEC_RAD, yp * ARCSEC_RAD, erfa.sp00(*tt))
         return cls((float(jd1), float(jd2)), float(t[0]), float(step), q, w, dut1)
 
     def _interp(self, table, t_s):

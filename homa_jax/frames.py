@@ -11,10 +11,9 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._array import f64
-from .constants import EARTH, J2000_JD, Body
+from .constants import ARCSEC_RAD, DAYS_PER_JULIAN_CENTURY, EARTH, J2000_JD, Body
 from .time import epoch_times, gmst, parse_epoch
 
-_ARCSEC = jnp.pi / 648000.0
 
 
 def rot1(angle):
@@ -35,10 +34,10 @@ def rot3(angle):
 
 def precession_iau1976(tt):
     """Precession matrix J2000 mean equator -> mean equator of date (Lieske et al. 1977, A&A 58)."""
-    t = ((tt[0] - J2000_JD) + tt[1]) / 36525.0
-    zeta = (2306.2181 + (0.30188 + 0.017998 * t) * t) * t * _ARCSEC
-    z = (2306.2181 + (1.09468 + 0.018203 * t) * t) * t * _ARCSEC
-    theta = (2004.3109 + (-0.42665 - 0.041833 * t) * t) * t * _ARCSEC
+    t = ((tt[0] - J2000_JD) + tt[1]) / DAYS_PER_JULIAN_CENTURY
+    zeta = (2306.2181 + (0.30188 + 0.017998 * t) * t) * t * ARCSEC_RAD
+    z = (2306.2181 + (1.09468 + 0.018203 * t) * t) * t * ARCSEC_RAD
+    theta = (2004.3109 + (-0.42665 - 0.041833 * t) * t) * t * ARCSEC_RAD
     return rot3(-z) @ rot2(theta) @ rot3(-zeta)
 
 

@@ -10,12 +10,14 @@ from __future__ import annotations
 import datetime as _dt
 import re
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .constants import J2000_JD, SECONDS_PER_DAY
+from .constants import ARCSEC_RAD, DAYS_PER_JULIAN_CENTURY, J2000_JD, SECONDS_PER_DAY
 
 TT_MINUS_TAI_S = 32.184  # IAU 1991 Resolution A4
+DEFAULT_EPOCH = "2024-01-01T00:00:00Z"  # t = 0 wherever a user gives no epoch
 
 # TAI - UTC (s) from each date (UTC, 0h) on: IERS Bulletin C (leap seconds since 1972; none after 2017).
 _LEAP_DATES = [
@@ -76,13 +78,14 @@ def parse_epoch(epoch) -> tuple[float, float]:
 
 
 def tai_minus_utc(jd_utc):
-    """TAI - UTC in seconds at a UTC Julian date (array); works inside jit."""
-    idx = jnp.searchsorted(jnp.asarray(_LEAP_JD), jnp.asarray(jd_utc), side="right") - 1
-    return jnp.asarray(_LEAP_S)[jnp.clip(idx, 0, len(_LEAP_S) - 1)]
+    """TAI - UTC in seconds at a UTC Julian date (any shape); NumPy in, NumPy out, and it works inside jit."""
+    xp = jnp if isinstance(jd_utc, jax.Array) else np
+    idx = xp.searchsorted(_LEAP_JD, xp.asarray(jd_utc), side="right") - 1
+    return xp.asarray(_LEAP_S)[xp.clip(idx, 0, len(_LEAP_S) - 1)]
 
 
 def utc_to_tt(jd1, jd2):
-    """TT two-part Julian date from UTC."""
+    """TT two-part Julian date from UTC (this package's UTC dates: a leap-second day is not stretched)."""
     return jd1, jd2 + (tai_minus_utc(jd1 + jd2) + TT_MINUS_TAI_S) / SECONDS_PER_DAY
 
 
@@ -112,6 +115,6 @@ def gmst(ut1, tt):
     """Greenwich mean sidereal time (rad), IAU 2006 (Capitaine et al. 2003; IERS Conventions 2010 eq. 5.32).
 
     ut1, tt: two-part Julian dates."""
-    t = ((tt[0] - J2000_JD) + tt[1]) / 36525.0
+    t = ((tt[0] - J2000_JD) + tt[1]) / DAYS_PER_JULIAN_CENTURY
     poly_arcsec = 0.014506 + t * (4612.156534 + t * (1.3915817 + t * (-0.00000044 + t * (-0.000029956 + t * -0.0000000368))))
-    return jnp.mod(earth_rotation_angle(*ut1) + poly_arcsec * (jnp.pi / 648000.0), 2 * jnp.pi)
+    return jnp.mod(earth_rotation_angle(*ut1) + poly_arcsec * ARCSEC_RAD, 2 * jnp.pi)

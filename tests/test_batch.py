@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 import homa_jax as hj
-from homa_jax.dynamics.batch import IMPACT, NON_FINITE, OK, propagate_batch
+from homa_jax import Status, propagate_batch
+
+OK, IMPACT, NON_FINITE, MAX_STEPS = Status.OK, Status.IMPACT, Status.NON_FINITE, Status.MAX_STEPS
 
 ONE_MM = 1e-6  # km
 MU = hj.EARTH.mu
@@ -83,13 +85,13 @@ def test_state_transition_matrix_through_the_batch_matches_kepler():
 
 
 def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
-    from homa_jax.dynamics.propagate import IMPACT as HIT, MAX_STEPS, OK as FINE, propagate_with_events
+    from homa_jax import propagate_with_events
 
     circular = np.array([7000.0, 0.0, 0.0, 0.0, 7.546, 0.0])
     radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])
     ts = np.linspace(0.0, 6000.0, 7)
     res = propagate_with_events(np.stack([circular, radial]), ts, hj.ForceModel())
-    assert list(np.asarray(res.status)) == [FINE, HIT]
+    assert list(np.asarray(res.status)) == [OK, IMPACT]
     # the event time is Kepler's time of reaching the Earth's radius, to a millisecond
     t_hit = float(res.event_t_s[1])
     r_hit = np.linalg.norm(np.asarray(hj.kepler(radial, t_hit, MU))[:3])
@@ -100,7 +102,7 @@ def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
     np.testing.assert_array_equal(states[0], np.asarray(hj.propagate(circular, ts, hj.ForceModel())))
     # a lane that runs out of steps says so and does not stop the other
     short = propagate_with_events(np.stack([circular, radial]), ts, hj.ForceModel(), max_steps=20)
-    assert list(np.asarray(short.status)) == [MAX_STEPS, HIT]
+    assert list(np.asarray(short.status)) == [MAX_STEPS, IMPACT]
 
 
 def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_per_lane_values():

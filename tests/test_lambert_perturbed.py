@@ -26,7 +26,7 @@ def transfers(n, seed=1):
 def test_against_scipy_shooting_in_j2():
     r1, r2, tof = transfers(5)
     v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
-    assert np.all(status == 0)
+    assert np.all(status == hj.Status.OK)
     two_body, _ = hj.lambert(r1, r2, tof, MU)
     for i in range(len(tof)):
         y = scipy_flight(r1[i], v1[i], tof[i])
@@ -58,7 +58,7 @@ def test_status_and_bad_input():
     r1 = np.array([[22592.145603, -1599.915239, -19783.950506], [7000.0, 0.0, 0.0]])
     r2 = np.array([[1922.067697, 4054.157051, -8925.727465], [0.0, 8000.0, 100.0]])
     v1, _, status = hj.lambert_perturbed(r1, r2, np.array([5 * 3600.0, 5 * 3600.0]), MODEL, revs=1, steps=STEPS)
-    assert list(np.asarray(status)) == [1, 0] and np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1]))
+    assert list(np.asarray(status)) == [hj.Status.NO_GUESS, hj.Status.OK] and np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1]))
     for kwargs, message in (({"tof": -1.0}, "tof must be positive"), ({"r1": np.zeros(3)}, "r1 must be non-zero"),
                             ({"r2": np.ones(4)}, "r2"), ({"model": "j2"}, "model must be")):
         args = {"r1": r1[1], "r2": r2[1], "tof": 3000.0, "model": MODEL, **kwargs}

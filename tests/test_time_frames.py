@@ -21,6 +21,8 @@ def test_epoch_parsing_matches_erfa(epoch):
     tt_ref = erfa.taitt(*erfa.utctai(*erfa.dtf2d("UTC", y, mo, d, hh, mm, ss)))
     _, tt = epoch_times((jd1, jd2), 0.0)
     assert abs((tt[0] - tt_ref[0]) + (float(tt[1]) - tt_ref[1])) * 86400 < 1e-6
+    tt_edge = hj.time.utc_to_tt(jd1, np.array([jd2]))  # the NumPy edges' conversion is the same, in NumPy
+    assert isinstance(tt_edge[1], np.ndarray) and abs(tt_edge[1][0] - float(tt[1])) * 86400 < 1e-9
     assert float(tai_minus_utc(jd1 + jd2)) == erfa.dat(y, mo, d, (jd2 + 0.5) % 1.0)
 
 

@@ -35,10 +35,10 @@ from jax import lax
 
 from .._array import f64
 from .._compiled import fine_bucket, pad_lanes, under_trace
+from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from .forces import ForceModel, _legendre
 
-OK, IMPACT, NON_FINITE = 0, 1, 2
-STATUS_NAMES = {OK: "ok", IMPACT: "impact", NON_FINITE: "non-finite"}
+OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
 
 _TABLEAU = diffrax.Dopri8.tableau
 _C = np.asarray(_TABLEAU.c[:12])                          # nodes of stages 2..13
@@ -70,7 +70,7 @@ SCHEMES = ("rk8", "adams10")
 class BatchResult(NamedTuple):
     t_s: jax.Array           # (K,) output times
     states: jax.Array        # (N, K, 6) km, km/s
-    status: jax.Array        # (N,) OK, IMPACT or NON_FINITE
+    status: jax.Array        # (N,) Status: OK, IMPACT or NON_FINITE
     event_t_s: jax.Array     # (N,) time of the event (inf where none)
 
 

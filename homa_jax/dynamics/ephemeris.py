@@ -13,11 +13,10 @@ from dataclasses import dataclass
 import jax.numpy as jnp
 import numpy as np
 
-from ..constants import J2000_JD, SECONDS_PER_DAY
+from ..constants import ARCSEC_RAD, DAYS_PER_JULIAN_CENTURY, J2000_JD, SECONDS_PER_DAY
 from ..time import parse_epoch, utc_to_tt
 
 STEP_S = 3 * 3600.0
-_ARCSEC = np.pi / 648000.0
 _OBLIQUITY_J2000 = np.radians(23.43929111)  # Montenbruck & Gill eq. 3.41
 
 
@@ -33,7 +32,7 @@ def analytic_sun(t_centuries_tt):
     """Geocentric Sun (km, EME2000) at Julian centuries TT from J2000 (Montenbruck & Gill eq. 3.43-3.44)."""
     T = t_centuries_tt
     M = jnp.radians(357.5256 + 35999.049 * T)
-    lon = jnp.radians(282.9400) + M + (6892.0 * jnp.sin(M) + 72.0 * jnp.sin(2 * M)) * _ARCSEC  # J2000 equinox
+    lon = jnp.radians(282.9400) + M + (6892.0 * jnp.sin(M) + 72.0 * jnp.sin(2 * M)) * ARCSEC_RAD  # J2000 equinox
     r = (149.619 - 2.499 * jnp.cos(M) - 0.021 * jnp.cos(2 * M)) * 1e6
     return _ecliptic_to_equatorial(lon, 0.0 * T, r)
 
@@ -48,10 +47,10 @@ def analytic_moon(t_centuries_tt):
     dlon = (22640 * s(l) + 769 * s(2 * l) - 4586 * s(l - 2 * D) + 2370 * s(2 * D) - 668 * s(lp) - 412 * s(2 * F)
             - 212 * s(2 * l - 2 * D) - 206 * s(l + lp - 2 * D) + 192 * s(l + 2 * D) - 165 * s(lp - 2 * D)
             + 148 * s(l - lp) - 125 * s(D) - 110 * s(l + lp) - 55 * s(2 * F - 2 * D))
-    lon = L0 + dlon * _ARCSEC - jnp.radians(1.3972) * T  # ... referred to the J2000 equinox
-    lat = (18520 * s(F + lon - L0 + jnp.radians(1.3972) * T + (412 * s(2 * F) + 541 * s(lp)) * _ARCSEC)
+    lon = L0 + dlon * ARCSEC_RAD - jnp.radians(1.3972) * T  # ... referred to the J2000 equinox
+    lat = (18520 * s(F + lon - L0 + jnp.radians(1.3972) * T + (412 * s(2 * F) + 541 * s(lp)) * ARCSEC_RAD)
            - 526 * s(F - 2 * D) + 44 * s(l + F - 2 * D) - 31 * s(-l + F - 2 * D) - 25 * s(-2 * l + F)
-           - 23 * s(lp + F - 2 * D) + 21 * s(-l + F) + 11 * s(-lp + F - 2 * D)) * _ARCSEC
+           - 23 * s(lp + F - 2 * D) + 21 * s(-l + F) + 11 * s(-lp + F - 2 * D)) * ARCSEC_RAD
     c = jnp.cos
     r = (385000 - 20905 * c(l) - 3699 * c(2 * D - l) - 2956 * c(2 * D) - 570 * c(2 * l) + 246 * c(2 * l - 2 * D)
          - 205 * c(lp - 2 * D) - 171 * c(l + 2 * D) - 152 * c(l + lp - 2 * D))
@@ -113,7 +112,7 @@ class BodyTable:
 def centuries_tt(epoch, t_s):
     """Julian centuries TT from J2000 at t_s seconds after a UTC epoch (for the analytic series)."""
     tt1, tt2 = utc_to_tt(*parse_epoch(epoch))
-    return ((tt1 - J2000_JD) + tt2 + jnp.asarray(t_s) / SECONDS_PER_DAY) / 36525.0
+    return ((tt1 - J2000_JD) + tt2 + jnp.asarray(t_s) / SECONDS_PER_DAY) / DAYS_PER_JULIAN_CENTURY
 
 
 def third_body_acceleration(r_sat, r_body, mu_body):

@@ -17,7 +17,7 @@ from .._array import f64, norm
 from ..constants import EARTH, Body, body as lookup_body
 from ..earth_rotation import EarthRotation
 from ..frames import itrf_to_geodetic
-from ..time import parse_epoch
+from ..time import DEFAULT_EPOCH, parse_epoch
 from . import geopotential
 from .ephemeris import PLANETS, BodyTable, analytic_moon, analytic_sun, centuries_tt, third_body_acceleration
 from .nongravitational import (Drag, SolarRadiationPressure, drag_acceleration, exponential_density,
@@ -100,7 +100,7 @@ class ForceModel:
     """
 
     central: Body | str = EARTH
-    epoch: str = "2000-01-01T12:00:00Z"
+    epoch: str = DEFAULT_EPOCH
     gravity: str | tuple | None = None
     third_bodies: tuple = ()
     drag: object = None

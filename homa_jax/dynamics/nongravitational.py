@@ -22,11 +22,8 @@ from importlib.resources import files
 import jax.numpy as jnp
 import numpy as np
 
-from ..constants import EARTH
+from ..constants import AU_KM, EARTH, SOLAR_PRESSURE_N_M2, SUN
 
-AU_KM = 149597870.7  # IAU 2012 Resolution B2
-SOLAR_PRESSURE_N_M2 = 4.56e-6  # at 1 AU (Montenbruck & Gill 2000, eq. 3.70)
-SUN_RADIUS_KM = 696000.0
 HP_LAG_RAD = np.radians(30.0)
 
 # Vallado (2013), Table 8-4: base altitude (km), nominal density (kg/m^3), scale height (km)
@@ -124,7 +121,7 @@ def sunlit_fraction(r_sat, r_sun, occulting_radius_km=EARTH.radius):
     d = r_sun - r_sat
     dn = jnp.linalg.norm(d, axis=-1)
     rn = jnp.linalg.norm(r_sat, axis=-1)
-    a = jnp.arcsin(jnp.clip(SUN_RADIUS_KM / dn, 0.0, 1.0))        # apparent radius of the Sun
+    a = jnp.arcsin(jnp.clip(SUN.radius / dn, 0.0, 1.0))        # apparent radius of the Sun
     b = jnp.arcsin(jnp.clip(occulting_radius_km / rn, 0.0, 1.0))   # ... of the Earth
     c = jnp.arccos(jnp.clip(-jnp.sum(r_sat * d, -1) / (rn * dn), -1.0, 1.0))  # their separation
     partial = (c < a + b) & (c > jnp.abs(a - b))

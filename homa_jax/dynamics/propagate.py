@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._array import check_finite, check_last_axis, f64, is_concrete
+from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from .forces import ForceModel
 from .solvers import get_solver
 
@@ -101,12 +102,11 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
 
 class PropagationResult(NamedTuple):
     states: jax.Array     # (..., len(ts), 6); after an event the lane holds its state at the event
-    status: jax.Array     # (...,) OK, IMPACT (radius below the threshold), MAX_STEPS or FAILED
+    status: jax.Array     # (...,) Status: OK, IMPACT (radius below the threshold), MAX_STEPS or FAILED
     event_t_s: jax.Array  # (...,) time of the event, inf where none
 
 
-OK, IMPACT, MAX_STEPS, FAILED = 0, 1, 2, 3
-STATUS_NAMES = {OK: "ok", IMPACT: "impact", MAX_STEPS: "max_steps", FAILED: "failed"}
+OK, IMPACT, MAX_STEPS, FAILED = (int(s) for s in (Status.OK, Status.IMPACT, Status.MAX_STEPS, Status.FAILED))
 
 
 @partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "min_radius_km"))

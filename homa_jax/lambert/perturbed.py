@@ -7,8 +7,8 @@ miss is below `tol_km`; a lane that does not converge, or goes non-finite, is fl
 the others. Derivatives with respect to r1, r2, tof and the start time come from the implicit function
 theorem at the solution (no differentiation through the iterations).
 
-Status per lane: OK (0), NO_GUESS (1: no two-body solution to start from, e.g. a tof below the minimum
-for `revs`), NOT_CONVERGED (2: the miss is still above tol_km after max_iter steps), NON_FINITE (3).
+Status per lane (`homa_jax.Status`): OK, NO_GUESS (no two-body solution to start from, e.g. a tof below the
+minimum for `revs`), NOT_CONVERGED (the miss is still above tol_km after max_iter steps), NON_FINITE.
 v1 and v2 are NaN where the status is not OK.
 """
 from __future__ import annotations
@@ -22,12 +22,13 @@ import numpy as np
 from jax import lax
 
 from .._array import check_finite, check_last_axis, f64, is_concrete, norm
+from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from ..dynamics.flight import fly
 from ..dynamics.forces import ForceModel
 from .izzo import lambert_izzo
 
-OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = 0, 1, 2, 3
-STATUS_NAMES = {OK: "ok", NO_GUESS: "no two-body solution", NOT_CONVERGED: "not converged", NON_FINITE: "non-finite"}
+OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (Status.OK, Status.NO_GUESS, Status.NOT_CONVERGED,
+                                                            Status.NON_FINITE))
 MAX_NEWTON_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
 
 

@@ -28,6 +28,7 @@ from .._array import f64, norm
 from ..constants import EARTH, Body
 from ..dynamics.forces import ForceModel
 from ..dynamics.kepler import arc_min_radius, kepler
+from ..time import DEFAULT_EPOCH
 from ..lambert.izzo import lambert_izzo
 
 PENALTY_WEIGHT = 10.0  # (km/s of fitness) per km/s of impulse-limit excess and per 1000 km below r_min
@@ -50,7 +51,7 @@ class RendezvousProblem:
     horizon_s: float = 131700.0
     dv_max_km_s: float = 1.0
     r_min_km: float | None = None
-    epoch: str = "2024-01-01T00:00:00Z"
+    epoch: str = DEFAULT_EPOCH
     central: Body = EARTH
     max_revs: int = 1
     penalty_weight: float = PENALTY_WEIGHT

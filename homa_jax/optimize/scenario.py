@@ -10,7 +10,7 @@ import numpy as np
 from ..cases import get_case
 from ..constants import body as lookup_body
 from ..elements import coe_to_rv, validate_coe
-from ..time import parse_epoch
+from ..time import DEFAULT_EPOCH, parse_epoch
 from .problem import RendezvousProblem
 
 TOP_KEYS = {"name", "epoch", "central", "impulses", "horizon_s", "dv_max_km_s", "r_min_km", "max_revs",
@@ -38,7 +38,7 @@ OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 600, "seed": 0, "refine
 # The paper gives no impulse limit; 1.0 km/s is this project's default.
 TABLE1 = {
     "name": "HOMA Table 1 rendezvous",
-    "epoch": "2024-01-01T00:00:00Z",
+    "epoch": DEFAULT_EPOCH,
     "central": "earth",
     "impulses": 8,
     "horizon_s": 131700.0,
@@ -151,7 +151,7 @@ def scenario_from_dict(d: dict, base_dir: Path | str = ".") -> tuple[RendezvousP
     """(problem, optimizer settings) from a scenario dictionary (the TOML file's content).
 
     Orbits given as TLEs are propagated by SGP4 to the epoch; without an `epoch` key the epoch is then
-    the later of the TLE epochs (otherwise 2024-01-01T00:00:00Z). tle_file paths are relative to base_dir."""
+    the later of the TLE epochs (otherwise time.DEFAULT_EPOCH). tle_file paths are relative to base_dir."""
     _check_keys("scenario", d, TOP_KEYS)
     for part in ("chaser", "target"):
         if part not in d:
@@ -161,7 +161,7 @@ def scenario_from_dict(d: dict, base_dir: Path | str = ".") -> tuple[RendezvousP
     if any(t is not None for t in tles.values()) and central.name != "earth":
         raise ValueError("scenario: TLE orbits need central = \"earth\"")
     latest_tle = max((t for t in tles.values() if t is not None), key=lambda t: sum(t.epoch_jd()), default=None)
-    epoch = str(d.get("epoch", latest_tle.epoch_iso() if latest_tle else "2024-01-01T00:00:00Z"))
+    epoch = str(d.get("epoch", latest_tle.epoch_iso() if latest_tle else DEFAULT_EPOCH))
     parse_epoch(epoch)
     opt = dict(OPTIMIZER_DEFAULTS)
     opt_in = d.get("optimizer", {})

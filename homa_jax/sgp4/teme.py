@@ -22,10 +22,9 @@ from __future__ import annotations
 import erfa
 import numpy as np
 
-from ..earth_rotation import tt_from_utc
+from ..constants import ARCSEC_RAD, EARTH_ROTATION_TEME_RAD_S
+from ..time import utc_to_tt
 
-ARCSEC = np.pi / 648000.0
-EARTH_ROTATION_RAD_S = 7.292115146706979e-5  # Vallado 2013, Sec. 3.7 (nominal length of day)
 _GRID_DAYS = 1.0 / 32.0
 _EXACT_LIMIT = 4096  # up to this many distinct times the rotation is computed at each one
 
@@ -37,7 +36,7 @@ def _rot3(angle):
 
 
 def _teme_to_gcrf_exact(jd1, jd2):
-    tt1, tt2 = tt_from_utc(jd1, jd2)
+    tt1, tt2 = utc_to_tt(jd1, jd2)
     c = erfa.c2i06a(tt1, tt2)
     g = np.remainder(erfa.gmst82(jd1, jd2) - erfa.era00(jd1, jd2) + np.pi, 2 * np.pi) - np.pi
     return np.swapaxes(c, -1, -2) @ _rot3(g)
@@ -72,7 +71,7 @@ def teme_to_itrf(r_teme_km, v_teme_km_s, jd_utc1, jd_utc2, *, dut1_s=0.0, xp_arc
     to_pef = _rot3(erfa.gmst82(jd1, jd2))
     r_pef = np.einsum("...ij,...j->...i", to_pef, r_teme_km)
     v_pef = np.einsum("...ij,...j->...i", to_pef, v_teme_km_s)
-    v_pef = v_pef - np.cross([0.0, 0.0, EARTH_ROTATION_RAD_S], r_pef)
-    sp = erfa.sp00(*tt_from_utc(jd_utc1, jd_utc2))
-    w = erfa.pom00(np.asarray(xp_arcsec) * ARCSEC, np.asarray(yp_arcsec) * ARCSEC, sp)
+    v_pef = v_pef - np.cross([0.0, 0.0, EARTH_ROTATION_TEME_RAD_S], r_pef)
+    sp = erfa.sp00(*utc_to_tt(jd_utc1, jd_utc2))
+    w = erfa.pom00(np.asarray(xp_arcsec) * ARCSEC_RAD, np.asarray(yp_arcsec) * ARCSEC_RAD, sp)
     return np.einsum("...ij,...j->...i", w, r_pef), np.einsum("...ij,...j->...i", w, v_pef)
