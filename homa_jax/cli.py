@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .optimize.run import SEARCH_DEFAULTS
 from .time import DEFAULT_EPOCH
 
 DEFAULT_CASE = "homa-sec5.1"
@@ -61,14 +62,15 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", nargs="?", help="scenario TOML file (see examples/rendezvous_scenario.toml)")
     r.add_argument("--out", default="out/rendezvous", help="output folder (default out/rendezvous)")
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
-    r.add_argument("--population", type=int, help="candidates per generation (default 4096)")
-    r.add_argument("--generations", type=int, help="generations of differential evolution (default 600)")
-    r.add_argument("--seed", type=int, help="random seed (default 0)")
-    r.add_argument("--refine-steps", type=int, help="Adam steps of gradient refinement (default 2000)")
+    r.add_argument("--population", type=int, help=f"candidates per generation (default {SEARCH_DEFAULTS.population})")
+    r.add_argument("--generations", type=int,
+                   help=f"generations of differential evolution (default {SEARCH_DEFAULTS.generations})")
+    r.add_argument("--seed", type=int, help=f"random seed (default {SEARCH_DEFAULTS.seed})")
+    r.add_argument("--refine-steps", type=int, help=f"Adam steps of gradient refinement (default {SEARCH_DEFAULTS.refine_steps})")
     r.add_argument("--dynamics", choices=("two-body", "j2", "full"),
                    help="force model the plan is optimised and verified in (default: the scenario's [dynamics] table, "
                         "else two-body); full = 20x20 gravity, Sun, Moon, drag and SRP")
-    r.add_argument("--model-steps", type=int, help="Adam steps of the perturbed stage (default 20)")
+    r.add_argument("--model-steps", type=int, help=f"Adam steps of the perturbed stage (default {SEARCH_DEFAULTS.model_steps})")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
     r.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
                    "track (MP4 with ffmpeg, else GIF)")

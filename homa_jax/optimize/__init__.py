@@ -5,6 +5,8 @@ from .plan import Flight as Flight, fly_plan as fly_plan, verify_plan as verify_
 from .refine import refine as refine
 from .run import (
     RendezvousResult as RendezvousResult,
+    SEARCH_DEFAULTS as SEARCH_DEFAULTS,
+    SearchSettings as SearchSettings,
     grad_total_dv_wrt_times as grad_total_dv_wrt_times,
     rendezvous as rendezvous,
     total_dv_of_times as total_dv_of_times,

@@ -24,6 +24,7 @@ ONE_METRE = 1e-3  # km
 ONE_MM_S = 1e-6  # km/s
 SAMPLES_PER_ARC = 2048  # one compiled shape for every arc; about 64 s apart on a 131,700 s arc
 VERIFY_TOLERANCE = 1e-12  # rtol and atol of the adaptive integrator that reflies force-model plans
+LIMIT_RTOL, RADIUS_RTOL = 1e-9, 1e-12  # rounding allowed on the impulse limit and on r_min
 
 
 class Flight(NamedTuple):
@@ -107,8 +108,8 @@ def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:
         "times_increasing": bool(np.all(np.diff(times) > 0) and times[0] >= 0),
     }
     out["ok"] = bool(out["position_error_km"] <= ONE_METRE and out["velocity_error_km_s"] <= ONE_MM_S
-                     and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + 1e-9)
-                     and out["min_radius_km"] >= problem.r_min_km * (1 - 1e-12)
+                     and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + LIMIT_RTOL)
+                     and out["min_radius_km"] >= problem.r_min_km * (1 - RADIUS_RTOL)
                      and out["final_time_s"] <= problem.horizon_s * (1 + 1e-12) and out["times_increasing"])
     return out
 

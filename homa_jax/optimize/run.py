@@ -16,7 +16,7 @@ import numpy as np
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_init, de_run
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates, steps_for_horizon
-from .plan import Flight, fly_plan, verify_plan
+from .plan import LIMIT_RTOL, RADIUS_RTOL, Flight, fly_plan, verify_plan
 from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
@@ -24,6 +24,23 @@ REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plan
 MIN_POPULATION = 20
 MODEL_LEARNING_RATE = 5e-4  # the perturbed stage starts next to a two-body optimum: smaller Adam steps
 _evaluate = jax.jit(evaluate_plan, static_argnums=0)
+
+
+@dataclass(frozen=True)
+class SearchSettings:
+    """The optimiser's settings and their defaults, one home for `rendezvous()`, scenario files and the CLI."""
+
+    population: int = 4096     # candidates per generation
+    generations: int = 600     # generations of differential evolution
+    seed: int = 0              # random seed
+    refine_top: int = 32       # best candidates refined by gradients at the end
+    refine_steps: int = 2000   # Adam steps of the final refinement
+    memetic_steps: int = 100   # Adam steps on the elite after every chunk
+    chunk: int = 20            # generations per compiled call (and per checkpoint)
+    model_steps: int = 20      # Adam steps of the stage in the force model
+
+
+SEARCH_DEFAULTS = SearchSettings()
 
 
 @dataclass
@@ -170,9 +187,11 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     return init, advance, memetic, polish_on_one_device, shard
 
 
-def rendezvous(problem: RendezvousProblem, *, population: int = 4096, generations: int = 600, seed: int = 0,
-               refine_top: int = 32, refine_steps: int = 2000, memetic_steps: int = 100, chunk: int = 20,
-               model_steps: int = 20,
+def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.population,
+               generations: int = SEARCH_DEFAULTS.generations, seed: int = SEARCH_DEFAULTS.seed,
+               refine_top: int = SEARCH_DEFAULTS.refine_top, refine_steps: int = SEARCH_DEFAULTS.refine_steps,
+               memetic_steps: int = SEARCH_DEFAULTS.memetic_steps, chunk: int = SEARCH_DEFAULTS.chunk,
+               model_steps: int = SEARCH_DEFAULTS.model_steps,
                checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
                devices=None) -> RendezvousResult:
     """Optimise an N-impulse rendezvous.
@@ -345,7 +364,8 @@ def _progress(gen, total, problem, best_x, elapsed_s, pace_from, last_line):
     (a log) a plain line at each tenth of the run. Returns the tenth reported."""
     plan = _evaluate(problem, best_x)
     over, below = float(plan["limit_violation"]), float(plan["radius_violation"])
-    status = "feasible" if over == 0.0 and below == 0.0 else \
+    within = over <= problem.dv_max_km_s * LIMIT_RTOL and below <= problem.r_min_km * RADIUS_RTOL  # as verify_plan
+    status = "feasible" if within else \
         f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
     gen0, t0 = pace_from
     eta = f", about {(elapsed_s - t0) / (gen - gen0) * (total - gen):.0f} s left" if gen > gen0 else ""

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import tomllib
 import warnings
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ from ..constants import body as lookup_body
 from ..elements import coe_to_rv, validate_coe
 from ..time import DEFAULT_EPOCH, parse_epoch
 from .problem import RendezvousProblem
+from .run import SEARCH_DEFAULTS
 
 TOP_KEYS = {"name", "epoch", "central", "impulses", "horizon_s", "dv_max_km_s", "r_min_km", "max_revs",
             "chaser", "target", "optimizer", "dynamics"}
@@ -31,8 +33,7 @@ ORBIT_KEYS = ORBIT_KINDS | {"satellite"}  # satellite: name or catalogue number 
 TLE_EPOCH_WARNING_DAYS = 30.0  # SGP4 errors grow by about 1-3 km per day away from the element set's epoch
 OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk",
                   "model_steps"}
-OPTIMIZER_DEFAULTS = {"population": 4096, "generations": 600, "seed": 0, "refine_top": 32, "refine_steps": 2000,
-                      "memetic_steps": 100, "chunk": 20, "model_steps": 20}
+OPTIMIZER_DEFAULTS = asdict(SEARCH_DEFAULTS)  # the [optimizer] table's keys and defaults
 
 # The HOMA paper, Sec. 5.3, Table 1 (see ../shared/REFERENCES.md): 8 impulses, final time <= 131,700 s.
 # The paper gives no impulse limit; 1.0 km/s is this project's default.
