@@ -66,8 +66,9 @@ fig.tight_layout()
 fig.savefig(out / "accuracy_vs_time.png", dpi=110)
 fig2, ax2 = plt.subplots(figsize=(6, 4))
 for label, seconds, err in summary:
-    ax2.loglog(seconds * 1e3, max(err * 1e3, 1e-4), "o")
-    ax2.annotate(label, (seconds * 1e3, max(err * 1e3, 1e-4)), fontsize=7)
+    ax2.loglog(seconds * 1e3, max(err * 1e3, 1e-4), "o", label=label)  # a legend: nearby points' labels overlap
+ax2.legend(fontsize=7)
+ax2.set_title("IRIDIUM 162: accuracy against cost, one day")
 ax2.set_xlabel("computation time (ms)")
 ax2.set_ylabel("max position error over one day (m)")
 ax2.grid(alpha=0.3, which="both")

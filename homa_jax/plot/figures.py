@@ -142,6 +142,20 @@ def plot_state_history(t_s, states, labels=("chaser",), title="Position and velo
     return _finish(fig, path)
 
 
+def unwrap_breaks(deg):
+    """Angles (deg) with NaN inserted where they wrap by more than 180 deg, so lines do not cross the plot."""
+    deg = np.asarray(deg, float)
+    out = deg.copy()
+    out[1:][np.abs(np.diff(deg)) > 180.0] = np.nan
+    return out
+
+
+def continuous_deg(angle_rad):
+    """An angle in degrees without jumps at 0/360 (it may leave [0, 360) as it drifts); starts in [0, 360)."""
+    deg = np.degrees(np.unwrap(np.asarray(angle_rad, float)))
+    return deg - 360.0 * np.floor(np.nanmedian(deg) / 360.0 + 1e-9)
+
+
 def plot_element_history(t_s, coe, title="Classical elements", path=None):
     """a, e, i, RAAN, argp and true anomaly against time; coe (N, 6) in km and radians."""
     coe = np.asarray(coe)
@@ -149,8 +163,15 @@ def plot_element_history(t_s, coe, title="Classical elements", path=None):
     names = ["a (km)", "e", "i (deg)", "RAAN (deg)", "argp (deg)", "true anomaly (deg)"]
     fig, axes = plt.subplots(3, 2, figsize=(10, 7), sharex=True)
     for j, ax in enumerate(axes.T.ravel()):
-        values = coe[:, j] if j < 2 else np.degrees(coe[:, j])
+        # RAAN and argp drift through 0/360 (nearly equatorial or circular orbits): drawn continuous
+        values = coe[:, j] if j < 2 else continuous_deg(coe[:, j]) if j in (3, 4) else \
+            unwrap_breaks(np.degrees(coe[:, j])) if j == 5 else np.degrees(coe[:, j])
         ax.plot(t_h, values, lw=1.2)
+        # a constant element gets a plain axis of a readable span, not an offset like 1e-8+1.4e4
+        ax.ticklabel_format(axis="y", useOffset=False, style="plain")
+        span, mid = (1.0, 1e-4, 0.1, 0.1, 0.1, 0.0)[j], 0.5 * (np.nanmax(values) + np.nanmin(values))
+        if np.nanmax(values) - np.nanmin(values) < span:
+            ax.set_ylim(mid - span / 2, mid + span / 2)
         ax.set_ylabel(names[j])
         ax.grid(alpha=0.3)
     for ax in axes[-1]:

@@ -14,7 +14,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import _split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
+from .figures import _split_at_dateline, body_fixed_xyz, coastlines, continuous_deg, sphere_grid, unwrap_breaks
 
 FRAMES = 600  # animation frames over the whole span
 PATH_POINTS = 2500  # most samples drawn per trajectory
@@ -53,20 +53,6 @@ def _nan_list(a) -> list:
     return [None if not np.isfinite(v) else round(float(v), 6) for v in np.asarray(a, float).ravel()]
 
 
-def _unwrap_breaks(deg):
-    """Angles (deg) with NaN inserted where they wrap by more than 180 deg, so lines do not cross the plot."""
-    deg = np.asarray(deg, float)
-    out = deg.copy()
-    out[1:][np.abs(np.diff(deg)) > 180.0] = np.nan
-    return out
-
-
-def _continuous_deg(angle_rad):
-    """An angle in degrees without jumps at 0/360 (it may leave [0, 360) as it drifts); starts in [0, 360)."""
-    deg = np.degrees(np.unwrap(np.asarray(angle_rad, float)))
-    return deg - 360.0 * np.floor(np.nanmedian(deg) / 360.0 + 1e-9)
-
-
 def positions_at(track: Track, ts) -> np.ndarray:
     """(len(ts), 3) positions of a track at times ts, linear between its samples."""
     return np.stack([np.interp(ts, track.t, track.states[:, i]) for i in range(3)], 1)
@@ -93,19 +79,21 @@ def _earth_fixed_lines(radius):
     return body_fixed_xyz(clon, clat, 1.004 * radius), body_fixed_xyz(grid[:, 0], grid[:, 1], 1.004 * radius)
 
 
-def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Sequence[Track],
+def write_report_html(path: str | Path, *, title: str, epoch: str, central: Body, tracks: Sequence[Track],
                       burns: Sequence[Burn] = (), orbits: Sequence[tuple] = (), table_rows: Sequence[dict] = (),
                       summary: str = "") -> Path:
     """Write the interactive report.
 
     Args:
         path: the .html file to write.
-        title, summary: the page's heading and a line of text under it.
-        epoch: UTC epoch of the times; central: the central body.
+        title: the page's heading.
+        epoch: UTC epoch of the times.
+        central: the central body.
         tracks: the moving objects, the first one leading (its elements are plotted; the camera can follow it).
         burns: impulses drawn as arrows scaled by |dv| with a hover readout, and marked on the ground track.
         orbits: (name, states (M, 6)) reference orbits drawn as thin lines (initial and final orbits).
         table_rows: rows of the impulse table: dicts of column -> text, with a "t_s" key for linking.
+        summary: a line of text under the heading.
     """
     import plotly
     import plotly.graph_objects as go
@@ -236,8 +224,8 @@ def write_report_html(path, *, title: str, epoch: str, central: Body, tracks: Se
     coe = np.asarray(rv_to_coe(x, central.mu))
     names = ["a (km)", "e", "i (deg)", "RAAN (deg)", "arg. of perigee (deg)", "true anomaly (deg)"]
     elements = make_subplots(rows=3, cols=2, shared_xaxes=True, subplot_titles=names, vertical_spacing=0.1)
-    series = [coe[:, 0], coe[:, 1], np.degrees(coe[:, 2]), _continuous_deg(coe[:, 3]), _continuous_deg(coe[:, 4]),
-              _unwrap_breaks(np.degrees(coe[:, 5]))]
+    series = [coe[:, 0], coe[:, 1], np.degrees(coe[:, 2]), continuous_deg(coe[:, 3]), continuous_deg(coe[:, 4]),
+              unwrap_breaks(np.degrees(coe[:, 5]))]
     for k, (values, span) in enumerate(zip(series, (1.0, 1e-4, 0.1, 0.1, 0.1, None))):
         elements.add_trace(go.Scatter(x=t / 3600.0, y=values, mode="lines", line=dict(color="#ffd166", width=1.5),
                                       name=names[k], showlegend=False), row=k // 2 + 1, col=k % 2 + 1)
