@@ -14,6 +14,7 @@ from typing import NamedTuple, Sequence
 
 import erfa
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .constants import SECONDS_PER_DAY
 from .time import parse_epoch, tai_minus_utc
@@ -128,7 +129,8 @@ def _check_choice(name, value, choices):
         raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
 
 
-def write_oem(path, epoch, ts, states, object_name: str = "homa_jax object", object_id: str = "UNKNOWN",
+def write_oem(path: str | Path, epoch: str | tuple[float, float], ts: ArrayLike | Sequence[ArrayLike],
+              states: ArrayLike | Sequence[ArrayLike], object_name: str = "homa_jax object", object_id: str = "UNKNOWN",
               frame: str = "GCRF", center: str = "EARTH", format: str | None = None,
               originator: str = "homa_jax", comments: Sequence[str] = ()) -> Path:
     """Write an OEM 2.0 ephemeris of GCRF states.
@@ -198,7 +200,8 @@ def _oem_xml(header, comments, metas, segments) -> str:
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="unicode") + "\n"
 
 
-def write_opm_maneuvers(path, epoch, state0, times, dv, object_name: str = "homa_jax object",
+def write_opm_maneuvers(path: str | Path, epoch: str | tuple[float, float], state0: ArrayLike, times: ArrayLike,
+                        dv: ArrayLike, object_name: str = "homa_jax object",
                         object_id: str = "UNKNOWN", mass_kg: float = 1000.0, center: str = "EARTH",
                         originator: str = "homa_jax", comments: Sequence[str] = ()) -> Path:
     """Write an OPM 2.0 (KVN) with the initial GCRF state and one impulsive maneuver per burn.
