@@ -14,10 +14,11 @@ sub-daily tidal EOP terms (< 0.1 mas) are left out.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from importlib.resources import files
 
 import erfa
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -71,6 +72,7 @@ def gcrf_to_itrf_matrix_erfa(jd_utc1, jd_utc2):
                        yp * ARCSEC_RAD)
 
 
+@partial(jax.tree_util.register_dataclass, data_fields=["epoch", "q", "w", "dut1_s"], meta_fields=["t0_s", "step_s"])
 @dataclass(frozen=True, eq=False)
 class EarthRotation:
     """Tables of Q, W and UT1 - UTC from `start_s` to `stop_s` seconds after a UTC epoch (see module doc).

@@ -9,7 +9,7 @@ import pytest
 
 import homa_jax as hj
 from homa_jax import cli, plot
-from homa_jax.plot.figures import _split_at_dateline, coastlines
+from homa_jax.plot.figures import split_at_dateline, coastlines
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,7 +101,7 @@ def test_coastlines_are_shipped_and_plausible():
 def test_ground_track_is_broken_at_the_date_line():
     lon = np.array([170.0, 179.0, -179.0, -170.0])
     lat = np.array([0.0, 1.0, 2.0, 3.0])
-    lo, la = _split_at_dateline(lon, lat)
+    lo, la = split_at_dateline(lon, lat)
     assert np.isnan(lo[2]) and lo.size == 5 and la[3] == 2.0
 
 

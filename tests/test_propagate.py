@@ -203,3 +203,33 @@ def test_exponential_density_between_the_knots_is_vallados_formula():
 
     # Vallado (2013) Table 8-4, the 400-450 km band: rho0 = 3.725e-12 kg/m^3, H = 58.515 km
     assert float(exponential_density(425.0)) == pytest.approx(3.725e-12 * np.exp(-25.0 / 58.515), rel=1e-12)
+
+
+def test_a_model_at_another_epoch_reuses_the_compiled_programs(caplog):
+    # the tables (4x4 field at the epoch, Earth rotation, DE421 Sun and Moon) are arguments of the
+    # compiled programs, not constants in them: a new epoch compiles nothing, and gives that epoch's forces
+    import logging
+
+    import jax
+
+    def model(epoch):
+        return hj.ForceModel(gravity=(4, 4), third_bodies=("sun", "moon"), drag=hj.Drag(0.01),
+                             srp=hj.SolarRadiationPressure(0.01), epoch=epoch, table_span_days=(-0.1, 0.2))
+
+    x0 = np.array([[6878.0, 0.0, 0.0, 0.0, 5.0, 5.8], [0.0, 7200.0, 100.0, -7.4, 0.0, 0.3]])
+    ts = np.linspace(0.0, 3600.0, 3)
+    first = model("2024-03-01T00:00:00Z")
+    hj.propagate(x0, ts, first, solver="tsit5", rtol=1e-9, atol=1e-9)
+    hj.propagate_batch(x0, 3600.0, first, step_s=120.0)
+    later = [model("2024-06-01T00:00:00Z"), model("2025-01-15T12:00:00Z")]
+    with jax.log_compiles(), caplog.at_level(logging.WARNING, logger="jax"):
+        caplog.clear()
+        outs = [(hj.propagate(x0, ts, m, solver="tsit5", rtol=1e-9, atol=1e-9), hj.propagate_batch(x0, 3600.0, m, step_s=120.0))
+                for m in later]
+        assert not [r for r in caplog.records if "Finished XLA compilation" in r.getMessage()]
+    assert np.abs(np.asarray(outs[0][0]) - np.asarray(outs[1][0])).max() > 1e-3  # the epochs' forces differ
+    for m in later:  # the tables as arguments give the forces the same tables give as constants
+        y = np.asarray(outs[0][1].states[:, -1])
+        as_arguments = jax.jit(lambda m_, y_: m_.acceleration(1800.0, y_))(m, y)
+        as_constants = jax.jit(lambda y_: m.acceleration(1800.0, y_))(y)
+        np.testing.assert_allclose(as_arguments, as_constants, rtol=1e-14, atol=1e-20)

@@ -24,7 +24,7 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 from __future__ import annotations
 
 from fractions import Fraction
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import NamedTuple
 
 import diffrax
@@ -36,7 +36,7 @@ from jax import lax
 from .._array import f64
 from .._compiled import fine_bucket, pad_lanes, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status
-from .forces import ForceModel, _legendre
+from .forces import ForceModel, legendre
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
 
@@ -106,7 +106,9 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = model.params_per_lane(params, y0.shape[:1])
-    program = _compiled(model, float(h), n_steps // save_every, save_every, r_min, scheme)
+    # keyed by the model's static part: a model that differs only in its tables (its epoch) reuses the program
+    program = partial(_compiled(jax.tree_util.tree_structure(model), float(h), n_steps // save_every, save_every,
+                                r_min, scheme), model=model)
     n = y0.shape[0]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         return program(y0, params)
@@ -129,7 +131,7 @@ def _components_field(model: ForceModel):
 
     def potential(x, y, z):  # as forces.zonal_potential, on separate components
         r = jnp.sqrt(x * x + y * y + z * z)
-        p = _legendre(len(zonal) + 1, z / r)
+        p = legendre(len(zonal) + 1, z / r)
         total = sum(jn * (radius / r) ** n * p[n] for n, jn in enumerate(zonal, start=2))
         return jnp.sum(mu / r * (1.0 - total))
 
@@ -152,8 +154,8 @@ def _components_field(model: ForceModel):
 
 
 @lru_cache(maxsize=64)
-def _compiled(model, h, n_out, save_every, r_min, scheme):
-    fast = _components_field(model)
+def _compiled(structure, h, n_out, save_every, r_min, scheme):
+    fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
     adams = scheme == "adams10"
@@ -210,7 +212,7 @@ def _compiled(model, h, n_out, save_every, r_min, scheme):
         return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
 
     @jax.jit
-    def run(y0, params):
+    def run(y0, params, model):
         f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
         y = y0.T if lanes_last else y0
         status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)

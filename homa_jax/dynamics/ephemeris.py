@@ -9,7 +9,9 @@ Orbits, 2000, Sec. 3.3.2), good to about 0.1-0.3 deg, for when no ephemeris is i
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import partial
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -81,6 +83,7 @@ def de421_geocentric(name: str, jd_tt):
     return np.moveaxis(p, 0, -1), np.moveaxis(v, 0, -1) / SECONDS_PER_DAY
 
 
+@partial(jax.tree_util.register_dataclass, data_fields=["r_km", "v_km_s"], meta_fields=["name", "t0_s", "step_s"])
 @dataclass(frozen=True, eq=False)
 class BodyTable:
     """Geocentric positions/velocities of one body on a grid t0_s + k step_s (seconds from a UTC epoch)."""
@@ -111,7 +114,12 @@ class BodyTable:
 
 def centuries_tt(epoch, t_s):
     """Julian centuries TT from J2000 at t_s seconds after a UTC epoch (for the analytic series)."""
-    tt1, tt2 = utc_to_tt(*parse_epoch(epoch))
+    return centuries_after_tt(utc_to_tt(*parse_epoch(epoch)), t_s)
+
+
+def centuries_after_tt(tt0, t_s):
+    """Julian centuries TT from J2000 at t_s seconds after the TT two-part Julian date tt0 (may be traced)."""
+    tt1, tt2 = tt0
     return ((tt1 - J2000_JD) + tt2 + jnp.asarray(t_s) / SECONDS_PER_DAY) / DAYS_PER_JULIAN_CENTURY
 
 

@@ -17,9 +17,10 @@ from .._array import f64, norm
 from ..constants import EARTH, Body, body as lookup_body
 from ..earth_rotation import EarthRotation
 from ..frames import itrf_to_geodetic
-from ..time import DEFAULT_EPOCH, parse_epoch
+from ..time import DEFAULT_EPOCH, parse_epoch, utc_to_tt
 from . import geopotential
-from .ephemeris import PLANETS, BodyTable, analytic_moon, analytic_sun, centuries_tt, third_body_acceleration
+from .ephemeris import (PLANETS, BodyTable, analytic_moon, analytic_sun, centuries_after_tt,
+                        third_body_acceleration)
 from .nongravitational import (Drag, SolarRadiationPressure, drag_acceleration, exponential_density,
                                harris_priester_density, srp_acceleration)
 
@@ -32,7 +33,7 @@ def point_mass_acceleration(state, mu):
     return -mu * r / rn**3
 
 
-def _legendre(n_max, x):
+def legendre(n_max, x):
     """Legendre polynomials P_0..P_n_max at x by Bonnet's recursion."""
     p = [jnp.ones_like(x), x]
     for n in range(1, n_max):
@@ -43,7 +44,7 @@ def _legendre(n_max, x):
 def zonal_potential(r, mu, radius, zonal):
     """Non-spherical part of the potential, -mu/r * sum_n J_n (R/r)^n P_n(z/r), n = 2.. (km^2/s^2)."""
     rn = norm(r)
-    p = _legendre(len(zonal) + 1, r[..., 2] / rn)
+    p = legendre(len(zonal) + 1, r[..., 2] / rn)
     total = 0.0
     for n, jn in enumerate(zonal, start=2):
         total = total + jn * (radius / rn) ** n * p[n]
@@ -95,8 +96,9 @@ class ForceModel:
     third_bodies: any of "sun", "moon" and the planets "mercury".."neptune" (their systems' barycentres,
     DE421 only), with the indirect term, positions from `ephemeris`; drag: a `Drag`
     (Harris-Priester or exponential density, co-rotating atmosphere); srp: a `SolarRadiationPressure`
-    (conical shadow). Frozen and hashable, so that a model is a static jit argument (its tables are
-    built once, when it is made).
+    (conical shadow). Frozen and hashable. A model is a pytree: its tables (gravity coefficients at its
+    epoch, Earth rotation, ephemerides, the epoch's TT) are its leaves, built once when it is made, and
+    everything else is static, so that models that differ only in their epoch share compiled programs.
     """
 
     central: Body | str = EARTH
@@ -133,6 +135,7 @@ class ForceModel:
             raise ValueError(f"drag and srp are modelled for the Earth, not {self.central.name}")
         if self.third_bodies or self._needs_sun:
             self._build_third_bodies()
+        object.__setattr__(self, "_tt0", tuple(float(v) for v in utc_to_tt(*parse_epoch(self.epoch))))
         for term in self.extra:
             if not callable(term):
                 raise TypeError(f"extra terms must be callables f(t, state) -> acceleration, got {term!r}")
@@ -177,7 +180,7 @@ class ForceModel:
         """Geocentric GCRF position (km) of the Sun, the Moon or a planet at t seconds after the epoch."""
         if self.ephemeris == "de421":
             return self._bodies[name].position(t)
-        return (analytic_sun if name == "sun" else analytic_moon)(centuries_tt(self.epoch, t))
+        return (analytic_sun if name == "sun" else analytic_moon)(centuries_after_tt(self._tt0, t))
 
     def check_params(self, params) -> dict:
         """The traced parameters `params` (a dict, or None) as a dict, refusing names the model cannot use.
@@ -252,3 +255,27 @@ class ForceModel:
     def vector_field(self, t, y, args=None):
         """diffrax-style vector field dy/dt = [v, a] for states (..., 6); args: the traced `params`."""
         return jnp.concatenate([y[..., 3:], self.acceleration(t, y, args)], axis=-1)
+
+
+_TABLES = ("_field", "_rotation", "_bodies", "_tt0")
+_STATIC = tuple(f for f in ForceModel.__dataclass_fields__ if f != "epoch")
+
+
+def _flatten(model: ForceModel):
+    return tuple(getattr(model, name, None) for name in _TABLES), tuple(getattr(model, f) for f in _STATIC)
+
+
+def _unflatten(static, tables) -> ForceModel:
+    """A model around other tables (tracers under jit), without building them again; its epoch is known
+    only through them."""
+    model = object.__new__(ForceModel)
+    for name, value in zip(_STATIC, static):
+        object.__setattr__(model, name, value)
+    object.__setattr__(model, "epoch", None)
+    for name, value in zip(_TABLES, tables):
+        if value is not None:
+            object.__setattr__(model, name, value)
+    return model
+
+
+jax.tree_util.register_pytree_node(ForceModel, _flatten, _unflatten)

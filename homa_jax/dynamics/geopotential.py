@@ -31,7 +31,7 @@ time-variable low-degree terms evaluated at the epoch (`GravityField.at_epoch`).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 from importlib.resources import files
 
 import jax
@@ -43,6 +43,7 @@ DATA = files("homa_jax.dynamics") / "data" / "eigen6s_70.npz"
 _DAYS_PER_YEAR = 365.25
 
 
+@partial(jax.tree_util.register_dataclass, data_fields=["C", "S"], meta_fields=["mu", "radius", "name"])
 @dataclass(frozen=True, eq=False)
 class GravityField:
     """Fully normalised C_nm, S_nm (n, m <= degree, order) of a body-fixed field with its mu and radius."""
@@ -158,7 +159,7 @@ def acceleration(r_body, field: GravityField):
     u, v, t = x * inv_r, y * inv_r, z * inv_r
     t_, q_ = t[..., None], (field.radius * inv_r)[..., None]
     m = np.arange(m_max + 1, dtype=float)
-    C, S = np.asarray(field.C), np.asarray(field.S)
+    C, S = jnp.asarray(field.C), jnp.asarray(field.S)  # arrays, or tracers where the model is traced
     p0 = jnp.zeros(jnp.shape(t) + (m_max + 1,)).at[..., 0].set(1.0)
     zero = jnp.zeros_like(p0)
 

@@ -29,7 +29,7 @@ def _lane_params(model, params, lead_shape):
     return {k: v.reshape(-1) for k, v in model.params_per_lane(params, lead_shape).items()}
 
 
-@partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
+@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
 def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw):
     solver = get_solver(solver_name)
     term = diffrax.ODETerm(model.vector_field)
@@ -109,7 +109,7 @@ class PropagationResult(NamedTuple):
 OK, IMPACT, MAX_STEPS, FAILED = (int(s) for s in (Status.OK, Status.IMPACT, Status.MAX_STEPS, Status.FAILED))
 
 
-@partial(jax.jit, static_argnames=("model", "solver_name", "rtol", "atol", "max_steps", "min_radius_km"))
+@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "min_radius_km"))
 def _propagate_events(state0, ts, params, model, solver_name, rtol, atol, max_steps, min_radius_km):
     import optimistix as optx
 

@@ -62,17 +62,18 @@ def _newton(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1):
     return v, y[3:], miss
 
 
-@partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2, 3))
-def _shoot(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess):
+@partial(jax.custom_jvp, nondiff_argnums=(1, 2, 3))
+def shoot(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess):
+    """Shooting for one lane. The model's tables are arrays (traced under jit) that derivatives ignore."""
     return _newton(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess)
 
 
-@_shoot.defjvp
-def _shoot_jvp(model, steps, tol_km, max_iter, primals, tangents):
+@shoot.defjvp
+def _shoot_jvp(steps, tol_km, max_iter, primals, tangents):
     """At the solution r(v1; r1, t0, tof) = r2: J dv1 = dr2 - (dr/dr1 dr1 + dr/dt0 dt0 + dr/dtof dtof)."""
-    r1, r2, t0, tof, v1_guess = primals
-    dr1, dr2, dt0, dtof, _ = tangents
-    v1, v2, miss = _shoot(model, steps, tol_km, max_iter, *primals)
+    model, r1, r2, t0, tof, v1_guess = primals
+    _, dr1, dr2, dt0, dtof, _ = tangents
+    v1, v2, miss = shoot(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1_guess)
     v1 = lax.stop_gradient(v1)
     arrive = partial(_arrival, model, steps)
     jac = jax.jacfwd(arrive, argnums=1)(r1, v1, t0, tof)[:3]
@@ -102,9 +103,9 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
     # lanes without a guess iterate from a harmless circular-speed start and are flagged afterwards
     fallback = jnp.sqrt(mu / norm(r1, keepdims=True)) * jnp.cross(jnp.array([0.0, 0.0, 1.0]), r1) / norm(r1, keepdims=True)
     g1 = jnp.where(has_guess[..., None], g1, fallback)
-    shoot = partial(_shoot, model, int(steps), float(tol_km), int(max_iter))
+    solve = partial(shoot, model, int(steps), float(tol_km), int(max_iter))
     flat = lambda a, k: a.reshape((-1,) + a.shape[len(lead):]) if k else a.reshape(-1)
-    v1, v2, miss = jax.vmap(shoot)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
+    v1, v2, miss = jax.vmap(solve)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
     v1, v2, miss = v1.reshape(lead + (3,)), v2.reshape(lead + (3,)), miss.reshape(lead)
     finite = jnp.isfinite(miss) & jnp.all(jnp.isfinite(v1), -1) & jnp.all(jnp.isfinite(v2), -1)
     status = jnp.where(~has_guess, NO_GUESS, jnp.where(~finite, NON_FINITE, jnp.where(miss <= tol_km, OK, NOT_CONVERGED)))
@@ -112,7 +113,7 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
     return jnp.where(good, v1, jnp.nan), jnp.where(good, v2, jnp.nan), status.astype(jnp.int32), miss
 
 
-@partial(jax.jit, static_argnames=("model", "steps", "revs", "prograde", "right", "tol_km", "max_iter"))
+@partial(jax.jit, static_argnames=("steps", "revs", "prograde", "right", "tol_km", "max_iter"))
 def _solve_jit(r1, r2, tof, t0, model, steps, revs, prograde, right, tol_km, max_iter):
     v1, v2, status, _ = solve_lambert_perturbed(r1, r2, tof, model, t0, steps, revs=revs, prograde=prograde,
                                                 right=right, tol_km=tol_km, max_iter=max_iter)

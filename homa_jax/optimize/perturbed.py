@@ -18,9 +18,9 @@ import numpy as np
 
 from .._array import f64, norm
 from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
-from ..lambert.izzo import lambert_izzo
-from ..lambert.perturbed import _shoot, steps_for
-from .problem import _rtn_to_inertial, final_arc_groups
+from ..lambert import lambert_izzo
+from ..lambert.perturbed import shoot, steps_for
+from .problem import rtn_to_inertial, final_arc_groups
 
 STEP_S = 120.0  # RK8 step of the optimiser's flights at STEP_RADIUS_KM (4 mm over 36 h there in J2)
 STEP_RADIUS_KM = 7000.0
@@ -83,7 +83,7 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
     before, dvs, radius_short = [], [], []
     for k in range(n - 2):
         before.append(state)
-        dv = _rtn_to_inertial(state, dv_free[k])
+        dv = rtn_to_inertial(state, dv_free[k])
         dvs.append(dv)
         state, r_low = fly(model, state.at[3:].add(dv), times[k], times[k + 1] - times[k], steps.arcs[k])
         radius_short.append(jnp.maximum(0.0, problem.r_min_km - r_low))
@@ -91,7 +91,7 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
     target = ephemeris_at(model, eph[1], times[-1])
     r1, r2, t0, tof = state[:3], target[:3], times[-2], times[-1] - times[-2]
     guess = _cheapest_two_body_start(problem, state, target, tof)
-    v1, v2, miss = _shoot(model, steps.final, NEWTON_TOL_KM, NEWTON_MAX_ITER, r1, r2, t0, tof, guess)
+    v1, v2, miss = shoot(model, steps.final, NEWTON_TOL_KM, NEWTON_MAX_ITER, r1, r2, t0, tof, guess)
     converged = (miss <= NEWTON_TOL_KM) & jnp.all(jnp.isfinite(v1))
     v1, v2 = jnp.where(converged, v1, guess), jnp.where(converged, v2, target[3:])
     _, r_low = fly(model, jnp.concatenate([r1, v1]), t0, tof, steps.final)

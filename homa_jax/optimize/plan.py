@@ -40,7 +40,7 @@ class Flight(NamedTuple):
 
 
 @partial(jax.jit, static_argnames="mu")
-def _kepler_samples(state, t0, ts, mu):
+def kepler_samples(state, t0, ts, mu):
     return kepler(state, ts - t0, mu)
 
 
@@ -51,7 +51,7 @@ def _samples(problem, state, t0, t1, samples):
     if isinstance(problem.dynamics, ForceModel):
         xs = propagate(state, ts, problem.dynamics, t0_s=t0, rtol=VERIFY_TOLERANCE, atol=VERIFY_TOLERANCE)
     else:
-        xs = _kepler_samples(jnp.asarray(state, jnp.float64), t0, jnp.asarray(ts), problem.central.mu)
+        xs = kepler_samples(jnp.asarray(state, jnp.float64), t0, jnp.asarray(ts), problem.central.mu)
     return ts, np.asarray(xs)
 
 
@@ -86,6 +86,13 @@ def lowest_point(ts, radii) -> tuple[float, float]:
         return float(r1), float(t1)
     shift = 0.5 * h * (r0 - r2) / curvature
     return float(r1 - (r0 - r2) ** 2 / (8 * curvature)), float(t1 + shift)
+
+
+def within_limits(problem, limit_violation, radius_violation):
+    """Whether evaluated violations (km/s over the impulse limit, km below r_min) are only rounding, with
+    the tolerances of `verify_plan`; NumPy arrays or floats."""
+    return (np.asarray(limit_violation) <= problem.dv_max_km_s * LIMIT_RTOL) & \
+        (np.asarray(radius_violation) <= problem.r_min_km * RADIUS_RTOL)
 
 
 def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:

@@ -29,7 +29,7 @@ from ..constants import EARTH, Body
 from ..dynamics.forces import ForceModel
 from ..dynamics.kepler import arc_min_radius, kepler
 from ..time import DEFAULT_EPOCH
-from ..lambert.izzo import lambert_izzo
+from ..lambert import lambert_izzo
 
 PENALTY_WEIGHT = 10.0  # (km/s of fitness) per km/s of impulse-limit excess and per 1000 km below r_min
 _INVALID_DV = 1e3  # km/s standing in for a missing Lambert solution
@@ -191,7 +191,7 @@ def rtn_basis(state):
     return ur, jnp.cross(un, ur), un
 
 
-def _rtn_to_inertial(state, dv_rtn):
+def rtn_to_inertial(state, dv_rtn):
     ur, ut, un = rtn_basis(state)
     return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
 
@@ -222,7 +222,7 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
 
     def free_burn(state, burn):  # burn k of 1..N-2, then the coast to the next burn: one compiled body
         dv_rtn, dt = burn
-        dv = _rtn_to_inertial(state, dv_rtn)
+        dv = rtn_to_inertial(state, dv_rtn)
         after = state.at[3:].add(dv)
         end = kepler(after, dt, mu)
         return end, (state, dv, jnp.maximum(0.0, problem.r_min_km - arc_min_radius(after, dt, mu, end)))

@@ -12,7 +12,7 @@ from .. import __version__, ccsds
 
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .plan import _kepler_samples, dynamics_dict, dynamics_name, fly_plan, verify_plan
+from .plan import kepler_samples, dynamics_dict, dynamics_name, fly_plan, verify_plan
 from .problem import RendezvousProblem, rtn_basis
 from .run import RendezvousResult
 
@@ -242,7 +242,7 @@ def write_animations(result: RendezvousResult, out: str | Path) -> list[Path]:
 def _one_orbit(state, mu):
     state = np.asarray(state, float)
     T = float(period(rv_to_coe(state, mu)[0], mu))
-    return np.asarray(_kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
+    return np.asarray(kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
 
 
 def figures(result: RendezvousResult, out: str | Path) -> list[Path]:

@@ -16,7 +16,7 @@ import numpy as np
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_init, de_run
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates, steps_for_horizon
-from .plan import LIMIT_RTOL, RADIUS_RTOL, Flight, fly_plan, verify_plan
+from .plan import Flight, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
@@ -341,7 +341,7 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     """The cheapest candidate that passes verification, trying them by evaluated cost (those within every
     limit first); if none of the first few passes, the cheapest, marked infeasible."""
     plans = jax.tree_util.tree_map(np.asarray, evaluate_batch(jnp.asarray(xs)))
-    clean = (plans["limit_violation"] == 0) & (plans["radius_violation"] == 0) & np.isfinite(plans["total_dv"])
+    clean = within_limits(problem, plans["limit_violation"], plans["radius_violation"]) & np.isfinite(plans["total_dv"])
     if "converged" in plans:
         clean &= plans["converged"]
     order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans["total_dv"][i]))
@@ -364,8 +364,7 @@ def _progress(gen, total, problem, best_x, elapsed_s, pace_from, last_line):
     (a log) a plain line at each tenth of the run. Returns the tenth reported."""
     plan = _evaluate(problem, best_x)
     over, below = float(plan["limit_violation"]), float(plan["radius_violation"])
-    within = over <= problem.dv_max_km_s * LIMIT_RTOL and below <= problem.r_min_km * RADIUS_RTOL  # as verify_plan
-    status = "feasible" if within else \
+    status = "feasible" if within_limits(problem, over, below) else \
         f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
     gen0, t0 = pace_from
     eta = f", about {(elapsed_s - t0) / (gen - gen0) * (total - gen):.0f} s left" if gen > gen0 else ""

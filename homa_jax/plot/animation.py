@@ -11,8 +11,8 @@ from typing import Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import _split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
-from .viewer import TRACK_COLOURS, Track, _thin, itrf_to_gcrf_matrices, positions_at
+from .figures import split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
+from .viewer import TRACK_COLOURS, Track, itrf_to_gcrf_matrices, positions_at, thin_samples
 
 FRAMES = 120
 FPS = 20
@@ -56,7 +56,7 @@ def animate_3d(path, tracks: Sequence[Track], central: Body = EARTH, epoch: str 
     ax.legend(loc="upper left", fontsize=8)
     heading = fig.suptitle("", fontsize=10, animated=True)
 
-    dense = [_thin(tr.t, tr.states[:, :3]) for tr in tracks]
+    dense = [thin_samples(tr.t, tr.states[:, :3]) for tr in tracks]
 
     def draw(i):
         for (t, x), pos, trail, dot in zip(dense, positions, trails, dots):
@@ -83,7 +83,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
     lls = [tuple(np.asarray(a) for a in geodetic(pos, epoch, frames_t)[:2]) for pos in [positions_at(tr, frames_t) for tr in tracks]]
     dense = []
     for tr in tracks:
-        t, x = _thin(tr.t, tr.states[:, :3])
+        t, x = thin_samples(tr.t, tr.states[:, :3])
         dense.append((t, *(np.asarray(a) for a in geodetic(x, epoch, t)[:2])))
     fig, ax = plt.subplots(figsize=(9, 4.8))
     clon, clat = coastlines()
@@ -112,7 +112,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
     def draw(i):
         for (lat, lon), (t, dlat, dlon), trail, dot in zip(lls, dense, trails, dots):
             past = t < frames_t[i]
-            lo, la = _split_at_dateline(np.append(dlon[past], lon[i]), np.append(dlat[past], lat[i]))
+            lo, la = split_at_dateline(np.append(dlon[past], lon[i]), np.append(dlat[past], lat[i]))
             trail.set_data(lo, la)
             dot.set_data(lon[i : i + 1], lat[i : i + 1])
         if burn_t.size:

@@ -78,7 +78,7 @@ def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, po
     return _finish(fig, path)
 
 
-def _split_at_dateline(lon, lat):
+def split_at_dateline(lon, lat):
     """Insert NaN where the track jumps across +-180 deg, so it is not drawn across the map."""
     lon, lat = np.asarray(lon, float), np.asarray(lat, float)
     jumps = np.where(np.abs(np.diff(lon)) > 180.0)[0] + 1
@@ -97,7 +97,7 @@ def plot_ground_track(lat_deg, lon_deg, labels=None, markers=None, marker_sizes=
     clon, clat = coastlines()
     ax.plot(clon, clat, color="0.35", lw=0.6)
     for k, (la, lo) in enumerate(zip(lats, lons)):
-        lo_s, la_s = _split_at_dateline(lo, la)
+        lo_s, la_s = split_at_dateline(lo, la)
         line, = ax.plot(lo_s, la_s, lw=1.3, label=labels[k] if labels else None)
         ax.plot(lo_s[0], la_s[0], "o", color=line.get_color(), ms=5)
     if markers is not None:

@@ -14,7 +14,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import _split_at_dateline, body_fixed_xyz, coastlines, continuous_deg, sphere_grid, unwrap_breaks
+from .figures import split_at_dateline, body_fixed_xyz, coastlines, continuous_deg, sphere_grid, unwrap_breaks
 
 FRAMES = 600  # animation frames over the whole span
 PATH_POINTS = 2500  # most samples drawn per trajectory
@@ -40,7 +40,7 @@ class Burn(NamedTuple):
     text: str
 
 
-def _thin(t, x, n=PATH_POINTS):
+def thin_samples(t, x, n=PATH_POINTS):
     """At most n samples of a path, first and last kept."""
     if len(t) <= n:
         return t, x
@@ -127,7 +127,7 @@ def write_report_html(path: str | Path, *, title: str, epoch: str, central: Body
                                      line=dict(color=("#8d99ae", "#adb5bd")[k % 2], width=2, dash="dot")))
     for k, tr in enumerate(tracks):
         edges = [t0, *tr.breaks, t1 + 1.0]
-        path_t, path_x = _thin(tr.t, tr.states)
+        path_t, path_x = thin_samples(tr.t, tr.states)
         for j, (a, b) in enumerate(zip(edges[:-1], edges[1:])):
             m = (path_t >= a) & (path_t <= b)
             if m.sum() < 2:
@@ -188,9 +188,9 @@ def write_report_html(path: str | Path, *, title: str, epoch: str, central: Body
         ground.add_trace(go.Scatter(x=clon, y=clat, mode="lines", line=dict(color="#5c677d", width=1),
                                     hoverinfo="skip", showlegend=False))
         for k, tr in enumerate(tracks):
-            t, x = _thin(tr.t, tr.states)
+            t, x = thin_samples(tr.t, tr.states)
             lat, lon, _ = (np.asarray(a) for a in geodetic(x, epoch, t))
-            lo, la = _split_at_dateline(lon, lat)
+            lo, la = split_at_dateline(lon, lat)
             ground.add_trace(go.Scatter(x=lo, y=la, mode="lines", name=tr.name, hoverinfo="skip",
                                         line=dict(color=TRACK_COLOURS[k % len(TRACK_COLOURS)], width=1.5,
                                                   dash="solid" if k == 0 else "dot")))
@@ -220,7 +220,7 @@ def write_report_html(path: str | Path, *, title: str, epoch: str, central: Body
         figs["ground"] = ground
 
     lead = tracks[0]
-    t, x = _thin(lead.t, lead.states)
+    t, x = thin_samples(lead.t, lead.states)
     coe = np.asarray(rv_to_coe(x, central.mu))
     names = ["a (km)", "e", "i (deg)", "RAAN (deg)", "arg. of perigee (deg)", "true anomaly (deg)"]
     elements = make_subplots(rows=3, cols=2, shared_xaxes=True, subplot_titles=names, vertical_spacing=0.1)
@@ -242,7 +242,7 @@ def write_report_html(path: str | Path, *, title: str, epoch: str, central: Body
     states = make_subplots(rows=2, cols=1, shared_xaxes=True, subplot_titles=["position (km)", "velocity (km/s)"])
     comp_colours = ("#ef476f", "#06d6a0", "#118ab2")
     for k, tr in enumerate(tracks[:2]):
-        tt, xx = _thin(tr.t, tr.states)
+        tt, xx = thin_samples(tr.t, tr.states)
         for i, c in enumerate("xyz"):
             for row, off, unit in ((1, 0, ""), (2, 3, "v")):
                 states.add_trace(go.Scatter(x=tt / 3600.0, y=xx[:, off + i], mode="lines",
