@@ -156,7 +156,15 @@ class RendezvousProblem:
         v_target = np.sqrt(max(0.0, 2 * et + 2 * mu / r_low))
         return float(self._separation_km() / (v_chaser + v_target))
 
-    # ---- decoding -----------------------------------------------------------------------------
+    # ---- encoding and decoding -------------------------------------------------------------
+    def encode(self, times, dv_free_rtn):
+        """The decision vector (D,) of impulse times (N,) s and free burns 1..N-2 (N-2, 3) RTN km/s, which
+        `decode_times` and `free_impulses_rtn` decode to them (burns within the impulse limit)."""
+        times = jnp.asarray(times, jnp.float64)
+        intervals = jnp.diff(jnp.concatenate([jnp.zeros(1), times]))
+        u = jnp.asarray(dv_free_rtn, jnp.float64).reshape(-1) / self.dv_max_km_s
+        return jnp.concatenate([jnp.atleast_1d(times[-1] / self.horizon_s), intervals / times[-1], u])
+
     def decode_times(self, x):
         """Impulse times (..., N) in seconds from the epoch."""
         n = self.impulses

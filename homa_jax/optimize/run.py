@@ -74,11 +74,7 @@ def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
     if times.shape != (n,) or jnp.shape(dv_free_rtn) != (n - 2, 3):
         raise ValueError(f"expected times of shape ({n},) and free burns of shape ({n - 2}, 3), "
                          f"got {times.shape} and {jnp.shape(dv_free_rtn)}")
-    t_final = times[-1]
-    # encode the times and burns into a decision vector, then reuse the one evaluation path
-    intervals = jnp.diff(jnp.concatenate([jnp.zeros(1), times]))
-    u = jnp.asarray(dv_free_rtn, jnp.float64).reshape(-1) / problem.dv_max_km_s
-    x = jnp.concatenate([jnp.atleast_1d(t_final / problem.horizon_s), intervals / t_final, u])
+    x = problem.encode(times, dv_free_rtn)  # then the one evaluation path
     if isinstance(problem.dynamics, ForceModel):  # flown in the model, steps sized for the whole horizon
         return evaluate_plan_in_model(problem, x, steps_for_horizon(problem), ephemerides(problem))["total_dv"]
     return evaluate_plan(problem, x)["total_dv"]
