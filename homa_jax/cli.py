@@ -62,15 +62,18 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scenario", nargs="?", help="scenario TOML file (see examples/rendezvous_scenario.toml)")
     r.add_argument("--out", default="out/rendezvous", help="output folder (default out/rendezvous)")
     r.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.npz")
-    r.add_argument("--population", type=int, help=f"candidates per generation (default {SEARCH_DEFAULTS.population})")
+    r.add_argument("--population", type=int,
+                   help=f"candidates per generation (default {SEARCH_DEFAULTS.population})")
     r.add_argument("--generations", type=int,
                    help=f"generations of differential evolution (default {SEARCH_DEFAULTS.generations})")
     r.add_argument("--seed", type=int, help=f"random seed (default {SEARCH_DEFAULTS.seed})")
-    r.add_argument("--refine-steps", type=int, help=f"Adam steps of gradient refinement (default {SEARCH_DEFAULTS.refine_steps})")
+    r.add_argument("--refine-steps", type=int,
+                   help=f"Adam steps of gradient refinement (default {SEARCH_DEFAULTS.refine_steps})")
     r.add_argument("--dynamics", choices=("two-body", "j2", "full"),
                    help="force model the plan is optimised and verified in (default: the scenario's [dynamics] table, "
                         "else two-body); full = 20x20 gravity, Sun, Moon, drag and SRP")
-    r.add_argument("--model-steps", type=int, help=f"Adam steps of the perturbed stage (default {SEARCH_DEFAULTS.model_steps})")
+    r.add_argument("--model-steps", type=int,
+                   help=f"Adam steps of the perturbed stage (default {SEARCH_DEFAULTS.model_steps})")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
     r.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
                    "track (MP4 with ffmpeg, else GIF)")
@@ -246,10 +249,7 @@ def cmd_rendezvous(args) -> int:
           f"dynamics: {dynamics_name(problem.dynamics)}")
     print(f"# population {opt['population']}, {opt['generations']} generations, seed {opt['seed']}, "
           f"lower bound on total dv {problem.lower_bound_dv():.3f} km/s")
-    result = rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=opt["seed"],
-                        refine_top=opt["refine_top"], refine_steps=opt["refine_steps"],
-                        memetic_steps=opt["memetic_steps"], chunk=opt["chunk"], model_steps=opt["model_steps"],
-                        checkpoint=out / "checkpoint.npz", resume=args.resume, progress=not args.quiet)
+    result = rendezvous(problem, **opt, checkpoint=out / "checkpoint.npz", resume=args.resume, progress=not args.quiet)
     v = result.verification
     print(format_table(result))
     if result.stage:

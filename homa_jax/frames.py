@@ -11,9 +11,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._array import f64
-from .constants import ARCSEC_RAD, DAYS_PER_JULIAN_CENTURY, EARTH, J2000_JD, Body
-from .time import epoch_times, gmst, parse_epoch
-
+from .constants import ARCSEC_RAD, EARTH, Body
+from .time import epoch_times, gmst, julian_centuries, parse_epoch
 
 
 def rot1(angle):
@@ -34,7 +33,7 @@ def rot3(angle):
 
 def precession_iau1976(tt):
     """Precession matrix J2000 mean equator -> mean equator of date (Lieske et al. 1977, A&A 58)."""
-    t = ((tt[0] - J2000_JD) + tt[1]) / DAYS_PER_JULIAN_CENTURY
+    t = julian_centuries(tt)
     zeta = (2306.2181 + (0.30188 + 0.017998 * t) * t) * t * ARCSEC_RAD
     z = (2306.2181 + (1.09468 + 0.018203 * t) * t) * t * ARCSEC_RAD
     theta = (2004.3109 + (-0.42665 - 0.041833 * t) * t) * t * ARCSEC_RAD

@@ -111,10 +111,15 @@ def earth_rotation_angle(ut1_1, ut1_2):
     return jnp.mod(2 * jnp.pi * (frac + 0.7790572732640 + 0.00273781191135448 * du), 2 * jnp.pi)
 
 
+def julian_centuries(tt, t_s=0.0):
+    """Julian centuries TT from J2000 at t_s seconds after the TT two-part Julian date tt (may be traced)."""
+    return ((tt[0] - J2000_JD) + tt[1] + jnp.asarray(t_s) / SECONDS_PER_DAY) / DAYS_PER_JULIAN_CENTURY
+
+
 def gmst(ut1, tt):
     """Greenwich mean sidereal time (rad), IAU 2006 (Capitaine et al. 2003; IERS Conventions 2010 eq. 5.32).
 
     ut1, tt: two-part Julian dates."""
-    t = ((tt[0] - J2000_JD) + tt[1]) / DAYS_PER_JULIAN_CENTURY
+    t = julian_centuries(tt)
     poly_arcsec = 0.014506 + t * (4612.156534 + t * (1.3915817 + t * (-0.00000044 + t * (-0.000029956 + t * -0.0000000368))))
     return jnp.mod(earth_rotation_angle(*ut1) + poly_arcsec * ARCSEC_RAD, 2 * jnp.pi)

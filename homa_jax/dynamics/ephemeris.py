@@ -15,8 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..constants import ARCSEC_RAD, DAYS_PER_JULIAN_CENTURY, J2000_JD, SECONDS_PER_DAY
-from ..time import parse_epoch, utc_to_tt
+from ..constants import ARCSEC_RAD, SECONDS_PER_DAY
+from ..time import julian_centuries, parse_epoch, utc_to_tt
 
 STEP_S = 3 * 3600.0
 _OBLIQUITY_J2000 = np.radians(23.43929111)  # Montenbruck & Gill eq. 3.41
@@ -114,13 +114,7 @@ class BodyTable:
 
 def centuries_tt(epoch, t_s):
     """Julian centuries TT from J2000 at t_s seconds after a UTC epoch (for the analytic series)."""
-    return centuries_after_tt(utc_to_tt(*parse_epoch(epoch)), t_s)
-
-
-def centuries_after_tt(tt0, t_s):
-    """Julian centuries TT from J2000 at t_s seconds after the TT two-part Julian date tt0 (may be traced)."""
-    tt1, tt2 = tt0
-    return ((tt1 - J2000_JD) + tt2 + jnp.asarray(t_s) / SECONDS_PER_DAY) / DAYS_PER_JULIAN_CENTURY
+    return julian_centuries(utc_to_tt(*parse_epoch(epoch)), t_s)
 
 
 def third_body_acceleration(r_sat, r_body, mu_body):

@@ -17,10 +17,9 @@ from .._array import f64, norm
 from ..constants import EARTH, Body, body as lookup_body
 from ..earth_rotation import EarthRotation
 from ..frames import itrf_to_geodetic
-from ..time import DEFAULT_EPOCH, parse_epoch, utc_to_tt
+from ..time import DEFAULT_EPOCH, julian_centuries, parse_epoch, utc_to_tt
 from . import geopotential
-from .ephemeris import (PLANETS, BodyTable, analytic_moon, analytic_sun, centuries_after_tt,
-                        third_body_acceleration)
+from .ephemeris import PLANETS, BodyTable, analytic_moon, analytic_sun, third_body_acceleration
 from .nongravitational import (Drag, SolarRadiationPressure, drag_acceleration, exponential_density,
                                harris_priester_density, srp_acceleration)
 
@@ -180,7 +179,7 @@ class ForceModel:
         """Geocentric GCRF position (km) of the Sun, the Moon or a planet at t seconds after the epoch."""
         if self.ephemeris == "de421":
             return self._bodies[name].position(t)
-        return (analytic_sun if name == "sun" else analytic_moon)(centuries_after_tt(self._tt0, t))
+        return (analytic_sun if name == "sun" else analytic_moon)(julian_centuries(self._tt0, t))
 
     def check_params(self, params) -> dict:
         """The traced parameters `params` (a dict, or None) as a dict, refusing names the model cannot use.

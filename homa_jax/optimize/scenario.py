@@ -31,9 +31,8 @@ DYNAMICS_PRESETS = {
 ORBIT_KINDS = {"coe_deg", "state", "case", "tle", "tle_file"}
 ORBIT_KEYS = ORBIT_KINDS | {"satellite"}  # satellite: name or catalogue number within tle_file
 TLE_EPOCH_WARNING_DAYS = 30.0  # SGP4 errors grow by about 1-3 km per day away from the element set's epoch
-OPTIMIZER_KEYS = {"population", "generations", "seed", "refine_top", "refine_steps", "memetic_steps", "chunk",
-                  "model_steps"}
 OPTIMIZER_DEFAULTS = asdict(SEARCH_DEFAULTS)  # the [optimizer] table's keys and defaults
+OPTIMIZER_KEYS = set(OPTIMIZER_DEFAULTS)
 
 # The HOMA paper, Sec. 5.3, Table 1 (see ../shared/REFERENCES.md): 8 impulses, final time <= 131,700 s.
 # The paper gives no impulse limit; 1.0 km/s is this project's default.

@@ -11,7 +11,7 @@ from typing import Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import split_at_dateline, body_fixed_xyz, coastlines, sphere_grid
+from .figures import body_fixed_xyz, coastlines, sphere_grid, split_at_dateline
 from .viewer import TRACK_COLOURS, Track, itrf_to_gcrf_matrices, positions_at, thin_samples
 
 FRAMES = 120
@@ -80,7 +80,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
 
     t0, t1 = min(tr.t[0] for tr in tracks), max(tr.t[-1] for tr in tracks)
     frames_t = np.linspace(t0, t1, frames)
-    lls = [tuple(np.asarray(a) for a in geodetic(pos, epoch, frames_t)[:2]) for pos in [positions_at(tr, frames_t) for tr in tracks]]
+    lls = [tuple(np.asarray(a) for a in geodetic(positions_at(tr, frames_t), epoch, frames_t)[:2]) for tr in tracks]
     dense = []
     for tr in tracks:
         t, x = thin_samples(tr.t, tr.states[:, :3])
@@ -95,8 +95,7 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
         dots.append(ax.plot([], [], "o", color=colour, ms=7, mec="k", animated=True)[0])
     burn_t = np.asarray([b for b in burns], float)
     if burn_t.size:
-        blat, blon, _ = (np.asarray(a) for a in geodetic(
-            positions_at(tracks[0], burn_t), epoch, burn_t))
+        blat, blon, _ = (np.asarray(a) for a in geodetic(positions_at(tracks[0], burn_t), epoch, burn_t))
     marks = ax.scatter(np.zeros(0), np.zeros(0), s=80, facecolors="none", edgecolors="red", lw=1.5, label="impulses",
                        animated=True)
     ax.set_xlim(-180, 180)

@@ -14,7 +14,7 @@ from typing import NamedTuple, Sequence
 import numpy as np
 
 from ..constants import EARTH, Body
-from .figures import split_at_dateline, body_fixed_xyz, coastlines, continuous_deg, sphere_grid, unwrap_breaks
+from .figures import body_fixed_xyz, coastlines, continuous_deg, sphere_grid, split_at_dateline, unwrap_breaks
 
 FRAMES = 600  # animation frames over the whole span
 PATH_POINTS = 2500  # most samples drawn per trajectory
