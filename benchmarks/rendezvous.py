@@ -135,7 +135,7 @@ def homa_side():
     lo, hi = (np.asarray(b) for b in problem.bounds())
     x = jnp.asarray(np.random.default_rng(0).uniform(lo, hi, (opt["population"], problem.dimension)))
     f = jax.jit(lambda x: fitness(problem, x))
-    g = jax.jit(jax.vmap(jax.value_and_grad(lambda xi: evaluate_plan(problem, xi)["fitness"])))
+    g = jax.jit(jax.vmap(jax.value_and_grad(lambda xi: evaluate_plan(problem, xi).fitness)))
     def best(fn, *a, k=5):
         jax.block_until_ready(fn(*a))
         ts = []

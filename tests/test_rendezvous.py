@@ -16,11 +16,12 @@ import homa_jax as hj
 from homa_jax import cli
 from homa_jax.cases import get_case
 from homa_jax.optimize import RendezvousProblem, rendezvous, verify_plan
-from homa_jax.optimize.run import _evaluate as evaluate, grad_total_dv_wrt_times, total_dv_of_times
+from homa_jax.optimize import evaluate_plan, grad_total_dv_wrt_times, total_dv_of_times
 from homa_jax.optimize.scenario import TABLE1, load_scenario, scenario_from_dict
 
 MU = hj.EARTH.mu
 ROOT = Path(__file__).resolve().parents[1]
+evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
 def small_problem():
@@ -47,10 +48,10 @@ def test_verify_plan_rejects_a_wrong_plan():
     lo, hi = problem.bounds()
     x = 0.5 * (lo + hi)
     plan = jax.tree_util.tree_map(np.asarray, evaluate(problem, x))
-    assert verify_plan(problem, plan["times"], plan["dv"])["position_error_km"] < 1e-3
-    bad = plan["dv"].copy()
+    assert verify_plan(problem, plan.times, plan.dv)["position_error_km"] < 1e-3
+    bad = plan.dv.copy()
     bad[1, 0] += 1e-3  # 1 m/s off on the middle burn
-    v = verify_plan(problem, plan["times"], bad)
+    v = verify_plan(problem, plan.times, bad)
     assert not v["ok"] and v["position_error_km"] > 1.0
 
 
@@ -59,12 +60,12 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
     lo, hi = problem.bounds()
     x = lo + 0.37 * (hi - lo)
     plan = evaluate(problem, x)
-    times = np.asarray(plan["times"])
+    times = np.asarray(plan.times)
     free = np.asarray(problem.free_impulses_rtn(jnp.asarray(x)))
     x_again = problem.encode(times, free)  # decodes to the same plan (the interval weights come back normalised)
     np.testing.assert_allclose(problem.decode_times(x_again), times, rtol=1e-13)
     np.testing.assert_allclose(problem.free_impulses_rtn(x_again), free, rtol=1e-13, atol=1e-16)
-    np.testing.assert_allclose(total_dv_of_times(problem, times, free), plan["total_dv"], rtol=1e-12)
+    np.testing.assert_allclose(total_dv_of_times(problem, times, free), plan.total_dv, rtol=1e-12)
     g = np.asarray(grad_total_dv_wrt_times(problem, times, free))
     f = jax.jit(lambda t: total_dv_of_times(problem, t, free))
     h = 1e-2  # s
@@ -280,9 +281,9 @@ def test_a_plan_whose_burn_lies_below_the_surface_is_rejected():
     t3 = t2 + 2500.0
     x = np.concatenate([[t3 / problem.horizon_s], np.diff([0.0, t1, t2, t3]) / t3, [0.0, -1.0, 0.0]])
     plan = jax.tree_util.tree_map(np.asarray, evaluate(problem, x))
-    np.testing.assert_allclose(plan["times"], [t1, t2, t3], rtol=1e-12)
-    assert plan["radius_violation"] > problem.r_min_km - 6150.0 - 1.0
-    v = verify_plan(problem, plan["times"], plan["dv"])
+    np.testing.assert_allclose(plan.times, [t1, t2, t3], rtol=1e-12)
+    assert plan.radius_violation > problem.r_min_km - 6150.0 - 1.0
+    v = verify_plan(problem, plan.times, plan.dv)
     assert v["position_error_km"] < 1e-3  # the plan does reach the target ...
     assert v["min_radius_km"] < 6150.0 and not v["ok"]  # ... through the Earth
 

@@ -1,13 +1,14 @@
 """Multi-impulse rendezvous optimisation: problem, evolutionary search, gradient refinement, run loop."""
 from .de import DEState as DEState, de_init as de_init, de_run as de_run, de_step as de_step
 from .problem import RendezvousProblem as RendezvousProblem, evaluate_plan as evaluate_plan, fitness as fitness
-from .plan import Flight as Flight, fly_plan as fly_plan, verify_plan as verify_plan
-from .refine import refine as refine
-from .run import (
+from .plan import (
+    Flight as Flight,
     RendezvousResult as RendezvousResult,
-    SEARCH_DEFAULTS as SEARCH_DEFAULTS,
-    SearchSettings as SearchSettings,
+    fly_plan as fly_plan,
     grad_total_dv_wrt_times as grad_total_dv_wrt_times,
-    rendezvous as rendezvous,
     total_dv_of_times as total_dv_of_times,
+    verify_plan as verify_plan,
 )
+from .problem import PlanEvaluation as PlanEvaluation
+from .refine import refine as refine
+from .run import SEARCH_DEFAULTS as SEARCH_DEFAULTS, SearchSettings as SearchSettings, rendezvous as rendezvous

@@ -20,7 +20,7 @@ from .._array import f64, norm
 from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
 from ..lambert import lambert_izzo
 from ..lambert.perturbed import shoot, steps_for
-from .problem import rtn_to_inertial, final_arc_groups
+from .problem import PlanEvaluation, final_arc_groups, rtn_to_inertial
 
 STEP_S = 120.0  # RK8 step of the optimiser's flights at STEP_RADIUS_KM (4 mm over 36 h there in J2)
 STEP_RADIUS_KM = 7000.0
@@ -47,7 +47,7 @@ def steps_for_candidates(problem, plans) -> ModelSteps:
     """Steps sized for candidates whose two-body plans (`evaluate_plan`, batched over K) are given, with room
     for the arcs to grow: each arc's step is STEP_S scaled by (perigee radius / STEP_RADIUS_KM)^1.5, the
     time scale of its fastest part."""
-    times, before, dv = (np.asarray(plans[k]) for k in ("times", "states_before", "dv"))
+    times, before, dv = (np.asarray(a) for a in (plans.times, plans.states_before, plans.dv))
     after = before[:, :-1].copy()
     after[..., 3:] += dv[:, :-1]
     mu = problem.central.mu
@@ -72,7 +72,7 @@ def ephemerides(problem) -> tuple[Ephemeris, Ephemeris]:
 def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None):
     """As `problem.evaluate_plan`, flown in problem.dynamics (one candidate x (D,); vmap for populations).
 
-    Adds `final_miss_km` (the shooting's miss at the target) and `converged`; a candidate whose final arc
+    The `PlanEvaluation` has `final_miss_km` (the shooting's miss at the target) and `converged`; a candidate whose final arc
     does not converge gets the fitness of a missing Lambert solution."""
     model, n = problem.dynamics, problem.impulses
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
@@ -105,9 +105,8 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
     radius_violation = jnp.max(jnp.stack(radius_short))
     fitness = total + weight * (limit_violation + radius_violation / 1000.0)
     fitness = jnp.where(converged & jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
-    return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
-                limit_violation=limit_violation, radius_violation=radius_violation,
-                states_before=jnp.stack(before), final_miss_km=miss, converged=converged)
+    return PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation, jnp.stack(before),
+                          final_miss_km=miss, converged=converged)
 
 
 def _cheapest_two_body_start(problem, state, target, tof):

@@ -1,4 +1,5 @@
-"""An impulse plan flown independently of how it was found: trajectories, states at burns, verification.
+"""An impulse plan: the result type, its total delta-v as a differentiable function of the impulse times,
+and the plan flown independently of how it was found (trajectories, states at burns, verification).
 
 `fly_plan` applies the burns to the chaser and flies it, and the target beside it, in the problem's
 dynamics with an integrator other than the optimiser's: `kepler` for two-body problems, adaptive Dopri8
@@ -9,6 +10,7 @@ the three samples around the lowest).
 """
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from functools import partial
 from typing import NamedTuple
 
@@ -19,6 +21,8 @@ import numpy as np
 from ..dynamics.forces import ForceModel
 from ..dynamics.kepler import kepler
 from ..dynamics.propagate import propagate
+from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_horizon
+from .problem import RendezvousProblem, evaluate_plan
 
 ONE_METRE = 1e-3  # km
 ONE_MM_S = 1e-6  # km/s
@@ -37,6 +41,49 @@ class Flight(NamedTuple):
     final: np.ndarray
     target: np.ndarray
     target_arcs: list
+
+
+@dataclass
+class RendezvousResult:
+    """An impulse plan: times (N,) s from the epoch, dv (N, 3) km/s inertial, total_dv km/s, and checks."""
+
+    problem: RendezvousProblem
+    x: np.ndarray
+    times: np.ndarray
+    dv: np.ndarray
+    total_dv: float
+    feasible: bool
+    verification: dict
+    history: list = field(default_factory=list)  # (generation, best fitness, seconds)
+    evaluations: int = 0
+    seconds: float = 0.0
+    flight: Flight | None = None  # the plan flown by `fly_plan`, as verified
+    stage: dict = field(default_factory=dict)  # the perturbed stage: two-body start, its miss in the model, time
+    settings: dict = field(default_factory=dict)  # the optimiser settings of the run, seed included
+
+
+@partial(jax.jit, static_argnames="problem")
+def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
+    """Total delta-v (km/s) of the plan with impulse times (N,) and free burns 1..N-2 (N-2, 3) in RTN km/s.
+
+    Pure and differentiable: `jax.grad(total_dv_of_times, argnums=1)` gives d(total dv)/d(times). The final
+    Lambert arc is the cheapest option at these times, as in the optimiser; for a problem in a force model
+    every arc is flown in it and the final arc shot to the target there."""
+    times = jnp.asarray(times, jnp.float64)
+    n = problem.impulses
+    if times.shape != (n,) or jnp.shape(dv_free_rtn) != (n - 2, 3):
+        raise ValueError(f"expected times of shape ({n},) and free burns of shape ({n - 2}, 3), "
+                         f"got {times.shape} and {jnp.shape(dv_free_rtn)}")
+    x = problem.encode(times, dv_free_rtn)  # then the one evaluation path
+    if isinstance(problem.dynamics, ForceModel):  # flown in the model, steps sized for the whole horizon
+        return evaluate_plan_in_model(problem, x, steps_for_horizon(problem), ephemerides(problem)).total_dv
+    return evaluate_plan(problem, x).total_dv
+
+
+@partial(jax.jit, static_argnames="problem")
+def grad_total_dv_wrt_times(problem: RendezvousProblem, times, dv_free_rtn):
+    """d(total delta-v)/d(impulse times), (N,) in (km/s)/s, burns 1..N-2 held fixed in the RTN frame."""
+    return jax.grad(total_dv_of_times, argnums=1)(problem, jnp.asarray(times, jnp.float64), dv_free_rtn)
 
 
 @partial(jax.jit, static_argnames="mu")

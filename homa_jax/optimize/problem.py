@@ -19,6 +19,7 @@ Units everywhere: km, s, km/s. The two Lambert-determined burns carry the impuls
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -204,6 +205,28 @@ def rtn_to_inertial(state, dv_rtn):
     return dv_rtn[..., 0:1] * ur + dv_rtn[..., 1:2] * ut + dv_rtn[..., 2:3] * un
 
 
+class PlanEvaluation(NamedTuple):
+    """One candidate evaluated (a pytree: batched under vmap). Times (N,) s from the epoch, dv (N, 3) km/s
+    inertial, dv_norm (N,), total_dv km/s, fitness (total_dv + penalties), limit_violation (km/s over the
+    impulse limit, summed), radius_violation (km below r_min, the worst arc), states_before (N, 6) the
+    chaser just before each burn. Two-body plans say which final arc was chosen (final_revs, final_right,
+    final_prograde); plans flown in a force model give the shooting's final_miss_km and converged."""
+
+    times: jax.Array
+    dv: jax.Array
+    dv_norm: jax.Array
+    total_dv: jax.Array
+    fitness: jax.Array
+    limit_violation: jax.Array
+    radius_violation: jax.Array
+    states_before: jax.Array
+    final_revs: jax.Array | None = None
+    final_right: jax.Array | None = None
+    final_prograde: jax.Array | None = None
+    final_miss_km: jax.Array | None = None
+    converged: jax.Array | None = None
+
+
 def final_arc_groups(max_revs: int) -> list:
     """The options of the final Lambert arc grouped by revolutions: [(revs, [(right branch, prograde), ...])]."""
     groups = [(0, [(False, True), (False, False)])]
@@ -211,12 +234,9 @@ def final_arc_groups(max_revs: int) -> list:
 
 
 def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
-    """Everything about one decoded candidate (x of shape (D,); vmap for populations).
-
-    Returns a dict: times (N,), dv (N, 3) inertial km/s, dv_norm (N,), total_dv, radius_violation (km below r_min),
-    limit_violation (km/s), fitness (total_dv + penalties), states_before (N, 6) at each burn, revs and
-    right-branch index of the chosen final arc. penalty_weight overrides the problem's (refinement uses a
-    stiffer one so that it ends feasible)."""
+    """Everything about one decoded candidate (x of shape (D,); vmap for populations), as a `PlanEvaluation`
+    with the chosen final arc's revolutions, branch and direction. penalty_weight overrides the problem's
+    (refinement uses a stiffer one so that it ends feasible)."""
     mu = problem.central.mu
     n = problem.impulses
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
@@ -273,15 +293,14 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
     option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
     option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
-    return dict(times=times, dv=dv, dv_norm=dv_norm, total_dv=total, fitness=fitness,
-                limit_violation=limit_violation, radius_violation=radius_violation,
-                states_before=jnp.concatenate([before_free, jnp.stack([state, jnp.concatenate([r2, v2])])]),
-                final_revs=option_revs[best], final_right=option_right[best],
-                final_prograde=option_prograde[best])
+    return PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation,
+                          jnp.concatenate([before_free, jnp.stack([state, jnp.concatenate([r2, v2])])]),
+                          final_revs=option_revs[best], final_right=option_right[best],
+                          final_prograde=option_prograde[best])
 
 
 def fitness(problem: RendezvousProblem, x):
     """Penalised total delta-v (km/s) of decision vectors x (..., D)."""
-    f = lambda xi: evaluate_plan(problem, xi)["fitness"]
+    f = lambda xi: evaluate_plan(problem, xi).fitness
     flat = jnp.reshape(f64(x), (-1, problem.dimension))
     return jax.vmap(f)(flat).reshape(jnp.shape(x)[:-1])

@@ -12,9 +12,8 @@ from .. import __version__, ccsds
 
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .plan import kepler_samples, dynamics_dict, dynamics_name, fly_plan, verify_plan
+from .plan import RendezvousResult, dynamics_dict, dynamics_name, fly_plan, kepler_samples, verify_plan
 from .problem import RendezvousProblem, rtn_basis
-from .run import RendezvousResult
 
 
 def impulse_table(result: RendezvousResult) -> list[dict]:
@@ -175,7 +174,10 @@ def _version_tuple(text) -> tuple:
 
 
 def _flight(result):
-    return result.flight if result.flight is not None else fly_plan(result.problem, result.times, result.dv)
+    """The plan flown, once: kept on the result for every later table, figure and file."""
+    if result.flight is None:
+        result.flight = fly_plan(result.problem, result.times, result.dv)
+    return result.flight
 
 
 def _states_at_impulses(result):

@@ -5,7 +5,7 @@ import json
 import sys
 import time
 import warnings
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from functools import lru_cache, partial
 from pathlib import Path
 
@@ -15,8 +15,8 @@ import numpy as np
 
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_init, de_run
-from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates, steps_for_horizon
-from .plan import Flight, fly_plan, verify_plan, within_limits
+from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
+from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan, fitness
 from .refine import refine
 
@@ -41,49 +41,6 @@ class SearchSettings:
 
 
 SEARCH_DEFAULTS = SearchSettings()
-
-
-@dataclass
-class RendezvousResult:
-    """An impulse plan: times (N,) s from the epoch, dv (N, 3) km/s inertial, total_dv km/s, and checks."""
-
-    problem: RendezvousProblem
-    x: np.ndarray
-    times: np.ndarray
-    dv: np.ndarray
-    total_dv: float
-    feasible: bool
-    verification: dict
-    history: list = field(default_factory=list)  # (generation, best fitness, seconds)
-    evaluations: int = 0
-    seconds: float = 0.0
-    flight: Flight | None = None  # the plan flown by `fly_plan`, as verified
-    stage: dict = field(default_factory=dict)  # the perturbed stage: two-body start, its miss in the model, time
-    settings: dict = field(default_factory=dict)  # the optimiser settings of the run, seed included
-
-
-@partial(jax.jit, static_argnames="problem")
-def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):
-    """Total delta-v (km/s) of the plan with impulse times (N,) and free burns 1..N-2 (N-2, 3) in RTN km/s.
-
-    Pure and differentiable: `jax.grad(total_dv_of_times, argnums=1)` gives d(total dv)/d(times). The final
-    Lambert arc is the cheapest option at these times, as in the optimiser; for a problem in a force model
-    every arc is flown in it and the final arc shot to the target there."""
-    times = jnp.asarray(times, jnp.float64)
-    n = problem.impulses
-    if times.shape != (n,) or jnp.shape(dv_free_rtn) != (n - 2, 3):
-        raise ValueError(f"expected times of shape ({n},) and free burns of shape ({n - 2}, 3), "
-                         f"got {times.shape} and {jnp.shape(dv_free_rtn)}")
-    x = problem.encode(times, dv_free_rtn)  # then the one evaluation path
-    if isinstance(problem.dynamics, ForceModel):  # flown in the model, steps sized for the whole horizon
-        return evaluate_plan_in_model(problem, x, steps_for_horizon(problem), ephemerides(problem))["total_dv"]
-    return evaluate_plan(problem, x)["total_dv"]
-
-
-@partial(jax.jit, static_argnames="problem")
-def grad_total_dv_wrt_times(problem: RendezvousProblem, times, dv_free_rtn):
-    """d(total delta-v)/d(impulse times), (N,) in (km/s)/s, burns 1..N-2 held fixed in the RTN frame."""
-    return jax.grad(total_dv_of_times, argnums=1)(problem, jnp.asarray(times, jnp.float64), dv_free_rtn)
 
 
 def _population_sharding(devices):
@@ -141,7 +98,7 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
     fit_fn = partial(fitness, problem)
     refine_fn = partial(evaluate_plan, problem, penalty_weight=REFINE_PENALTY_WEIGHT)
-    fit_refine = lambda xi: refine_fn(xi)["fitness"]
+    fit_refine = lambda xi: refine_fn(xi).fitness
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
 
     @jax.jit
@@ -298,7 +255,7 @@ def _evaluate_batch(problem):
     line compiles anyway."""
     def evaluate(xs):
         plans = [jax.tree_util.tree_map(np.asarray, _evaluate(problem, x)) for x in xs]
-        return {k: np.stack([p[k] for p in plans]) for k in plans[0]}
+        return jax.tree_util.tree_map(lambda *a: np.stack(a), *plans)
     return evaluate
 
 
@@ -314,7 +271,7 @@ def _model_refiner(problem, steps, shape):
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
 
     def run(x, eph, n):
-        one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT)["fitness"]
+        one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
     t0 = time.perf_counter()
@@ -337,16 +294,16 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     """The cheapest candidate that passes verification, trying them by evaluated cost (those within every
     limit first); if none of the first few passes, the cheapest, marked infeasible."""
     plans = jax.tree_util.tree_map(np.asarray, evaluate_batch(jnp.asarray(xs)))
-    clean = within_limits(problem, plans["limit_violation"], plans["radius_violation"]) & np.isfinite(plans["total_dv"])
-    if "converged" in plans:
-        clean &= plans["converged"]
-    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans["total_dv"][i]))
+    clean = within_limits(problem, plans.limit_violation, plans.radius_violation) & np.isfinite(plans.total_dv)
+    if plans.converged is not None:
+        clean &= plans.converged
+    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))
     tried = []
     for i in order[:verify_at_most]:
-        times, dv = plans["times"][i], plans["dv"][i]
+        times, dv = plans.times[i], plans.dv[i]
         flight = fly_plan(problem, times, dv)
         check = verify_plan(problem, times, dv, flight)
-        tried.append(RendezvousResult(problem, xs[i], times, dv, float(plans["total_dv"][i]), bool(check["ok"]),
+        tried.append(RendezvousResult(problem, xs[i], times, dv, float(plans.total_dv[i]), bool(check["ok"]),
                                       check, flight=flight))
         if check["ok"]:
             return tried[-1]
@@ -359,12 +316,12 @@ def _progress(gen, total, problem, best_x, elapsed_s, pace_from, last_line):
     includes compilation), an estimate of the rest. On a terminal one line redrawn in place; otherwise
     (a log) a plain line at each tenth of the run. Returns the tenth reported."""
     plan = _evaluate(problem, best_x)
-    over, below = float(plan["limit_violation"]), float(plan["radius_violation"])
+    over, below = float(plan.limit_violation), float(plan.radius_violation)
     status = "feasible" if within_limits(problem, over, below) else \
         f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
     gen0, t0 = pace_from
     eta = f", about {(elapsed_s - t0) / (gen - gen0) * (total - gen):.0f} s left" if gen > gen0 else ""
-    text = f"generation {gen}/{total}  best {float(plan['total_dv']):.4f} km/s {status}  {elapsed_s:.0f} s{eta}"
+    text = f"generation {gen}/{total}  best {float(plan.total_dv):.4f} km/s {status}  {elapsed_s:.0f} s{eta}"
     if sys.stderr.isatty():
         width = 30
         bar = int(width * gen / max(total, 1))
