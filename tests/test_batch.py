@@ -78,10 +78,10 @@ def test_state_transition_matrix_through_the_batch_matches_kepler():
     def final(x):
         return propagate_batch(x, 3000.0, hj.ForceModel(), step_s=30.0, save_every=100).states[:, -1]
 
-    jac = jax.jacfwd(lambda x: final(x).ravel())(jnp.asarray(x0)).reshape(3, 6, 3, 6)
+    jac = jax.jit(jax.jacfwd(lambda x: final(x).ravel()))(jnp.asarray(x0)).reshape(3, 6, 3, 6)
+    stms = jax.jit(jax.vmap(jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))))(jnp.asarray(x0))
     for i in range(3):
-        stm = jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))(jnp.asarray(x0[i]))
-        np.testing.assert_allclose(np.asarray(jac[i, :, i, :]), np.asarray(stm), rtol=1e-7, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(jac[i, :, i, :]), np.asarray(stms[i]), rtol=1e-7, atol=1e-9)
 
 
 def test_adaptive_propagation_with_an_impact_event_reports_each_lane():

@@ -162,20 +162,22 @@ def test_planets_from_de421_lie_on_their_known_orbits_and_need_de421():
 
 
 def test_harris_priester_density_matches_orekit_and_shadow_is_continuous():
-    from homa_jax.dynamics.nongravitational import (exponential_density, harris_priester_density,
-                                                    sunlit_fraction)
+    from homa_jax.dynamics.nongravitational import exponential_density, harris_priester_density
+    from homa_jax.dynamics.nongravitational import sunlit_fraction as shadow
 
     d = np.load(DATA / "orekit_geopotential.npz")
     s = d["hp_density_samples"]
     er = EarthRotation.build("2024-03-01T00:00:00Z", -3600.0, 90000.0)
-    r_itrf = np.einsum("nij,nj->ni", np.asarray(er.matrix(s[:, 0])), s[:, 1:4])
-    altitude = hj.frames.itrf_to_geodetic(r_itrf)[2]
+    r_itrf = np.einsum("nij,nj->ni", np.asarray(jax.jit(er.matrix)(s[:, 0])), s[:, 1:4])
+    altitude = jax.jit(hj.frames.itrf_to_geodetic)(r_itrf)[2]
     model = hj.ForceModel(third_bodies=("sun",), epoch="2024-03-01T00:00:00Z", table_span_days=(-0.1, 1.1))
-    rho = harris_priester_density(altitude, s[:, 1:4], model.body_position("sun", s[:, 0]), 4.0)
+    sun_at_samples = jax.jit(model.body_position, static_argnums=0)("sun", s[:, 0])
+    rho = jax.jit(harris_priester_density)(altitude, s[:, 1:4], sun_at_samples, 4.0)
     np.testing.assert_allclose(np.asarray(rho), s[:, 4], rtol=1e-3)
-    np.testing.assert_allclose(exponential_density(jnp.array([400.0, 0.0])), [3.725e-12, 1.225], rtol=1e-12)
+    np.testing.assert_allclose(jax.jit(exponential_density)(jnp.array([400.0, 0.0])), [3.725e-12, 1.225], rtol=1e-12)
     # shadow: full light on the day side, none at the centre of the umbra, a continuous penumbra between
     sun = jnp.array([1.496e8, 0.0, 0.0])
+    sunlit_fraction = jax.jit(shadow)
     assert float(sunlit_fraction(jnp.array([7000.0, 0.0, 0.0]), sun)) == 1.0
     assert float(sunlit_fraction(jnp.array([-7000.0, 0.0, 0.0]), sun)) == 0.0
     z = jnp.linspace(6300.0, 6460.0, 400)

@@ -8,10 +8,15 @@ import pytest
 
 import homa_jax as hj
 from conftest import ONE_MM_S
+from homa_jax.lambert import izzo, lambert_izzo
 
 MU = 398600.4418
 # pykep 3.0.1 solutions (tests/data/README.md): 10,000 random geometries, then 5,000 with transfer angles
 # within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
+# the solver's pieces jitted as the solver uses them: one program per call shape, not one per eager operation
+tof_jit = jax.jit(izzo.time_of_flight, static_argnums=2)
+tmin_jit = jax.jit(izzo.minimum_time_of_flight, static_argnums=1)
+
 DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
 # lambda over [-1, 1], with steps down to 1e-12 from both ends (transfer angles near 360 and 0 degrees)
 LAMBDA_GRID = np.concatenate([[-1.0], -1 + 10.0 ** -np.arange(1, 13), np.linspace(-0.99, 0.99, 199),
@@ -107,33 +112,41 @@ def test_kepler_round_trip_lands_on_r2(pykep_reference):
     assert not missed.any(), f"options {np.unique(option[missed])} miss r2"
 
 
-def _fd_jacobian(f, x, h):
-    cols = []
-    for j in range(x.size):
-        e = np.zeros_like(x)
-        e.flat[j] = h
-        cols.append((np.asarray(f(x + e)) - np.asarray(f(x - e))) / (2 * h))
-    return np.stack(cols, -1)
-
-
 @pytest.mark.parametrize("revs, branch, prograde", [(0, "left", True), (0, "left", False), (1, "left", True),
                                                     (1, "right", True), (2, "right", False)])
 def test_gradients_against_central_differences(revs, branch, prograde):
     r1, r2 = np.array([7000.0, 1000.0, -500.0]), np.array([-20000.0, 30000.0, 4000.0])
     tof = 86400.0 * (0.6 + revs)  # solvable for each revs
-    @jax.jit
+
     def v(r1_, r2_, t_):
         return jnp.concatenate(hj.lambert(r1_, r2_, t_, MU, revs=revs, branch=branch, prograde=prograde))
-    assert np.all(np.isfinite(v(r1, r2, tof)))
-    J1, J2, Jt = (np.asarray(j) for j in jax.jacfwd(v, argnums=(0, 1, 2))(r1, r2, tof))
-    R1, R2, Rt = (np.asarray(j) for j in jax.jacrev(v, argnums=(0, 1, 2))(r1, r2, tof))
-    for fwd, rev in ((J1, R1), (J2, R2), (Jt, Rt)):
-        np.testing.assert_allclose(fwd, rev, rtol=1e-10, atol=1e-14)
-    f1 = _fd_jacobian(lambda x: v(x, r2, tof), r1, 1e-2)
-    f2 = _fd_jacobian(lambda x: v(r1, x, tof), r2, 1e-2)
-    ft = _fd_jacobian(lambda x: v(r1, r2, x[0]), np.array([tof]), 1e-1)[:, 0]
-    for ad, fd in ((J1, f1), (J2, f2), (Jt, ft)):
-        np.testing.assert_allclose(ad, fd, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
+
+    # central differences: every component of r1 and r2 moved by 10 m and tof by 0.1 s, both signs
+    steps = [(0, j, 1e-2) for j in range(3)] + [(1, j, 1e-2) for j in range(3)] + [(2, None, 1e-1)]
+    shifted = []
+    for sign in (1.0, -1.0):
+        for k, j, h in steps:
+            a = [np.copy(r1), np.copy(r2), np.array(tof)]
+            if j is None:
+                a[k] = a[k] + sign * h
+            else:
+                a[k][j] += sign * h
+            shifted.append(a)
+    stacks = [np.stack([a[k] for a in shifted]) for k in range(3)]
+
+    @jax.jit  # one program for the values, both modes and the differences
+    def derivatives(r1_, r2_, t_, stacks_):
+        return (v(r1_, r2_, t_), jax.jacfwd(v, argnums=(0, 1, 2))(r1_, r2_, t_),
+                jax.jacrev(v, argnums=(0, 1, 2))(r1_, r2_, t_), jax.vmap(v)(*stacks_))
+
+    value, fwd, rev, f = (jax.tree_util.tree_map(np.asarray, a) for a in derivatives(r1, r2, tof, stacks))
+    assert np.all(np.isfinite(value))
+    for J, R in zip(fwd, rev):
+        np.testing.assert_allclose(J, R, rtol=1e-10, atol=1e-14)
+    f = f.reshape(2, len(steps), -1)
+    fd = np.stack([(f[0, m] - f[1, m]) / (2 * h) for m, (_, _, h) in enumerate(steps)], -1)
+    for ad, cols in zip(fwd, (fd[:, 0:3], fd[:, 3:6], fd[:, 6])):
+        np.testing.assert_allclose(ad, cols, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
 
 
 def test_psi_is_arccos_and_arccosh_to_the_last_bits():
@@ -147,10 +160,10 @@ def test_psi_is_arccos_and_arccosh_to_the_last_bits():
     hyp_z = np.concatenate([1 + 10 ** rng.uniform(-12, 0, 10000), 10 ** rng.uniform(0, 8, 10000)])
     for z, ell, ref in ((ell_z, True, np.arccos(ell_z)), (hyp_z, False, np.arccosh(hyp_z))):
         w = np.sqrt(np.abs((1 - z) * (1 + z)))
-        got = np.asarray(_psi(jnp.asarray(z), jnp.asarray(w), ell))
+        got = np.asarray(jax.jit(_psi)(jnp.asarray(z), jnp.asarray(w), ell))
         assert np.max(np.abs(got - ref) / ref) < 1e-15
     # the ends exactly: arccos(1) = 0, arccos(-1) = pi (it once returned 0 there), arccosh(1) = 0
-    ends = np.asarray(_psi(jnp.array([1.0, -1.0, 1.0]), jnp.zeros(3), jnp.array([True, True, False])))
+    ends = np.asarray(jax.jit(_psi)(jnp.array([1.0, -1.0, 1.0]), jnp.zeros(3), jnp.array([True, True, False])))
     np.testing.assert_array_equal(ends, [0.0, np.pi, 0.0])
 
 
@@ -159,12 +172,12 @@ def test_zero_revolution_root_is_found_everywhere():
     # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
     # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
     # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
-    from homa_jax.lambert.izzo import _root, time_of_flight
+    from homa_jax.lambert.izzo import _root
 
     lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
     x, converged = jax.jit(lambda a, b: _root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
     assert bool(jnp.all(converged))
-    residual = jnp.abs(time_of_flight(x, lam, 0) / T - 1)
+    residual = jnp.abs(tof_jit(x, lam, 0) / T - 1)
     assert float(jnp.max(residual)) < 1e-9
 
 
@@ -187,7 +200,7 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
     assert int(known.sum()) > 5000
     for x, ok in ((x_left, ok_left), (x_right, ok_right)):
         assert bool(jnp.all(ok | ~known))
-        assert float(jnp.max(jnp.where(known, jnp.abs(time_of_flight(x, lam, revs) / T - 1), 0.0))) < 1e-9
+        assert float(jnp.max(jnp.where(known, jnp.abs(tof_jit(x, lam, revs) / T - 1), 0.0))) < 1e-9
     assert bool(jnp.all(jnp.where(known, (x_left < x_min) & (x_min < x_right), True)))
 
 
@@ -212,7 +225,7 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
     T, x_min, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, jnp.asarray(factor))
     for x, ok in ((x_left, ok_left), (x_right, ok_right)):
         assert bool(jnp.all(ok))
-        assert float(jnp.max(jnp.abs(time_of_flight(x, lam, revs) / T - 1))) < 1e-9
+        assert float(jnp.max(jnp.abs(tof_jit(x, lam, revs) / T - 1))) < 1e-9
     assert bool(jnp.all((x_left <= x_min) & (x_min <= x_right)))
 
 
@@ -237,12 +250,10 @@ def test_battin_polynomial_is_the_hypergeometric_series():
 def test_minimum_time_of_flight_is_the_minimum(revs):
     # against a brute-force minimum over a grid of x, for lambda over (-1, 1) and densely near -1, where
     # Halley's first step from x = 0 used to overshoot to the edge (and the solver then saw no solution)
-    from homa_jax.lambert.izzo import minimum_time_of_flight, time_of_flight
-
     lam = np.concatenate([np.linspace(-0.9999, 0.9999, 120), np.linspace(-0.9999, -0.98, 80)])
     x_grid = np.linspace(-0.999, 0.999, 4001)
-    t_grid = np.asarray(time_of_flight(jnp.asarray(x_grid)[None, :], jnp.asarray(lam)[:, None], revs)).min(axis=1)
-    _, t_min = minimum_time_of_flight(jnp.asarray(lam), revs)
+    t_grid = np.asarray(tof_jit(jnp.asarray(x_grid)[None, :], jnp.asarray(lam)[:, None], revs)).min(axis=1)
+    _, t_min = tmin_jit(jnp.asarray(lam), revs)
     t_min = np.asarray(t_min)
     assert np.all(t_min <= t_grid * (1 + 1e-13))  # at least as low as every grid point
     assert np.all(t_min >= t_grid * (1 - 1e-6))  # and the grid (spacing 5e-4) comes within 1e-6 of it
@@ -251,8 +262,6 @@ def test_minimum_time_of_flight_is_the_minimum(revs):
 def test_multirev_with_lambda_near_minus_one_is_solved():
     # r2 1.15 degrees behind r1: a 358.85-degree prograde transfer, lambda = -0.990. pykep finds both
     # 1-revolution solutions at 1.02 T_min; both must exist here and land on r2
-    from homa_jax.lambert.izzo import minimum_time_of_flight
-
     mu, r = 398600.4418, 7000.0
     d = np.radians(-1.15)
     r1, r2 = np.array([r, 0.0, 0.0]), r * np.array([np.cos(d), np.sin(d), 0.0])
@@ -260,7 +269,7 @@ def test_multirev_with_lambda_near_minus_one_is_solved():
     s = (2 * r + c) / 2
     lam = -np.sqrt(1 - c / s)
     assert -0.991 < lam < -0.989
-    tof = 1.02 * float(minimum_time_of_flight(jnp.asarray(lam), 1)[1]) / np.sqrt(2 * mu / s**3)
+    tof = 1.02 * float(tmin_jit(jnp.asarray(lam), 1)[1]) / np.sqrt(2 * mu / s**3)
     for branch in ("left", "right"):
         v1, _, ok = hj.lambert_with_status(r1, r2, tof, mu, revs=1, branch=branch)
         assert bool(ok), branch
@@ -270,14 +279,13 @@ def test_multirev_with_lambda_near_minus_one_is_solved():
 
 def test_per_lane_direction_and_branch_match_separate_calls():
     # prograde and right_branch as arrays (one per lane), as the rendezvous solves its final-arc options
-    from homa_jax.lambert.izzo import lambert_izzo
-
+    solve = jax.jit(lambert_izzo, static_argnums=4)
     r1, r2 = np.array([22592.145603, -1599.915239, -19783.950506]), np.array([1922.067697, 4054.157051, -8925.727465])
     lanes = [(right, pro) for right in (False, True) for pro in (True, False)]
     right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
-    v1, v2, ok = lambert_izzo(jnp.broadcast_to(r1, (4, 3)), r2, 36000.0, 398600.4418, 1, prograde, right)
+    v1, v2, ok = solve(jnp.broadcast_to(r1, (4, 3)), r2, 36000.0, 398600.4418, 1, prograde, right)
     for k, (rb, pro) in enumerate(lanes):
-        w1, w2, w_ok = lambert_izzo(r1, r2, 36000.0, 398600.4418, 1, pro, rb)
+        w1, w2, w_ok = solve(r1, r2, 36000.0, 398600.4418, 1, pro, rb)
         assert bool(ok[k]) and bool(w_ok)
         np.testing.assert_allclose(v1[k], w1, rtol=1e-14)
         np.testing.assert_allclose(v2[k], w2, rtol=1e-14)
@@ -310,11 +318,6 @@ def test_gradients_on_many_geometries_including_mu(revs, branch):
     def v(a, b, t, m):
         return jnp.concatenate(hj.lambert(a, b, t, m, revs=revs, branch=branch))
 
-    batch = jax.jit(jax.vmap(v))
-    jf = jax.jit(jax.vmap(jax.jacfwd(v, argnums=(0, 1, 2, 3))))(*args)
-    jr = jax.jit(jax.vmap(jax.jacrev(v, argnums=(0, 1, 2, 3))))(*args)
-    keep = np.all(np.isfinite(np.asarray(batch(*args))), axis=-1)
-    assert keep.sum() >= n // 2
     # central differences: 3 + 3 + 1 + 1 perturbed copies of every argument, both signs, in one batch
     steps = [(0, j, 1e-2) for j in range(3)] + [(1, j, 1e-2) for j in range(3)] + [(2, None, 1e-6), (3, None, 1e-6)]
     shifted = []
@@ -326,8 +329,17 @@ def test_gradients_on_many_geometries_including_mu(revs, branch):
             else:
                 a[k][:, j] += sgn * h
             shifted.append(a)
-    f = np.asarray(batch(*(np.concatenate([a[k] for a in shifted]) for k in range(4))))
-    f = f.reshape(2, len(steps), n, -1)
+    stacks = [np.concatenate([a[k] for a in shifted]) for k in range(4)]
+
+    @jax.jit  # one program for the values, both modes and the differences
+    def derivatives(args_, stacks_):
+        return (jax.vmap(v)(*args_), jax.vmap(jax.jacfwd(v, argnums=(0, 1, 2, 3)))(*args_),
+                jax.vmap(jax.jacrev(v, argnums=(0, 1, 2, 3)))(*args_), jax.vmap(v)(*stacks_))
+
+    value, jf, jr, f = derivatives(args, stacks)
+    keep = np.all(np.isfinite(np.asarray(value)), axis=-1)
+    assert keep.sum() >= n // 2
+    f = np.asarray(f).reshape(2, len(steps), n, -1)
     for k in range(4):
         fwd, rev = np.asarray(jf[k]), np.asarray(jr[k])
         np.testing.assert_allclose(fwd[keep], rev[keep], rtol=1e-9, atol=1e-12 * np.abs(fwd[keep]).max())
