@@ -67,7 +67,7 @@ def test_gradient_of_total_dv_wrt_times_matches_central_differences():
     np.testing.assert_allclose(problem.free_impulses_rtn(x_again), free, rtol=1e-13, atol=1e-16)
     np.testing.assert_allclose(total_dv_of_times(problem, times, free), plan.total_dv, rtol=1e-12)
     g = np.asarray(grad_total_dv_wrt_times(problem, times, free))
-    f = jax.jit(lambda t: total_dv_of_times(problem, t, free))
+    f = lambda t: total_dv_of_times(problem, t, free)  # the program compiled above
     h = 1e-2  # s
     fd = np.array([(f(times + h * e) - f(times - h * e)) / (2 * h) for e in np.eye(len(times))])
     np.testing.assert_allclose(g, fd, rtol=1e-6, atol=1e-6 * np.abs(g).max())
@@ -220,8 +220,10 @@ def test_homa_rendezvous_cli_writes_plan(tmp_path, capsys):
         population = 64
         generations = 5
         refine_steps = 0
-        memetic_steps = 0
-    """))
+        refine_top = 4
+        memetic_steps = 20
+        chunk = 5
+    """))  # the small problem's settings (SMALL_RUN): the same compiled programs
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # the tiny budget may find no feasible plan
         code = cli.main(["rendezvous", str(scenario), "--out", str(tmp_path / "o"), "--quiet", "--no-figures"])

@@ -22,8 +22,7 @@ Q_nm = C_nm Re(rho^m) + S_nm Im(rho^m), differentiating t, rho^m and r^-(n+m+1) 
 
 where Pt'_nm = dPt_nm/dt follows the differentiated recursion (Pt'_mm = 0). The sums over degree are
 carried per order through the scan (elementwise updates, no reduction inside the loop) and contracted
-with rho^m once at the end: 2.7x faster than `jax.grad` of the potential at 20x20, 5x at 70x70, and
-equal to it to 2e-15. It stays differentiable by JAX (state transition matrices).
+with rho^m once at the end: faster than `jax.grad` of the potential, and equal to it to 2e-15. It stays differentiable by JAX (state transition matrices).
 
 The shipped model is EIGEN-6S to degree and order 70 (homa_jax/dynamics/data, README there), with its
 time-variable low-degree terms evaluated at the epoch (`GravityField.at_epoch`).
@@ -129,6 +128,17 @@ def legendre_functions(t, n_max: int, m_max: int):
     return jnp.moveaxis(jnp.concatenate([p0[None], ps], axis=0), 0, -2)
 
 
+def _powers(u, v, m_max):
+    """Re and Im of rho^m = (u + i v)^m, m = 0..m_max, along a last axis. A loop: XLA recomputes an
+    unrolled chain of products in every fusion that reads it, which is quadratic in m_max to compile."""
+    def power(carry, _):
+        re, im = carry
+        return (re * u - im * v, re * v + im * u), carry
+
+    _, (re_m, im_m) = lax.scan(power, (jnp.ones_like(u), jnp.zeros_like(u)), None, length=m_max + 1)
+    return jnp.moveaxis(re_m, 0, -1), jnp.moveaxis(im_m, 0, -1)
+
+
 def potential(r_body, field: GravityField):
     """Gravitational potential U (km^2/s^2, positive, central term included) at body-fixed r (..., 3) km."""
     n_max, m_max = field.degree, field.order
@@ -136,12 +146,7 @@ def potential(r_body, field: GravityField):
     inv_r = 1.0 / jnp.sqrt(x * x + y * y + z * z)
     u, v = x * inv_r, y * inv_r
 
-    def power(carry, _):  # rho^m = ((x + i y)/r)^m, m = 0..m_max, as real and imaginary parts
-        re, im = carry
-        return (re * u - im * v, re * v + im * u), carry
-
-    _, (re_m, im_m) = lax.scan(power, (jnp.ones_like(u), jnp.zeros_like(u)), None, length=m_max + 1)
-    re_m, im_m = jnp.moveaxis(re_m, 0, -1)[..., None, :], jnp.moveaxis(im_m, 0, -1)[..., None, :]
+    re_m, im_m = (a[..., None, :] for a in _powers(u, v, m_max))
     p = legendre_functions(z * inv_r, n_max, m_max)
     per_degree = jnp.sum(p * (jnp.asarray(field.C) * re_m + jnp.asarray(field.S) * im_m), axis=-1)
     q_n = (field.radius * inv_r)[..., None] ** np.arange(n_max + 1)
@@ -181,10 +186,7 @@ def acceleration(r_body, field: GravityField):
               C[1:], S[1:], np.arange(2, n_max + 2, dtype=float)[:, None])
     (*_, tc, ts, pc, ps, nc, ns), _ = lax.scan(degree_step, carry0, inputs)
 
-    re, im = [jnp.ones_like(u)], [jnp.zeros_like(u)]  # rho^m = ((x + i y)/r)^m
-    for _ in range(m_max):
-        re, im = re + [re[-1] * u - im[-1] * v], im + [re[-1] * v + im[-1] * u]
-    re_m, im_m = jnp.stack(re, -1), jnp.stack(im, -1)
+    re_m, im_m = _powers(u, v, m_max)
     first = jnp.zeros_like(re_m[..., :1])
     re_m1, im_m1 = jnp.concatenate([first, re_m[..., :-1]], -1), jnp.concatenate([first, im_m[..., :-1]], -1)
     s_t = jnp.sum(tc * re_m + ts * im_m, -1)
