@@ -8,14 +8,14 @@ import pytest
 
 import homa_jax as hj
 from conftest import ONE_MM_S
-from homa_jax.lambert import izzo, lambert_izzo
+from homa_jax.lambert import lambert_izzo, tof
 
 MU = 398600.4418
 # pykep 3.0.1 solutions (tests/data/README.md): 10,000 random geometries, then 5,000 with transfer angles
 # within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
 # the solver's pieces jitted as the solver uses them: one program per call shape, not one per eager operation
-tof_jit = jax.jit(izzo.time_of_flight, static_argnums=2)
-tmin_jit = jax.jit(izzo.minimum_time_of_flight, static_argnums=1)
+tof_jit = jax.jit(tof.time_of_flight, static_argnums=2)
+tmin_jit = jax.jit(tof.minimum_time_of_flight, static_argnums=1)
 
 DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
 # lambda over [-1, 1], with steps down to 1e-12 from both ends (transfer angles near 360 and 0 degrees)
@@ -152,7 +152,7 @@ def test_gradients_against_central_differences(revs, branch, prograde):
 def test_psi_is_arccos_and_arccosh_to_the_last_bits():
     # the solver's own arccos / arccosh (one polynomial for both) against NumPy's, over the whole range
     # the time-of-flight formula meets, including the ends z -> -1, z -> 1 and z >> 1
-    from homa_jax.lambert.izzo import _psi
+    from homa_jax.lambert.fastmath import acos_acosh
 
     rng = np.random.default_rng(3)
     ell_z = np.concatenate([rng.uniform(-1, 1, 20000), 1 - 10 ** rng.uniform(-12, 0, 5000),
@@ -160,10 +160,10 @@ def test_psi_is_arccos_and_arccosh_to_the_last_bits():
     hyp_z = np.concatenate([1 + 10 ** rng.uniform(-12, 0, 10000), 10 ** rng.uniform(0, 8, 10000)])
     for z, ell, ref in ((ell_z, True, np.arccos(ell_z)), (hyp_z, False, np.arccosh(hyp_z))):
         w = np.sqrt(np.abs((1 - z) * (1 + z)))
-        got = np.asarray(jax.jit(_psi)(jnp.asarray(z), jnp.asarray(w), ell))
+        got = np.asarray(jax.jit(acos_acosh)(jnp.asarray(z), jnp.asarray(w), ell))
         assert np.max(np.abs(got - ref) / ref) < 1e-15
     # the ends exactly: arccos(1) = 0, arccos(-1) = pi (it once returned 0 there), arccosh(1) = 0
-    ends = np.asarray(jax.jit(_psi)(jnp.array([1.0, -1.0, 1.0]), jnp.zeros(3), jnp.array([True, True, False])))
+    ends = np.asarray(jax.jit(acos_acosh)(jnp.array([1.0, -1.0, 1.0]), jnp.zeros(3), jnp.array([True, True, False])))
     np.testing.assert_array_equal(ends, [0.0, np.pi, 0.0])
 
 
@@ -172,10 +172,10 @@ def test_zero_revolution_root_is_found_everywhere():
     # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
     # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
     # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
-    from homa_jax.lambert.izzo import _root
+    from homa_jax.lambert.roots import root
 
     lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
-    x, converged = jax.jit(lambda a, b: _root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
+    x, converged = jax.jit(lambda a, b: root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
     assert bool(jnp.all(converged))
     residual = jnp.abs(tof_jit(x, lam, 0) / T - 1)
     assert float(jnp.max(residual)) < 1e-9
@@ -186,14 +186,15 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
     # just above T_min the two roots straddle x_min and the paper's guesses could start on the wrong side
     # (0.1% of such lanes, left branch, failed): over the lambda grid and T from 1e-6 to 1 above T_min,
     # where T < T(0) (T_min is computed there) both roots must be found, one on each side of x_min
-    from homa_jax.lambert.izzo import _root, minimum_time_of_flight, time_of_flight
+    from homa_jax.lambert.roots import root
+    from homa_jax.lambert.tof import minimum_time_of_flight, time_of_flight
 
     @jax.jit
     def roots(lam, T):
         x_min, t_min = minimum_time_of_flight(lam, revs)
         T = t_min * T
         known = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
-        return known, x_min, T, [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
+        return known, x_min, T, [root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
 
     lam, factor = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID[1:-1], 1 + np.logspace(-6, 0, 61)))
     known, x_min, T, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, factor)
@@ -210,7 +211,8 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
     # has a near-kink at x = 0, and Householder's steps crossed it. For 1 revolution 0.5 % of such lanes
     # found no left-branch root and 30 % found the right branch's instead (the same solution twice). Every
     # lane must find its root, on its own side of x_min, with T(x) = T to 1e-9
-    from homa_jax.lambert.izzo import _root, minimum_time_of_flight, time_of_flight
+    from homa_jax.lambert.roots import root
+    from homa_jax.lambert.tof import minimum_time_of_flight, time_of_flight
 
     d = np.geomspace(1e-14, 1e-5, 40)
     lam, factor = (a.ravel() for a in np.meshgrid(np.concatenate([1 - d, d - 1]), 1 + np.geomspace(1e-9, 0.2, 40)))
@@ -219,7 +221,7 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
     def roots(lam, factor):
         T = time_of_flight(jnp.zeros_like(lam), lam, revs) * factor
         x_min = minimum_time_of_flight(lam, revs)[0]
-        return T, x_min, [_root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
+        return T, x_min, [root(lam, T, jnp.ones(lam.shape, bool), right, revs) for right in (False, True)]
 
     lam = jnp.asarray(lam)
     T, x_min, ((x_left, ok_left), (x_right, ok_right)) = roots(lam, jnp.asarray(factor))
@@ -232,9 +234,10 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
 def test_battin_polynomial_is_the_hypergeometric_series():
     # the fitted polynomial for 2F1(3, 1; 5/2; S1) against the series itself, summed term by term to 60
     # terms in Python floats (|S1| <= 0.1: the terms fall below 1e-60)
-    from homa_jax.lambert.izzo import _Q_POLY, _SERIES_S1, _horner
+    from homa_jax.lambert.fastmath import horner
+    from homa_jax.lambert.tof import Q_POLY, SERIES_S1
 
-    s1 = np.linspace(-_SERIES_S1, _SERIES_S1, 2001)
+    s1 = np.linspace(-SERIES_S1, SERIES_S1, 2001)
     ref = []
     for s in s1:
         term, terms = 1.0, []
@@ -242,7 +245,7 @@ def test_battin_polynomial_is_the_hypergeometric_series():
             terms.append(term)
             term *= (3.0 + k) / (2.5 + k) * s
         ref.append(math.fsum(terms))
-    got = np.asarray(_horner(_Q_POLY, jnp.asarray(s1)))
+    got = np.asarray(horner(Q_POLY, jnp.asarray(s1)))
     assert np.max(np.abs(got / np.array(ref) - 1)) < 4e-16
 
 
@@ -407,7 +410,7 @@ def test_vmap_shapes_and_broadcasting():
 def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, monkeypatch, revs):
     # large batches are solved in blocks, and the last Householder steps run on the gathered lanes still
     # moving (or, when too many move, on the whole batch): every path must give the same solution
-    from homa_jax.lambert import izzo
+    from homa_jax.lambert import izzo, roots
 
     d = pykep_reference
     # random transfers and near-degenerate ones: for 0 revolutions only the latter leave lanes moving
@@ -425,8 +428,8 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
     # then only 8 lanes gathered, fewer than move
     for block, fraction, least in ((100, 1 / 8, 64), (10**9, 0.0, 8)):
         monkeypatch.setattr(izzo, "_BLOCK", block)
-        monkeypatch.setattr(izzo, "_TAIL_FRACTION", fraction)
-        monkeypatch.setattr(izzo, "_TAIL_MIN", least)
+        monkeypatch.setattr(roots, "_TAIL_FRACTION", fraction)
+        monkeypatch.setattr(roots, "_TAIL_MIN", least)
         other = solve()
         np.testing.assert_array_equal(other[2], plain[2])
         for a, b in zip(other[:2], plain[:2]):  # the same to rounding (different fusions, different blocks)
