@@ -407,10 +407,10 @@ def test_vmap_shapes_and_broadcasting():
 
 
 @pytest.mark.parametrize("revs", [0, 2])
-def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, monkeypatch, revs):
+def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, revs):
     # large batches are solved in blocks, and the last Householder steps run on the gathered lanes still
     # moving (or, when too many move, on the whole batch): every path must give the same solution
-    from homa_jax.lambert import izzo, roots
+    from homa_jax.lambert.izzo import BLOCKING, Blocking
 
     d = pykep_reference
     # random transfers and near-degenerate ones: for 0 revolutions only the latter leave lanes moving
@@ -419,18 +419,16 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
     lanes = np.r_[0:n_random, len(d["tof"]) - 500:len(d["tof"])]
     r1, r2, tof = d["r1"][lanes], d["r2"][lanes], d["tof"][lanes] * (1 + 3 * revs)
 
-    def solve():
-        return [np.asarray(a) for a in jax.jit(lambda a, b, t: hj.lambert_with_status(a, b, t, MU, revs=revs))(r1, r2, tof)]
+    def solve(blocking):
+        return [np.asarray(a) for a in jax.jit(lambda a, b, t: lambert_izzo(a, b, t, MU, revs, True, False, blocking))(
+            r1, r2, tof)]
 
-    plain = solve()
+    plain = solve(BLOCKING)
     assert plain[2].sum() > 500
     # parts of 500 and 501 lanes in blocks of 100 and 84 (a multiple of _ALIGN, the last block padded);
     # then only 8 lanes gathered, fewer than move
-    for block, fraction, least in ((100, 1 / 8, 64), (10**9, 0.0, 8)):
-        monkeypatch.setattr(izzo, "_BLOCK", block)
-        monkeypatch.setattr(roots, "_TAIL_FRACTION", fraction)
-        monkeypatch.setattr(roots, "_TAIL_MIN", least)
-        other = solve()
+    for blocking in (Blocking(block=100, tail=(1 / 8, 64)), Blocking(block=10**9, tail=(0.0, 8))):
+        other = solve(blocking)
         np.testing.assert_array_equal(other[2], plain[2])
         for a, b in zip(other[:2], plain[:2]):  # the same to rounding (different fusions, different blocks)
             ok = plain[2]
@@ -441,12 +439,12 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, mon
             assert np.max(rel[ok & random]) < 1e-14 and np.max(rel[ok & ~random]) < 1e-12
 
 
-def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference, monkeypatch):
-    # above _BLOCK lanes each part of the batch computes its own tangents (split with lax.split, whose
-    # transpose is a concatenation), above _TANGENT_BLOCK lanes in padded blocks under jax.checkpoint:
+def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(pykep_reference):
+    # above `block` lanes each part of the batch computes its own tangents (split with lax.split, whose
+    # transpose is a concatenation), above `tangent_block` lanes in padded blocks under jax.checkpoint:
     # forward and reverse mode must give the plain batch's derivatives. The splitting does not depend on
     # revs (derivatives for revs >= 1: the tests above), so revs = 0 here
-    from homa_jax.lambert import izzo
+    from homa_jax.lambert.izzo import BLOCKING, Blocking
 
     d = pykep_reference
     n = 1001
@@ -454,26 +452,27 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
     mu = MU * np.ones(n)  # per lane, so that its tangent is split with the rest
     tangents = tuple(np.random.default_rng(3).normal(size=np.shape(a)) for a in (r1, r2, tof, mu))
 
-    def cost(a, b, t, m):
-        v1, v2 = hj.lambert(a, b, t, m)
-        ok = jnp.isfinite(v1[:, 0])
-        return jnp.sum(jnp.where(ok, jnp.linalg.norm(jnp.where(ok[:, None], v1, 0.0), axis=-1)
-                                 + jnp.linalg.norm(jnp.where(ok[:, None], v2, 0.0), axis=-1), 0.0))
+    def derivatives_now(blocking):
+        def velocities(a, b, t, m):
+            return lambert_izzo(a, b, t, m, 0, True, False, blocking)[:2]
 
-    @jax.jit
-    def derivatives(*args):  # one compilation for both modes
-        value, grads = jax.value_and_grad(cost, argnums=(0, 1, 2, 3))(*args)
-        return value, grads, jax.jvp(hj.lambert, args, tangents)[1]
+        def cost(a, b, t, m):
+            v1, v2 = velocities(a, b, t, m)
+            ok = jnp.isfinite(v1[:, 0])
+            return jnp.sum(jnp.where(ok, jnp.linalg.norm(jnp.where(ok[:, None], v1, 0.0), axis=-1)
+                                     + jnp.linalg.norm(jnp.where(ok[:, None], v2, 0.0), axis=-1), 0.0))
 
-    def derivatives_now():
-        derivatives.clear_cache()  # the block sizes are read when tracing
+        @jax.jit
+        def derivatives(*args):  # one compilation for both modes
+            value, grads = jax.value_and_grad(cost, argnums=(0, 1, 2, 3))(*args)
+            return value, grads, jax.jvp(velocities, args, tangents)[1]
+
         value, grads, tangent = derivatives(r1, r2, tof, mu)
         return [np.asarray(value)] + [np.asarray(g) for g in grads] + [np.asarray(t) for t in tangent]
 
-    plain = derivatives_now()
-    monkeypatch.setattr(izzo, "_BLOCK", 100)  # parts of 500 and 501 lanes, each in blocks
-    monkeypatch.setattr(izzo, "_TANGENT_BLOCK", 64)  # tangents in 8 blocks of 64 per part, padded
-    split = derivatives_now()
+    plain = derivatives_now(BLOCKING)
+    # parts of 500 and 501 lanes, each in blocks; tangents in 8 blocks of 64 per part, padded
+    split = derivatives_now(Blocking(block=100, tangent_block=64))
     assert np.isfinite(plain[0]) and np.count_nonzero(plain[3]) > 500
     for a, b in zip(split, plain):
         finite = np.isfinite(b)

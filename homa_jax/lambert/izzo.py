@@ -24,30 +24,45 @@ large batches.
 from __future__ import annotations
 
 from functools import partial
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .roots import explicitly_sharded, root, root_tangent, well_posed
+from .roots import TAIL, explicitly_sharded, root, root_tangent, well_posed
 from .tof import y_of_x
-# Batches above this many lanes are split into _SPLIT independent parts (both cores busy), and their roots
+
+# Batches above `Blocking.block` lanes are split into _SPLIT independent parts (both cores busy), and their roots
 # are found block by block (lax.map): the intermediates of a block stay in the CPU caches instead of
 # streaming through memory. The geometry and the velocities are not blocked: XLA does not vectorise the
 # loops that read a component out of lax.map's slice of a (..., 3) array, and scalar loops cost more
 # than the memory traffic saved (1.15x at 10^5 lanes, 1.01x at 10^6, 1.1x for 2 revolutions, A/B)
-_BLOCK = 65536
 _SPLIT = 2
-# The derivative's closed-form algebra (`_tangent_components`) runs in blocks of about this many lanes
-# under jax.checkpoint: a reverse-mode gradient then saves 16 numbers per lane for its backward pass (the
+# The derivative's closed-form algebra (`_tangent_components`) runs in blocks of about
+# `Blocking.tangent_block` lanes under jax.checkpoint: a reverse-mode gradient then saves 16 numbers per lane for its backward pass (the
 # scalars of `_Q`, r1, r2, tof) instead of 84 intermediates, and recomputes the rest block by block in
 # the caches (a gradient at 10^5 lanes: 4.7-6.4 -> 2.8-3.3 forward passes, 50 -> 28 MB of temporaries;
 # blocks of 2048 to 16384 lanes all do as well)
-_TANGENT_BLOCK = 4096
 # lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary
 # (unaligned blocks cost 13 % at 10^6 + 1 lanes)
 _ALIGN = 4
+
+
+class Blocking(NamedTuple):
+    """How `lambert_izzo` cuts up a batch: speed and memory only, the solutions agree to rounding.
+
+    block: above this many lanes, the roots are found in blocks of at most this many (and the batch in
+    _SPLIT parts); tangent_block: the same for the derivative's algebra; tail: (fraction of the batch,
+    at least this many lanes) that Householder's last steps gather."""
+
+    block: int = 65536
+    tangent_block: int = 4096
+    tail: tuple = TAIL
+
+
+BLOCKING = Blocking()
 
 
 def _norm3(x, y, z):
@@ -153,26 +168,26 @@ def _map_in_blocks(fn, lanes, block):
     return jax.tree_util.tree_map(lambda a: a.reshape(blocks * size)[:n], out)
 
 
-def _root_in_blocks(lam, T, ok, right, revs):
-    """`root` on a batch of any size: whole up to _BLOCK lanes, else in blocks (`_map_in_blocks`), so
+def _root_in_blocks(lam, T, ok, right, revs, blocking):
+    """`root` on a batch of any size: whole up to `blocking.block` lanes, else in blocks (`_map_in_blocks`), so
     that the intermediates of the iterations stay in the CPU caches."""
     shape, n = lam.shape, lam.size
-    if n <= _BLOCK or explicitly_sharded(lam):  # blocks would cut across the shards of the batch
-        return root(lam, T, ok, right, revs)
+    if n <= blocking.block or explicitly_sharded(lam):  # blocks would cut across the shards of the batch
+        return root(lam, T, ok, right, revs, blocking.tail)
     lanes = [a.reshape(n) for a in (lam, T, ok)] + [jnp.broadcast_to(right, shape).reshape(n) if jnp.ndim(right) else right]
-    return tuple(a.reshape(shape) for a in _map_in_blocks(lambda a: root(*a, revs), lanes, _BLOCK))
+    return tuple(a.reshape(shape) for a in _map_in_blocks(lambda a: root(*a, revs, blocking.tail), lanes, blocking.block))
 
 
 # the scalars of a solution that its derivative needs
 _Q = ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn", "sign")
 
 
-def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
+def _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking):
     """(v1, v2, ok) and the scalars the derivative rule needs, for a flat batch (or any batch up to
-    _BLOCK lanes): the geometry and the velocities on the whole of it, the roots block by block."""
+    `blocking.block` lanes): the geometry and the velocities on the whole of it, the roots block by block."""
     p1, p2 = _components(r1), _components(r2)
     g = _geometry(p1, p2, tof, mu, prograde)
-    x, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs)
+    x, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs, blocking)
     # the dummy problem where there is no solution is set here, not returned by the loop over the blocks
     # (8 MB less at 10^6)
     lam, T = well_posed(ok, g["lam"], g["T"], revs)
@@ -181,11 +196,11 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs):
     return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), {k: g[k] for k in _Q}
 
 
-def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
+def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=None):
     """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
     also their (dv1, dv2) (`_tangents_in_blocks`).
 
-    Above _BLOCK lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
+    Above `blocking.block` lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
     runtime runs independent operations side by side (few single operations are split across threads),
     so both cores stay busy, also through the loops over the blocks and their tails. Each part also
     computes its own tangents: computed on the whole batch from the parts' concatenated scalars, the
@@ -193,15 +208,15 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
     2.87 forward passes, same process)."""
 
     def solve(r1, r2, tof, mu, prograde, right, *tangents):
-        out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs)
+        out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking)
         if not tangents:
             return out
-        return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs)
+        return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs, blocking.tangent_block)
 
     shape = tof.shape
     n = tof.size
     lanes = [r1, r2, tof, mu, prograde, right] + list(tangents or ())
-    if n <= _BLOCK or explicitly_sharded(tof):
+    if n <= blocking.block or explicitly_sharded(tof):
         return solve(*lanes)
     per_lane = [k for k, a in enumerate(lanes) if jnp.ndim(a) > 0]  # mu, prograde, right, dmu may be scalars
     flat = [jnp.broadcast_to(a, shape + a.shape[len(shape):]).reshape((n,) + a.shape[len(shape):])
@@ -214,33 +229,34 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=None):
     return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs).reshape(shape + xs[0].shape[1:]), *parts)
 
 
-@partial(jax.custom_jvp, nondiff_argnums=(6,))
-def _lambert(r1, r2, tof, mu, prograde, right, revs):
-    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs)
+@partial(jax.custom_jvp, nondiff_argnums=(6, 7))
+def _lambert(r1, r2, tof, mu, prograde, right, revs, blocking):
+    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking)
 
 
 @_lambert.defjvp
-def _lambert_jvp(revs, primals, tangents):
+def _lambert_jvp(revs, blocking, primals, tangents):
     """Derivative of the solution through a handful of scalars per lane (`_tangent_components`); the vector
     geometry of the forward pass is never differentiated."""
     r1, r2, tof, mu, prograde, right = primals
     dr1, dr2, dtof, dmu, _, _ = tangents
-    (v1, v2, ok), (dv1, dv2) = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, tangents=(dr1, dr2, dtof, dmu))
+    (v1, v2, ok), (dv1, dv2) = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking,
+                                               tangents=(dr1, dr2, dtof, dmu))
     return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
 
 
-def _tangents_in_blocks(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs):
-    """(dv1, dv2) for the tangents dr1, dr2, dtof and dmu (`_tangent_components`), in blocks of
-    _TANGENT_BLOCK lanes under jax.checkpoint above that size."""
+def _tangents_in_blocks(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs, block):
+    """(dv1, dv2) for the tangents dr1, dr2, dtof and dmu (`_tangent_components`), in blocks of `block`
+    lanes under jax.checkpoint above that size."""
     shape, n = ok.shape, ok.size
     comps = [_components(a) for a in (r1, r2, dr1, dr2)]
     lanes = ([q[k] for k in _Q], ok, comps, tof, mu, dtof, dmu)
     f = lambda a: _tangent_components(dict(zip(_Q, a[0])), a[1], *a[2], *a[3:], revs)
-    if n <= _TANGENT_BLOCK or explicitly_sharded(ok):
+    if n <= block or explicitly_sharded(ok):
         out = f(lanes)
     else:
         flat = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) else a, lanes)
-        out = [a.reshape(shape) for a in _map_in_blocks(jax.checkpoint(f), flat, _TANGENT_BLOCK)]
+        out = [a.reshape(shape) for a in _map_in_blocks(jax.checkpoint(f), flat, block)]
     return jnp.stack(out[:3], axis=-1), jnp.stack(out[3:], axis=-1)
 
 
@@ -272,12 +288,14 @@ def _tangent_components(q, ok, p1, p2, d1, d2, tof, mu, dtof, dmu, revs):
     return (*dv1, *dv2)
 
 
-def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False):
+def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False,
+                 blocking: Blocking = BLOCKING):
     """Core solver: returns (v1, v2, ok) for arrays r1, r2 (..., 3), tof (...), broadcast together.
 
     revs is static; prograde and right_branch are bools, or bool arrays that broadcast against the batch
     shape (one direction and branch per lane: several options of a transfer in one call, which compiles
-    the solver once instead of once per option).
+    the solver once instead of once per option). `blocking` (static, a `Blocking`) sets how large batches
+    are cut up; it changes speed and memory, not the solutions beyond rounding.
 
     ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
     r1 or r2 zero, a transfer angle of exactly 0 or 180 degrees (transfer plane undefined), revs
@@ -294,4 +312,4 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=Fal
     tof = jnp.broadcast_to(tof, batch)
     flags = (jnp.asarray(f, bool) for f in (prograde, right_branch))
     prograde, right = (f if f.ndim == 0 else jnp.broadcast_to(f, batch) for f in flags)
-    return _lambert(r1, r2, tof, mu, prograde, right, revs)
+    return _lambert(r1, r2, tof, mu, prograde, right, revs, Blocking(*blocking))

@@ -15,8 +15,8 @@ from .tof import dtof_dx, minimum_time_of_flight, time_of_flight, tof_derivative
 _MAX_HOUSEHOLDER = 20
 # Householder steps on the whole batch (revs = 0, revs >= 1), then the tail on the lanes still moving
 _FULL_STEPS = (2, 3)
-_TAIL_FRACTION = 1 / 8
-_TAIL_MIN = 64
+# the tail: (fraction of the batch, at least this many lanes), see `_householder`
+TAIL = (1 / 8, 64)
 # Stop once every step is below this: Izzo's tolerances (1e-5 for revs = 0, 1e-8 for revs >= 1); the
 # iteration is cubic, so the error left after such a step is below 1e-14 (checked against pykep).
 _X_STOP = (1e-5, 1e-8)
@@ -64,19 +64,19 @@ def _tail_loop(lam, T_target, revs, stop):
     return body, cond
 
 
-def _householder(x0, lam, T_target, revs):
+def _householder(x0, lam, T_target, revs, tail=TAIL):
     """Householder iterations until every lane's last step is below its stop tolerance; (x, converged).
 
     From Izzo's guesses _FULL_STEPS[revs > 0] steps settle all but a few per cent of the lanes, so those
     steps run on the whole batch and the rest only on the lanes still moving, gathered into a block of
-    _TAIL_FRACTION of the batch: the batch pays about one pass less than iterating everyone until the
+    `tail` = (fraction of the batch, at least this many lanes): the batch pays about one pass less than iterating everyone until the
     slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
     batch finishes them (never entered in practice; under vmap it costs nothing while not entered). For
     revs = 0 the tail is skipped where no lane is moving, the usual case."""
     stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
     x, dx = x0, jnp.full_like(x0, jnp.inf)
     n = x.size
-    k = min(n, max(_TAIL_MIN, int(n * _TAIL_FRACTION)))
+    k = min(n, max(tail[1], int(n * tail[0])))
     if k == n or explicitly_sharded(x):  # a small batch, one candidate's arcs under vmap, or shards:
         body, cond = _tail_loop(lam, T_target, revs, stop)  # no gathering, and one copy of the step to compile
         _, x, dx = lax.while_loop(cond, body, (0, x, dx))
@@ -205,7 +205,7 @@ def root_tangent(x, lam, T, dlam, dT, revs):
 
 
 @lru_cache(maxsize=None)
-def _x_solver(revs: int):
+def _x_solver(revs: int, tail=TAIL):
     """(x, converged)(lambda, T, x0, split, right) for `revs` revolutions, from the initial guess x0, on the
     branch `right` whose interval ends at `split` (see `_bracketed_retry`); x is differentiated by the
     implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as
@@ -215,7 +215,7 @@ def _x_solver(revs: int):
 
     @jax.custom_jvp
     def solve(lam, T, x0, split, right):
-        x, converged = _householder(x0, lam, T, revs)
+        x, converged = _householder(x0, lam, T, revs, tail)
         if revs == 0:  # T(x) is monotonic over the whole domain, and every lane converges (tested)
             return x, converged
         return _bracketed_retry(x, converged, lam, T, split, right, revs)
@@ -238,9 +238,9 @@ def well_posed(ok, lam, T, revs):
     return jnp.where(ok, lam, 0.5), jnp.where(ok, T, 10.0 + 10.0 * revs)
 
 
-def root(lam, T, ok, right, revs):
+def root(lam, T, ok, right, revs, tail=TAIL):
     """(x, ok): the root x where ok (0 elsewhere), and ok also False where revs is too high for T or no
-    root was found."""
+    root was found. `tail`: how many lanes Householder's last steps gather (`_householder`)."""
     minimum, split = None, jnp.zeros_like(lam)
     if revs > 0:
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
@@ -251,6 +251,6 @@ def root(lam, T, ok, right, revs):
         minimum = (x_min, t_min, needed & ok)
     lam_s, T_s = well_posed(ok, lam, T, revs)
     x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
-    x, converged = _x_solver(revs)(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
+    x, converged = _x_solver(revs, tuple(tail))(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
     ok = ok & converged & jnp.isfinite(x)
     return jnp.where(ok, x, 0.0), ok
