@@ -116,7 +116,7 @@ def test_gradient_wrt_ballistic_coefficient_matches_central_differences_and_per_
         return hj.propagate(x0, ts, model, params={"cd_area_over_mass_m2_kg": b}, step_s=60.0)[-1]
 
     b0, h = 0.01, 1e-4
-    jac = np.asarray(jax.jacrev(final)(b0))
+    jac = np.asarray(jax.jit(jax.jacrev(final))(b0))
     fd = (np.asarray(final(b0 + h)) - np.asarray(final(b0 - h))) / (2 * h)
     np.testing.assert_allclose(jac, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
     # drag is small here, so its effect is nearly linear in B: B dx/dB ~ x(B) - x(0) (a check of size

@@ -43,8 +43,9 @@ def test_derivatives_against_central_differences():
     def f(r1_, tof_):
         v1, v2, _ = hj.lambert_perturbed(r1_, r2, tof_, MODEL, steps=STEPS)
         return jnp.sum(v1 * w) + jnp.sum(v2 * w[::-1])
-    g_r1, g_tof = jax.grad(f, argnums=(0, 1))(jnp.asarray(r1), jnp.asarray(tof))
-    f_np = lambda a, b: float(f(a, b))
+    g_r1, g_tof = jax.jit(jax.grad(f, argnums=(0, 1)))(jnp.asarray(r1), jnp.asarray(tof))
+    f_jit = jax.jit(f)
+    f_np = lambda a, b: float(f_jit(a, b))
     h_t, h_r = 1e-2, 1e-3
     fd_tof = [(f_np(r1, tof + h_t * e) - f_np(r1, tof - h_t * e)) / (2 * h_t) for e in np.eye(3)]
     np.testing.assert_allclose(g_tof, fd_tof, rtol=1e-5, atol=1e-10)

@@ -22,7 +22,8 @@ Q_nm = C_nm Re(rho^m) + S_nm Im(rho^m), differentiating t, rho^m and r^-(n+m+1) 
 
 where Pt'_nm = dPt_nm/dt follows the differentiated recursion (Pt'_mm = 0). The sums over degree are
 carried per order through the scan (elementwise updates, no reduction inside the loop) and contracted
-with rho^m once at the end: faster than `jax.grad` of the potential, and equal to it to 2e-15. It stays differentiable by JAX (state transition matrices).
+with rho^m once at the end: faster than `jax.grad` of the potential, and equal to it to 2e-15
+(benchmarks/geopotential.py). It stays differentiable by JAX (state transition matrices).
 
 The shipped model is EIGEN-6S to degree and order 70 (homa_jax/dynamics/data, README there), with its
 time-variable low-degree terms evaluated at the epoch (`GravityField.at_epoch`).

@@ -34,19 +34,15 @@ from jax import lax
 from .roots import TAIL, explicitly_sharded, root, root_tangent, well_posed
 from .tof import y_of_x
 
-# Batches above `Blocking.block` lanes are split into _SPLIT independent parts (both cores busy), and their roots
-# are found block by block (lax.map): the intermediates of a block stay in the CPU caches instead of
-# streaming through memory. The geometry and the velocities are not blocked: XLA does not vectorise the
-# loops that read a component out of lax.map's slice of a (..., 3) array, and scalar loops cost more
-# than the memory traffic saved (1.15x at 10^5 lanes, 1.01x at 10^6, 1.1x for 2 revolutions, A/B)
+# Batches above `Blocking.block` lanes are split into _SPLIT independent parts (both cores busy), and their
+# roots are found block by block (lax.map), so that a block's intermediates stay in the CPU caches. The
+# geometry and the velocities are not blocked: XLA does not vectorise loops that read a component out of
+# lax.map's slice of a (..., 3) array, and scalar loops cost more than the memory traffic they save.
 _SPLIT = 2
-# The derivative's closed-form algebra (`_tangent_components`) runs in blocks of about
-# `Blocking.tangent_block` lanes under jax.checkpoint: a reverse-mode gradient then saves 16 numbers per lane for its backward pass (the
-# scalars of `_Q`, r1, r2, tof) instead of 84 intermediates, and recomputes the rest block by block in
-# the caches (a gradient at 10^5 lanes: 4.7-6.4 -> 2.8-3.3 forward passes, 50 -> 28 MB of temporaries;
-# blocks of 2048 to 16384 lanes all do as well)
-# lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary
-# (unaligned blocks cost 13 % at 10^6 + 1 lanes)
+# The derivative's algebra (`_tangent_components`) runs in blocks of `Blocking.tangent_block` lanes under
+# jax.checkpoint: a reverse-mode gradient then keeps 16 numbers per lane for its backward pass (the
+# scalars of `_Q`, r1, r2, tof) instead of every intermediate, and recomputes the rest block by block.
+# Lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary.
 _ALIGN = 4
 
 
@@ -175,7 +171,8 @@ def _root_in_blocks(lam, T, ok, right, revs, blocking):
     if n <= blocking.block or explicitly_sharded(lam):  # blocks would cut across the shards of the batch
         return root(lam, T, ok, right, revs, blocking.tail)
     lanes = [a.reshape(n) for a in (lam, T, ok)] + [jnp.broadcast_to(right, shape).reshape(n) if jnp.ndim(right) else right]
-    return tuple(a.reshape(shape) for a in _map_in_blocks(lambda a: root(*a, revs, blocking.tail), lanes, blocking.block))
+    solved = _map_in_blocks(lambda a: root(*a, revs, blocking.tail), lanes, blocking.block)
+    return tuple(a.reshape(shape) for a in solved)
 
 
 # the scalars of a solution that its derivative needs

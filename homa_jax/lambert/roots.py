@@ -69,8 +69,8 @@ def _householder(x0, lam, T_target, revs, tail=TAIL):
 
     From Izzo's guesses _FULL_STEPS[revs > 0] steps settle all but a few per cent of the lanes, so those
     steps run on the whole batch and the rest only on the lanes still moving, gathered into a block of
-    `tail` = (fraction of the batch, at least this many lanes): the batch pays about one pass less than iterating everyone until the
-    slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
+    `tail` = (fraction of the batch, at least this many lanes): the batch pays about one pass less than
+    iterating everyone until the slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
     batch finishes them (never entered in practice; under vmap it costs nothing while not entered). For
     revs = 0 the tail is skipped where no lane is moving, the usual case."""
     stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
@@ -81,7 +81,7 @@ def _householder(x0, lam, T_target, revs, tail=TAIL):
         body, cond = _tail_loop(lam, T_target, revs, stop)  # no gathering, and one copy of the step to compile
         _, x, dx = lax.while_loop(cond, body, (0, x, dx))
         return x, jnp.abs(dx) <= stop
-    for _ in range(_FULL_STEPS[revs > 0]):  # unrolled: 8 % faster than a fori_loop
+    for _ in range(_FULL_STEPS[revs > 0]):  # unrolled: faster than a fori_loop
         x, dx = _householder_step(x, lam, T_target, revs)
     shape = x.shape
     x, dx, lam_f, T_f = (a.reshape(-1) for a in (x, dx, lam, T_target))
@@ -104,11 +104,9 @@ def _householder(x0, lam, T_target, revs, tail=TAIL):
         _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[revs > 0], x, dx))
         return x, dx
 
-    if revs > 0:  # 2-3 % of the lanes are still moving after the full steps (random transfers)
+    if revs > 0:  # a few per cent of the lanes are still moving after the full steps
         x, dx = tail(x, dx)
-    else:  # usually none is (none of 10^5 random transfers), and finding them would cost a seventh of
-        # the roots' time: 1.07-1.19x faster solves at 10^5 and 10^6 (same process); for revs >= 1 the
-        # test would only add its cost (2-4 %)
+    else:  # usually none is, and gathering them would cost a good part of the roots' time
         x, dx = lax.cond(jnp.any(moving), tail, lambda x, dx: (x, dx), x, dx)
     return x.reshape(shape), (jnp.abs(dx) <= stop).reshape(shape)
 
@@ -251,6 +249,7 @@ def root(lam, T, ok, right, revs, tail=TAIL):
         minimum = (x_min, t_min, needed & ok)
     lam_s, T_s = well_posed(ok, lam, T, revs)
     x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
-    x, converged = _x_solver(revs, tuple(tail))(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
+    solve = _x_solver(revs, tuple(tail))
+    x, converged = solve(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
     ok = ok & converged & jnp.isfinite(x)
     return jnp.where(ok, x, 0.0), ok

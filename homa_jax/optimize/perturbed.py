@@ -72,8 +72,8 @@ def ephemerides(problem) -> tuple[Ephemeris, Ephemeris]:
 def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None):
     """As `problem.evaluate_plan`, flown in problem.dynamics (one candidate x (D,); vmap for populations).
 
-    The `PlanEvaluation` has `final_miss_km` (the shooting's miss at the target) and `converged`; a candidate whose final arc
-    does not converge gets the fitness of a missing Lambert solution."""
+    The `PlanEvaluation` has `final_miss_km` (the shooting's miss at the target) and `converged`; a
+    candidate whose final arc does not converge gets the fitness of a missing Lambert solution."""
     model, n = problem.dynamics, problem.impulses
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
     x = f64(x)
