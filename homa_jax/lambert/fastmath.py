@@ -20,9 +20,8 @@ _TAN_PI_8, _TAN_3PI_8 = np.sqrt(2.0) - 1.0, np.sqrt(2.0) + 1.0
 def horner(coefficients, z):
     """sum_k coefficients[k] z^k as two Horner chains evaluated side by side, the low half plus z^h times
     the high half: each Horner step waits for the one before, and the CPU overlaps two independent
-    chains, so this halves the wait (Estrin's scheme, which shortens the chains as much, made solves 4-6%
-    faster than one chain, same process, but lost a bit of accuracy). For |z| < 1 it is as accurate as
-    one chain: the high half's rounding is scaled by |z|^h."""
+    chains, so this halves the wait. For |z| < 1 it is as accurate as one chain: the high half's
+    rounding is scaled by |z|^h."""
     def chain(cs):
         total = cs[-1]
         for c in cs[-2::-1]:

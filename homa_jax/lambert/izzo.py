@@ -197,12 +197,11 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=
     """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
     also their (dv1, dv2) (`_tangents_in_blocks`).
 
-    Above `blocking.block` lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each): XLA's CPU
-    runtime runs independent operations side by side (few single operations are split across threads),
-    so both cores stay busy, also through the loops over the blocks and their tails. Each part also
-    computes its own tangents: computed on the whole batch from the parts' concatenated scalars, the
-    loops that assemble dv1 and dv2 were not vectorised (a reverse-mode gradient at 10^5 lanes: 3.15 ->
-    2.87 forward passes, same process)."""
+    Above `blocking.block` lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each):
+    XLA's CPU runtime runs independent operations side by side (few single operations are split across
+    threads), so both cores stay busy, also through the loops over the blocks and their tails. Each part
+    also computes its own tangents: computed on the whole batch from the parts' concatenated scalars,
+    the loops that assemble dv1 and dv2 were not vectorised."""
 
     def solve(r1, r2, tof, mu, prograde, right, *tangents):
         out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking)
