@@ -8,14 +8,18 @@ import pytest
 
 import homa_jax as hj
 from conftest import ONE_MM_S
-from homa_jax.lambert import lambert_izzo, tof
+from homa_jax.lambert import lambert_izzo
+from homa_jax.lambert.fastmath import acos_acosh, horner
+from homa_jax.lambert.izzo import BLOCKING, Blocking
+from homa_jax.lambert.roots import root
+from homa_jax.lambert.tof import Q_POLY, SERIES_S1, minimum_time_of_flight, time_of_flight
 
 MU = 398600.4418
 # pykep 3.0.1 solutions (tests/data/README.md): 10,000 random geometries, then 5,000 with transfer angles
 # within 3 degrees of 0 or 360 (lambda near +-1), where the paper's long-transfer guess used to fail
 # the solver's pieces jitted as the solver uses them: one program per call shape, not one per eager operation
-tof_jit = jax.jit(tof.time_of_flight, static_argnums=2)
-tmin_jit = jax.jit(tof.minimum_time_of_flight, static_argnums=1)
+tof_jit = jax.jit(time_of_flight, static_argnums=2)
+tmin_jit = jax.jit(minimum_time_of_flight, static_argnums=1)
 
 DATA = [Path(__file__).parent / "data" / name for name in ("lambert_pykep.npz", "lambert_pykep_near_degenerate.npz")]
 # lambda over [-1, 1], with steps down to 1e-12 from both ends (transfer angles near 360 and 0 degrees)
@@ -152,8 +156,6 @@ def test_gradients_against_central_differences(revs, branch, prograde):
 def test_psi_is_arccos_and_arccosh_to_the_last_bits():
     # the solver's own arccos / arccosh (one polynomial for both) against NumPy's, over the whole range
     # the time-of-flight formula meets, including the ends z -> -1, z -> 1 and z >> 1
-    from homa_jax.lambert.fastmath import acos_acosh
-
     rng = np.random.default_rng(3)
     ell_z = np.concatenate([rng.uniform(-1, 1, 20000), 1 - 10 ** rng.uniform(-12, 0, 5000),
                             -1 + 10 ** rng.uniform(-12, 0, 5000), [-1.0]])
@@ -172,8 +174,6 @@ def test_zero_revolution_root_is_found_everywhere():
     # from both ends, and T over six decades, the solver must find it, with T(x) = T to 1e-9. The paper's
     # long-transfer guess failed near lambda = 1 (transfer angles of a degree or less with long times),
     # and near lambda = -1 arccos(-1) came out 0, so that wrong roots were flagged converged
-    from homa_jax.lambert.roots import root
-
     lam, T = (jnp.asarray(a.ravel()) for a in np.meshgrid(LAMBDA_GRID, np.logspace(-3, 3, 121)))
     x, converged = jax.jit(lambda a, b: root(a, b, jnp.ones(a.shape, bool), True, 0))(lam, T)
     assert bool(jnp.all(converged))
@@ -186,9 +186,6 @@ def test_multirev_roots_near_the_minimum_time_are_found(revs):
     # just above T_min the two roots straddle x_min and the paper's guesses could start on the wrong side
     # (0.1% of such lanes, left branch, failed): over the lambda grid and T from 1e-6 to 1 above T_min,
     # where T < T(0) (T_min is computed there) both roots must be found, one on each side of x_min
-    from homa_jax.lambert.roots import root
-    from homa_jax.lambert.tof import minimum_time_of_flight, time_of_flight
-
     @jax.jit
     def roots(lam, T):
         x_min, t_min = minimum_time_of_flight(lam, revs)
@@ -211,9 +208,6 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
     # has a near-kink at x = 0, and Householder's steps crossed it. For 1 revolution 0.5 % of such lanes
     # found no left-branch root and 30 % found the right branch's instead (the same solution twice). Every
     # lane must find its root, on its own side of x_min, with T(x) = T to 1e-9
-    from homa_jax.lambert.roots import root
-    from homa_jax.lambert.tof import minimum_time_of_flight, time_of_flight
-
     d = np.geomspace(1e-14, 1e-5, 40)
     lam, factor = (a.ravel() for a in np.meshgrid(np.concatenate([1 - d, d - 1]), 1 + np.geomspace(1e-9, 0.2, 40)))
 
@@ -234,9 +228,6 @@ def test_multirev_roots_next_to_the_kink_at_lambda_one_are_on_their_own_branch(r
 def test_battin_polynomial_is_the_hypergeometric_series():
     # the fitted polynomial for 2F1(3, 1; 5/2; S1) against the series itself, summed term by term to 60
     # terms in Python floats (|S1| <= 0.1: the terms fall below 1e-60)
-    from homa_jax.lambert.fastmath import horner
-    from homa_jax.lambert.tof import Q_POLY, SERIES_S1
-
     s1 = np.linspace(-SERIES_S1, SERIES_S1, 2001)
     ref = []
     for s in s1:
@@ -410,8 +401,6 @@ def test_vmap_shapes_and_broadcasting():
 def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, revs):
     # large batches are solved in blocks, and the last Householder steps run on the gathered lanes still
     # moving (or, when too many move, on the whole batch): every path must give the same solution
-    from homa_jax.lambert.izzo import BLOCKING, Blocking
-
     d = pykep_reference
     # random transfers and near-degenerate ones: for 0 revolutions only the latter leave lanes moving
     # after the full steps (7 %), which the tail must then find
@@ -444,8 +433,6 @@ def test_derivatives_of_a_batch_solved_in_parts_are_those_of_the_plain_solution(
     # transpose is a concatenation), above `tangent_block` lanes in padded blocks under jax.checkpoint:
     # forward and reverse mode must give the plain batch's derivatives. The splitting does not depend on
     # revs (derivatives for revs >= 1: the tests above), so revs = 0 here
-    from homa_jax.lambert.izzo import BLOCKING, Blocking
-
     d = pykep_reference
     n = 1001
     r1, r2, tof = d["r1"][:n], d["r2"][:n], d["tof"][:n]
