@@ -112,7 +112,7 @@ def test_an_interrupt_inside_the_memetic_step_resumes_to_the_uninterrupted_plan(
     compiled = run._compiled
 
     def interrupted(*args):
-        init, advance, memetic, polish, shard = compiled(*args)
+        init, advance, memetic, *rest = compiled(*args)
         calls = []
 
         def memetic_then_interrupt(state):
@@ -120,7 +120,7 @@ def test_an_interrupt_inside_the_memetic_step_resumes_to_the_uninterrupted_plan(
             if len(calls) == 2:
                 raise KeyboardInterrupt
             return calls[-1]
-        return init, advance, memetic_then_interrupt, polish, shard
+        return init, advance, memetic_then_interrupt, *rest
 
     monkeypatch.setattr(run, "_compiled", interrupted)
     ckpt = tmp_path / "ckpt.npz"

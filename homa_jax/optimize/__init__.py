@@ -1,5 +1,6 @@
 """Multi-impulse rendezvous optimisation: problem, evolutionary search, gradient refinement, run loop."""
 from .de import DEState as DEState, de_init as de_init, de_run as de_run, de_step as de_step
+from .de import de_propose as de_propose, de_sample as de_sample, de_select as de_select
 from .problem import RendezvousProblem as RendezvousProblem, evaluate_plan as evaluate_plan, fitness as fitness
 from .plan import (
     Flight as Flight,

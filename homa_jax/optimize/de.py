@@ -1,9 +1,13 @@
 """Differential evolution in JAX (DE/current-to-pbest/1/bin, Zhang & Sanderson 2009, with dithered F).
 
-An optimiser as a pair of pure functions in the optax style: `de_init(key, fitness_fn, lo, hi, size)`
--> DEState and `de_step(state, fitness_fn, lo, hi)` -> DEState; `de_run(state, ..., generations)` scans
-several generations in one jitted call. The whole population is evaluated in one vmapped call of
+An optimiser as pure functions in the optax style: `de_init(key, fitness_fn, lo, hi, size)` -> DEState and
+`de_step(state, fitness_fn, lo, hi)` -> DEState; `de_run(state, ..., generations)` scans several
+generations in one jitted call. The whole population is evaluated in one vmapped call of
 fitness_fn((P, D)) -> (P,). Arrays may be sharded over devices along the population axis.
+
+A generation is `de_propose` (trial vectors), the fitness of the trials, then `de_select`: a caller that
+jits these three apart compiles the fitness once for both the first population (`de_sample`) and every
+generation.
 """
 from __future__ import annotations
 
@@ -24,14 +28,20 @@ class DEState(NamedTuple):
     generation: jax.Array  # scalar int
 
 
-def de_init(key, fitness_fn, lo, hi, size: int) -> DEState:
+def de_sample(key, lo, hi, size: int):
+    """A uniform first population (size, D) within the bounds, and the key to go on with."""
     key, sub = jax.random.split(key)
-    pop = lo + (hi - lo) * jax.random.uniform(sub, (size, lo.shape[0]), dtype=jnp.float64)
+    return lo + (hi - lo) * jax.random.uniform(sub, (size, lo.shape[0]), dtype=jnp.float64), key
+
+
+def de_init(key, fitness_fn, lo, hi, size: int) -> DEState:
+    pop, key = de_sample(key, lo, hi, size)
     return DEState(pop, fitness_fn(pop), key, jnp.asarray(0))
 
 
-def de_step(state: DEState, fitness_fn, lo, hi) -> DEState:
-    pop, fit, key, gen = state
+def de_propose(state: DEState, lo, hi):
+    """The trial vectors (P, D) of the next generation, and the key to go on with."""
+    pop, fit, key, _ = state
     size, dim = pop.shape
     key, k_best, k_r1, k_r2, k_f, k_cr, k_j = jax.random.split(key, 7)
     n_best = max(2, int(P_BEST * size))
@@ -46,10 +56,19 @@ def de_step(state: DEState, fitness_fn, lo, hi) -> DEState:
     trial = jnp.where(cross, mutant, pop)
     # out of bounds: halfway between the parent and the violated bound (keeps diversity near edges)
     trial = jnp.where(trial < lo, 0.5 * (pop + lo), trial)
-    trial = jnp.where(trial > hi, 0.5 * (pop + hi), trial)
-    trial_fit = fitness_fn(trial)
-    better = trial_fit <= fit
-    return DEState(jnp.where(better[:, None], trial, pop), jnp.where(better, trial_fit, fit), key, gen + 1)
+    return jnp.where(trial > hi, 0.5 * (pop + hi), trial), key
+
+
+def de_select(state: DEState, trial, trial_fitness, key) -> DEState:
+    """The next generation: each trial replaces its parent where it is at least as fit."""
+    pop, fit, _, gen = state
+    better = trial_fitness <= fit
+    return DEState(jnp.where(better[:, None], trial, pop), jnp.where(better, trial_fitness, fit), key, gen + 1)
+
+
+def de_step(state: DEState, fitness_fn, lo, hi) -> DEState:
+    trial, key = de_propose(state, lo, hi)
+    return de_select(state, trial, fitness_fn(trial), key)
 
 
 def de_run(state: DEState, fitness_fn, lo, hi, generations: int) -> DEState:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ..dynamics.forces import ForceModel
-from .de import DEState, de_init, de_run
+from .de import DEState, de_propose, de_sample, de_select
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
 from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan, fitness
@@ -23,7 +23,6 @@ from .refine import refine
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
 MIN_POPULATION = 20
 MODEL_LEARNING_RATE = 5e-4  # the perturbed stage starts next to a two-body optimum: smaller Adam steps
-_evaluate = jax.jit(evaluate_plan, static_argnums=0)
 
 
 @dataclass(frozen=True)
@@ -93,33 +92,43 @@ def _load_checkpoint(path: Path, identity: dict, name: str):
 @lru_cache(maxsize=8)
 def _compiled(problem, population, refine_top, devices, memetic_steps):
     """The jitted pieces of a run, built once per (problem, sizes, devices): later runs in the same
-    process (a resume, a benchmark's second run, tests) reuse their compiled programs."""
+    process (a resume, a benchmark's second run, tests) reuse their compiled programs. Two programs hold
+    the problem: the population's fitness (the first population and every generation) and `polish`
+    (gradient refinement of refine_top candidates, then their plans); the rest is bookkeeping."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
-    fit_fn = partial(fitness, problem)
     refine_fn = partial(evaluate_plan, problem, penalty_weight=REFINE_PENALTY_WEIGHT)
     fit_refine = lambda xi: refine_fn(xi).fitness
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
+    sh_state = DEState(sh_mat, sh_vec, sh_rep, sh_rep)
+    population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
+    sample = jax.jit(lambda key: de_sample(key, lo, hi, population), out_shardings=(sh_mat, sh_rep))
+    propose = jax.jit(lambda state: de_propose(state, lo, hi), out_shardings=(sh_mat, sh_rep))
+    select = jax.jit(de_select, out_shardings=sh_state)
 
-    @jax.jit
     def init(key):
-        return de_init(key, fit_fn, lo, hi, population)
+        pop, key = sample(key)
+        return DEState(pop, population_fitness(pop), key, jax.device_put(jnp.asarray(0), sh_rep))
 
-    @partial(jax.jit, static_argnames="n")
     def advance(state, n):
-        return de_run(state, fit_fn, lo, hi, n)
+        # one generation per call of the same three programs: dispatched without waiting, so that the
+        # chunk costs no more than one program would, and the fitness compiles once whatever n is
+        for _ in range(n):
+            trial, key = propose(state)
+            state = select(state, trial, population_fitness(trial), key)
+        return state
 
     @jax.jit
     def polish(x, steps):
-        """Refined candidates, with their fitness on the search's own (softer) penalty scale."""
+        """Refined candidates and their plans, with fitness on the search's own (softer) penalty scale."""
         xr, _ = refine(fit_refine, x, lo, hi, steps)
-        return xr, fit_fn(xr)
+        return xr, jax.vmap(partial(evaluate_plan, problem))(xr)
 
     def polish_on_one_device(x, steps):
         # the elite is small: refining it on the first device alone runs the same compiled program
         # whatever the number of devices, so that results agree to the last bit on 1 or N devices
-        xr, f = polish(jax.device_put(x, devices[0]), steps)
-        return jax.device_put(xr, sh_rep), jax.device_put(f, sh_rep)
+        xr, plans = polish(jax.device_put(x, devices[0]), steps)
+        return jax.device_put(xr, sh_rep), jax.device_put(plans, sh_rep)
 
     @jax.jit
     def insert(state, elite, x, f):
@@ -128,16 +137,18 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         fit = state.fitness.at[elite].set(jnp.where(better, f, state.fitness[elite]))
         return DEState(pop, fit, state.key, state.generation)
 
+    def elite(state):
+        return jax.device_put(jnp.argsort(state.fitness)[:refine_top], sh_rep)
+
     def memetic(state):
-        elite = jax.device_put(jnp.argsort(state.fitness)[:refine_top], sh_rep)
-        x, f = polish_on_one_device(state.population[elite], memetic_steps)
-        return insert(state, elite, x, f)
+        best = elite(state)
+        x, plans = polish_on_one_device(state.population[best], memetic_steps)
+        return insert(state, best, x, plans.fitness)
 
     def shard(state):
-        return DEState(jax.device_put(state.population, sh_mat), jax.device_put(state.fitness, sh_vec),
-                       jax.device_put(state.key, sh_rep), jax.device_put(state.generation, sh_rep))
+        return jax.device_put(state, sh_state)
 
-    return init, advance, memetic, polish_on_one_device, shard
+    return init, advance, memetic, polish_on_one_device, shard, elite
 
 
 def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.population,
@@ -172,8 +183,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
     search = replace(problem, dynamics="two-body")  # the same compiled search whatever the force model
-    init, advance, memetic, polish_on_one_device, shard = _compiled(search, population, refine_top, tuple(devices),
-                                                                    memetic_steps)
+    init, advance, memetic, polish_on_one_device, shard, elite = _compiled(search, population, refine_top,
+                                                                           tuple(devices), memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
@@ -190,7 +201,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         if progress:
             print("compiling the search (about a minute the first time; compiled programs are cached for later "
                   "runs)...", file=sys.stderr, flush=True)
-        state = shard(init(jax.random.key(seed)))
+        state = init(jax.random.key(seed))
         evaluations = population
     pace_from, reported = None, -1  # (generation, seconds) of the first report; the last tenth printed
     try:
@@ -208,8 +219,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
             if progress:
                 elapsed = time.perf_counter() - t_start
                 pace_from = pace_from or (int(state.generation), elapsed)
-                reported = _progress(int(state.generation), generations, search, state.population[jnp.argmin(state.fitness)],
-                                     elapsed, pace_from, reported)
+                # the elite's plans from the refinement's program, evaluated without steps: no program of its own
+                plan = jax.tree_util.tree_map(lambda a: np.asarray(a)[0],
+                                              polish_on_one_device(state.population[elite(state)], 0)[1])
+                reported = _progress(int(state.generation), generations, search, plan, elapsed, pace_from, reported)
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
     except KeyboardInterrupt:
@@ -228,16 +241,14 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     _, first = np.unique(np.round(fit[order], 9), return_index=True)
     distinct = order[np.sort(first)]
     picks = np.concatenate([distinct, np.setdiff1d(order, distinct, assume_unique=True)])[:refine_top]
-    xr = state.population[jnp.asarray(picks)]
-    if refine_steps > 0:
-        xr, _ = polish_on_one_device(xr, refine_steps)
+    xr, plans = polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
-    best = _pick(problem, np.asarray(xr), _evaluate_batch(search))
+    best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
-        xr, compile_s, run_s, steps = _model_stage(problem, xr, model_steps)
+        xr, compile_s, run_s, steps = _model_stage(problem, xr, plans, model_steps)
         evaluations += (model_steps + 1) * len(picks)
-        best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps))
+        best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps)(jnp.asarray(xr)))
         best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
                       "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
@@ -248,15 +259,6 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
                       f"{best.verification['position_error_km']:.3g} km in {best.verification['dynamics']} "
                       "dynamics or breaks a limit (see result.verification)", RuntimeWarning, stacklevel=2)
     return best
-
-
-def _evaluate_batch(problem):
-    """Two-body plans of candidates (K, D), one by one with the single-candidate program that the progress
-    line compiles anyway."""
-    def evaluate(xs):
-        plans = [jax.tree_util.tree_map(np.asarray, _evaluate(problem, x)) for x in xs]
-        return jax.tree_util.tree_map(lambda *a: np.stack(a), *plans)
-    return evaluate
 
 
 @lru_cache(maxsize=8)
@@ -279,10 +281,10 @@ def _model_refiner(problem, steps, shape):
     return compiled, time.perf_counter() - t0
 
 
-def _model_stage(problem, x, n_steps):
-    """The perturbed stage: the candidates x (K, D) refined by gradients through the force model.
-    Returns (refined x, seconds of compilation, seconds of refinement, steps)."""
-    steps = steps_for_candidates(problem, _evaluate_batch(replace(problem, dynamics="two-body"))(jnp.asarray(x)))
+def _model_stage(problem, x, two_body_plans, n_steps):
+    """The perturbed stage: the candidates x (K, D), whose two-body plans are given, refined by gradients
+    through the force model. Returns (refined x, seconds of compilation, seconds of refinement, steps)."""
+    steps = steps_for_candidates(problem, two_body_plans)
     compiled, compile_s = _model_refiner(problem, steps, tuple(np.shape(x)))
     t0 = time.perf_counter()
     xr, _ = compiled(jnp.asarray(x), ephemerides(problem), n_steps)
@@ -290,10 +292,11 @@ def _model_stage(problem, x, n_steps):
     return xr, compile_s, time.perf_counter() - t0, steps
 
 
-def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousResult:
-    """The cheapest candidate that passes verification, trying them by evaluated cost (those within every
-    limit first); if none of the first few passes, the cheapest, marked infeasible."""
-    plans = jax.tree_util.tree_map(np.asarray, evaluate_batch(jnp.asarray(xs)))
+def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
+    """The cheapest of the candidates xs (K, D), whose plans are given, that passes verification, trying
+    them by evaluated cost (those within every limit first); if none of the first few passes, the
+    cheapest, marked infeasible."""
+    plans = jax.tree_util.tree_map(np.asarray, plans)
     clean = within_limits(problem, plans.limit_violation, plans.radius_violation) & np.isfinite(plans.total_dv)
     if plans.converged is not None:
         clean &= plans.converged
@@ -310,12 +313,11 @@ def _pick(problem, xs, evaluate_batch, verify_at_most: int = 4) -> RendezvousRes
     return tried[0]
 
 
-def _progress(gen, total, problem, best_x, elapsed_s, pace_from, last_line):
+def _progress(gen, total, problem, plan, elapsed_s, pace_from, last_line):
     """One progress report: the best candidate's total delta-v and whether it is within every limit (its
     penalised fitness is not a delta-v), elapsed time and, from the pace since the first report (which
     includes compilation), an estimate of the rest. On a terminal one line redrawn in place; otherwise
     (a log) a plain line at each tenth of the run. Returns the tenth reported."""
-    plan = _evaluate(problem, best_x)
     over, below = float(plan.limit_violation), float(plan.radius_violation)
     status = "feasible" if within_limits(problem, over, below) else \
         f"infeasible ({over:.3g} km/s over a limit, {below:.3g} km below r_min)"
