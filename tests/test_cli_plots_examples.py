@@ -142,3 +142,61 @@ def test_user_catalogue_saves_and_finds_orbits(tmp_path, monkeypatch, capsys):
     (tmp_path / "orbits.json").write_text('{"cases": [{"name": "x", "description": "bad", "coe_deg": [1, 2]}]}')
     with pytest.raises(ValueError, match="entry 1"):
         get_case("x")
+
+
+def _text_boxes(fig, texts):
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    return [t.get_window_extent(renderer) for t in texts]
+
+
+def _overlapping(boxes):
+    return [(i, j) for i in range(len(boxes)) for j in range(i) if boxes[i].overlaps(boxes[j])]
+
+
+def test_figures_name_their_frame_pair_colours_and_keep_labels_and_legends_apart():
+    import matplotlib.pyplot as plt
+
+    rng = np.random.default_rng(3)
+    # eight impulses, four of them within a few hundred km of one another (as Table 1's first burns)
+    burns = np.concatenate([7000.0 + rng.normal(0, 200.0, (4, 3)), rng.uniform(-40000, 40000, (4, 3))])
+    orbit = np.stack([42000 * np.cos(np.linspace(0, 6.3, 200)), 42000 * np.sin(np.linspace(0, 6.3, 200)),
+                      np.zeros(200)], axis=-1)
+    fig = plot.plot_orbit_3d([orbit], labels=["target"], points=burns, point_labels=[str(k) for k in range(1, 9)],
+                             points_label="impulses")
+    ax = fig.axes[0]
+    assert "GCRF" in ax.get_title() and ax.get_xlabel() == "x GCRF (km)"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["target", "impulses"]
+    labels = [t for t in ax.texts if t.get_text() in set("12345678")]
+    assert len(labels) == 8 and not _overlapping(_text_boxes(fig, labels))
+    plt.close(fig)
+
+    lat = [np.linspace(-50, 50, 100), np.zeros(100)]
+    lon = [np.linspace(-100, 100, 100), np.linspace(-30, 30, 100)]
+    markers = [[0.0, -80.0], [0.5, -79.0], [-0.5, -78.5], [1.0, -81.0], [20.0, 40.0]]
+    fig = plot.plot_ground_track(lat, lon, labels=["chaser", "target"], markers=markers,
+                                 marker_sizes=[1.0, 0.5, 0.8, 0.1, 0.3], marker_labels=list("12345"))
+    ax = fig.axes[0]
+    legend = ax.get_legend()
+    assert [t.get_text() for t in legend.get_texts()] == ["chaser", "target", "impulses (area ~ |dv|)"]
+    labels = [t for t in ax.texts if t.get_text() in set("12345")]
+    boxes = _text_boxes(fig, labels)
+    assert len(labels) == 5 and not _overlapping(boxes)
+    assert legend.get_window_extent().y1 < ax.get_window_extent().y0  # below the map, not over it
+    assert "ITRF" in ax.get_xlabel()
+    plt.close(fig)
+
+    ts = np.linspace(0.0, 3600.0, 50)
+    chaser, target = rng.normal(size=(2, 50, 6))
+    fig = plot.plot_state_history(ts, [chaser, target], labels=("chaser", "target"), title="States")
+    top = fig.axes[0]
+    lines = {line.get_label(): line for line in top.get_lines()}
+    for c in "xyz":  # a component of both spacecraft: one colour, solid against dashed
+        assert lines[f"{c} chaser"].get_color() == lines[f"{c} target"].get_color()
+        assert (lines[f"{c} chaser"].get_linestyle(), lines[f"{c} target"].get_linestyle()) == ("-", "--")
+    assert top.get_title() == "States (GCRF)"
+    assert top.get_legend().get_window_extent().x0 > top.get_window_extent().x1  # beside the axes
+    plt.close(fig)
+    fig = plot.plot_state_history(ts, chaser)  # one trajectory: components only, no "x chaser"
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["x", "y", "z"]
+    plt.close(fig)

@@ -259,27 +259,30 @@ def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
     burns = _states_at_impulses(result)
     paths = []
     labels = [f"{k + 1}" for k in range(len(result.times))]
-    fig = plot.plot_orbit_3d([_one_orbit(p.chaser_state0, mu), _one_orbit(p.target_state0, mu), chaser],
-                             p.central, labels=["initial (chaser) orbit", "final (target) orbit", "transfer"],
-                             points=burns[:, :3], point_labels=labels,
+    # the transfer first, the two orbits dashed over it: the chaser's first coast follows its initial orbit
+    fig = plot.plot_orbit_3d([chaser, _one_orbit(p.chaser_state0, mu), _one_orbit(p.target_state0, mu)],
+                             p.central, labels=["transfer", "initial (chaser) orbit", "final (target) orbit"],
+                             linestyles=["-", "--", "--"], points=burns[:, :3], point_labels=labels, points_label="impulses",
                              title=f"{p.name} ({dynamics_name(p.dynamics)}): total dv {result.total_dv:.3f} km/s",
                              path=out / "fig11_transfer_3d.png")
     paths.append(out / "fig11_transfer_3d.png")
     plt.close(fig)
-    fig = plot.plot_element_history(ts, np.asarray(rv_to_coe(chaser, mu)), title="Chaser elements",
+    fig = plot.plot_element_history(ts, np.asarray(rv_to_coe(chaser, mu)), title="Chaser osculating elements (GCRF)",
                                     path=out / "fig12_chaser_elements.png")
     paths.append(out / "fig12_chaser_elements.png")
     plt.close(fig)
     fig = plot.plot_state_history(ts, [chaser, target], labels=("chaser", "target"),
-                                  title="Position and velocity of chaser and target", path=out / "fig13_14_states.png")
+                                  title="Position and velocity of chaser and target (GCRF)",
+                                  path=out / "fig13_14_states.png")
     paths.append(out / "fig13_14_states.png")
     plt.close(fig)
     if p.central.name == "earth":
-        lat, lon, _ = (np.asarray(a) for a in geodetic(chaser, p.epoch, ts))
+        tracks = [[np.asarray(a) for a in geodetic(s, p.epoch, ts)] for s in (chaser, target)]
         rows = impulse_table(result)
-        fig = plot.plot_ground_track(lat, lon, labels=["chaser"], markers=[[r["lat_deg"], r["lon_deg"]] for r in rows],
+        fig = plot.plot_ground_track([t[0] for t in tracks], [t[1] for t in tracks], labels=["chaser", "target"],
+                                     markers=[[r["lat_deg"], r["lon_deg"]] for r in rows],
                                      marker_sizes=[r["dv_km_s"] for r in rows], marker_labels=labels,
-                                     title="Chaser ground track, impulses sized by |dv|",
+                                     title="Ground tracks of chaser and target, with the impulses",
                                      path=out / "fig15_ground_track.png")
         paths.append(out / "fig15_ground_track.png")
         plt.close(fig)

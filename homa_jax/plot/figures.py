@@ -47,32 +47,87 @@ def body_fixed_xyz(lon_deg, lat_deg, radius):
     return radius * np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], axis=-1)
 
 
-def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, point_labels=None,
-                  title=None, path=None):
-    """3D view of one or more trajectories (each (N, 6) or (N, 3), km) around the central body.
+def _with_frame(title, frame):
+    return title if frame in title else f"{title} ({frame})"
 
-    points: optional (M, 3) positions to mark (impulses, apsides)."""
+
+def _box(centre, text, fontsize, pad=1.5):
+    """(x0, y0, x1, y1) in points around a label of `text` centred at `centre` (points)."""
+    w, h = 0.62 * fontsize * len(text) + 2 * pad, fontsize + 2 * pad
+    return centre[0] - w / 2, centre[1] - h / 2, centre[0] + w / 2, centre[1] + h / 2
+
+
+def _overlaps(a, b):
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
+
+
+def place_labels(ax, xy, texts, radii_pt=None, fontsize=8):
+    """Labels next to the points xy (M, 2) in ax's 2D data coordinates (a 3D axes' projected ones), each at
+    the first of a ring of offsets around its point where it overlaps neither an earlier label nor any point
+    (points of radius radii_pt, in points); those pushed beyond the first ring get a leader line."""
+    xy = np.atleast_2d(np.asarray(xy, float))
+    ax.apply_aspect()  # the transform of the final layout (an equal aspect changes it when drawn)
+    to_pt = 72.0 / ax.figure.dpi
+    pts = ax.transData.transform(xy) * to_pt
+    radii = np.full(len(xy), 3.0) if radii_pt is None else np.broadcast_to(np.asarray(radii_pt, float), (len(xy),))
+    dots = [(x - r, y - r, x + r, y + r) for (x, y), r in zip(pts, radii)]
+    taken, artists = [], []
+    for j, text in enumerate(texts):
+        choice = None
+        for ring, step in enumerate((1.0, 2.0, 3.2, 4.6)):
+            for angle in np.radians([45, 135, -45, -135, 90, -90, 0, 180]):
+                dist = radii[j] + step * (0.5 * fontsize + 3.0)
+                offset = (dist * np.cos(angle), dist * np.sin(angle))
+                box = _box(pts[j] + offset, text, fontsize)
+                if not any(_overlaps(box, b) for b in taken + dots):
+                    choice = ring, offset, box
+                    break
+            if choice:
+                break
+        ring, offset, box = choice or (3, (0.0, radii[j] + 4.6 * (0.5 * fontsize + 3.0)), None)
+        taken.append(box or _box(pts[j] + offset, text, fontsize))
+        arrow = dict(arrowstyle="-", lw=0.6, color="0.3", shrinkA=0, shrinkB=radii[j]) if ring > 0 else None
+        artists.append(ax.annotate(text, xy[j], xytext=offset, textcoords="offset points", ha="center",
+                                   va="center", fontsize=fontsize, arrowprops=arrow, zorder=6))
+    return artists
+
+
+def plot_orbit_3d(trajectories, body: Body = EARTH, labels=None, points=None, point_labels=None,
+                  title=None, path=None, frame: str = "GCRF", points_label: str | None = None, linestyles=None):
+    """3D view of one or more trajectories (each (N, 6) or (N, 3), km, in `frame`) around the central body.
+
+    linestyles: one per trajectory (default solid), e.g. dashed for orbits drawn over a transfer that
+    follows them for a while. The frame is added to the title unless the title names it.
+    points: optional (M, 3) positions to mark (impulses, apsides), named `points_label` in the legend if given;
+    point_labels: their labels, placed so that they do not overprint. The trajectories are drawn over the
+    (translucent) body, so that an orbit close to its surface stays visible."""
+    from mpl_toolkits.mplot3d import proj3d
+
     trajs = [np.asarray(t) for t in (trajectories if isinstance(trajectories, (list, tuple)) else [trajectories])]
     fig = plt.figure(figsize=(7, 7))
     ax = fig.add_subplot(projection="3d")
+    ax.computed_zorder = False  # draw in the order given: orbits over the body, markers over the orbits
     R = body.radius
-    ax.plot_surface(*sphere_grid(R), color="tab:blue", alpha=0.35, linewidth=0)
+    ax.plot_surface(*sphere_grid(R), color="tab:blue", alpha=0.2, linewidth=0, zorder=1)
     for k, t in enumerate(trajs):
         label = labels[k] if labels is not None else None
-        ax.plot(t[:, 0], t[:, 1], t[:, 2], lw=1.4, label=label)
-    if points is not None:
-        p = np.atleast_2d(np.asarray(points))
-        ax.scatter(p[:, 0], p[:, 1], p[:, 2], color="red", s=25, depthshade=False, zorder=5)
-        for j, txt in enumerate(point_labels or []):
-            ax.text(p[j, 0], p[j, 1], p[j, 2], f" {txt}", fontsize=8)
+        style = linestyles[k] if linestyles is not None else "-"
+        ax.plot(t[:, 0], t[:, 1], t[:, 2], style, lw=1.4, label=label, zorder=3)
     extent = max(R, max(np.nanmax(np.abs(t[:, :3])) for t in trajs))
     for setter in (ax.set_xlim, ax.set_ylim, ax.set_zlim):
         setter(-extent, extent)
     ax.set_box_aspect((1, 1, 1))
-    ax.set_xlabel("x (km)")
-    ax.set_ylabel("y (km)")
-    ax.set_zlabel("z (km)")
-    ax.set_title(title or f"Orbit around the {body.name.capitalize()}")
+    ax.set_xlabel(f"x {frame} (km)")
+    ax.set_ylabel(f"y {frame} (km)")
+    ax.set_zlabel(f"z {frame} (km)")
+    ax.set_title(_with_frame(title or f"Orbit around the {body.name.capitalize()}", frame))
+    if points is not None:
+        p = np.atleast_2d(np.asarray(points))
+        ax.scatter(p[:, 0], p[:, 1], p[:, 2], color="red", s=25, depthshade=False, zorder=5, label=points_label)
+        if point_labels:
+            fig.canvas.draw()  # the projection of the final view, to place the labels in it
+            x2, y2, _ = proj3d.proj_transform(p[:, 0], p[:, 1], p[:, 2], ax.get_proj())
+            place_labels(ax, np.stack([x2, y2], axis=-1), list(point_labels), radii_pt=3.0)
     if labels is not None:
         ax.legend(loc="upper left", fontsize=8)
     return _finish(fig, path)
@@ -86,59 +141,76 @@ def split_at_dateline(lon, lat):
 
 
 def plot_ground_track(lat_deg, lon_deg, labels=None, markers=None, marker_sizes=None, marker_labels=None,
-                      title="Ground track", path=None):
-    """Ground track(s) on a world map with coastlines, wrapped at the date line.
+                      title="Ground track", path=None, markers_label: str = "impulses (area ~ |dv|)"):
+    """Ground track(s) on a world map with coastlines, wrapped at the date line; geodetic latitude and
+    Earth-fixed (ITRF) longitude, as `homa_jax.geodetic` gives them.
 
     lat_deg, lon_deg: arrays (N,) or lists of them. markers: optional (M, 2) [lat, lon] points
-    (e.g. impulses), sized by marker_sizes."""
+    (e.g. impulses), sized by marker_sizes, named markers_label in the legend and labelled by
+    marker_labels without overprinting."""
     lats = lat_deg if isinstance(lat_deg, (list, tuple)) else [lat_deg]
     lons = lon_deg if isinstance(lon_deg, (list, tuple)) else [lon_deg]
     fig, ax = plt.subplots(figsize=(11, 5.5))
     clon, clat = coastlines()
     ax.plot(clon, clat, color="0.35", lw=0.6)
+    ax.set_xlim(-180, 180)
+    ax.set_ylim(-90, 90)
+    ax.set_aspect("equal")
     for k, (la, lo) in enumerate(zip(lats, lons)):
         lo_s, la_s = split_at_dateline(lo, la)
         line, = ax.plot(lo_s, la_s, lw=1.3, label=labels[k] if labels else None)
         ax.plot(lo_s[0], la_s[0], "o", color=line.get_color(), ms=5)
     if markers is not None:
         m = np.atleast_2d(np.asarray(markers, float))
-        sizes = 40 if marker_sizes is None else 40 + 260 * np.asarray(marker_sizes) / max(np.max(marker_sizes), 1e-12)
-        ax.scatter(m[:, 1], m[:, 0], s=sizes, facecolors="none", edgecolors="red", lw=1.5, zorder=5)
-        for j, txt in enumerate(marker_labels or []):
-            ax.annotate(txt, (m[j, 1], m[j, 0]), textcoords="offset points", xytext=(5, 5), fontsize=8)
-    ax.set_xlim(-180, 180)
-    ax.set_ylim(-90, 90)
+        sizes = np.full(len(m), 40.0) if marker_sizes is None else \
+            40 + 260 * np.asarray(marker_sizes) / max(np.max(marker_sizes), 1e-12)
+        ax.scatter(m[:, 1], m[:, 0], s=sizes, facecolors="none", edgecolors="red", lw=1.5, zorder=5,
+                   label=markers_label)
+        if marker_labels:
+            place_labels(ax, m[:, ::-1], list(marker_labels), radii_pt=0.5 * np.sqrt(sizes))
     ax.set_xticks(np.arange(-180, 181, 30))
     ax.set_yticks(np.arange(-90, 91, 30))
-    ax.set_xlabel("longitude (deg)")
-    ax.set_ylabel("latitude (deg)")
-    ax.set_aspect("equal")
+    ax.set_xlabel("longitude (deg, ITRF)")
+    ax.set_ylabel("geodetic latitude (deg)")
     ax.grid(alpha=0.3)
     ax.set_title(title)
-    if labels:
-        ax.legend(loc="lower left", fontsize=8)
+    if labels or markers is not None:  # below the map, never over it; one row unless the names are long
+        names = [h.get_label() for h in ax.get_legend_handles_labels()[0]]
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=8, frameon=False,
+                  ncol=len(names) if sum(map(len, names)) < 90 else 1)
     return _finish(fig, path)
 
 
-def plot_state_history(t_s, states, labels=("chaser",), title="Position and velocity", path=None):
-    """Position and velocity components against time (hours); states (N, 6) or a list of them."""
+_COMPONENT_COLOURS = ("tab:blue", "tab:orange", "tab:green")
+
+
+def plot_state_history(t_s, states, labels=None, title="Position and velocity", path=None, frame: str = "GCRF"):
+    """Position and velocity components in `frame` (added to the title unless it names it) against time
+    (hours); states (N, 6) or a list of them.
+
+    Each component has one colour, and each trajectory one line style (solid, dashed, dotted), so that the
+    same component of two spacecraft reads as a pair; labels name the trajectories (needed for more than one)."""
     series = states if isinstance(states, (list, tuple)) else [states]
+    if labels is None and len(series) > 1:
+        labels = [f"#{k + 1}" for k in range(len(series))]
     t_h = np.asarray(t_s) / 3600.0
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for k, s in enumerate(series):
         s = np.asarray(s)
-        style = "-" if k == 0 else "--"
-        name = labels[k] if k < len(labels) else f"#{k}"
+        style = ("-", "--", ":")[k % 3]
+        name = f" {labels[k]}" if labels else ""
         for j, comp in enumerate("xyz"):
-            axes[0].plot(t_h, s[:, j], style, label=f"{comp} {name}")
-            axes[1].plot(t_h, s[:, 3 + j], style, label=f"v{comp} {name}")
-    axes[0].set_ylabel("position (km)")
-    axes[1].set_ylabel("velocity (km/s)")
+            colour = _COMPONENT_COLOURS[j]
+            axes[0].plot(t_h, s[:, j], style, color=colour, label=f"{comp}{name}")
+            axes[1].plot(t_h, s[:, 3 + j], style, color=colour, label=f"v{comp}{name}")
+    axes[0].set_ylabel(f"position {frame} (km)")
+    axes[1].set_ylabel(f"velocity {frame} (km/s)")
     axes[1].set_xlabel("time (h)")
     for ax in axes:
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, ncol=3)
-    axes[0].set_title(title)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))  # beside the axes, not over the data
+    axes[0].set_title(_with_frame(title, frame))
+    fig.tight_layout()
     return _finish(fig, path)
 
 
@@ -156,8 +228,9 @@ def continuous_deg(angle_rad):
     return deg - 360.0 * np.floor(np.nanmedian(deg) / 360.0 + 1e-9)
 
 
-def plot_element_history(t_s, coe, title="Classical elements", path=None):
-    """a, e, i, RAAN, argp and true anomaly against time; coe (N, 6) in km and radians."""
+def plot_element_history(t_s, coe, title="Osculating classical elements (GCRF)", path=None):
+    """a, e, i, RAAN, argp and true anomaly against time; coe (N, 6) in km and radians (`rv_to_coe` of
+    states in GCRF: say which elements they are in the title)."""
     coe = np.asarray(coe)
     t_h = np.asarray(t_s) / 3600.0
     names = ["a (km)", "e", "i (deg)", "RAAN (deg)", "argp (deg)", "true anomaly (deg)"]
@@ -181,7 +254,7 @@ def plot_element_history(t_s, coe, title="Classical elements", path=None):
     return _finish(fig, path)
 
 
-def plot_anomalies(t_s, mean, eccentric, true, fpa, title="Anomalies over one orbit", path=None):
+def plot_anomalies(t_s, mean, eccentric, true, fpa, title="Anomalies and flight path angle", path=None):
     """Mean, eccentric and true anomaly and flight path angle (radians in, degrees drawn) against time."""
     t_h = np.asarray(t_s) / 3600.0
     fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
