@@ -3,7 +3,8 @@ a = 30000 km, e = 0.1 orbit, impulse limit 1 km/s, final time <= 131,700 s; from
 
 Prints the paper's Table 2 for this solution, verifies it independently (apply the burns, coast with
 `hj.kepler`), shows d(total dv)/d(impulse times), and writes plan.json / plan.csv and Figs. 11-15.
-Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS]   (default out/07_rendezvous, 600)
+Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS | --quick]   (default out/07_rendezvous, 600)
+--quick: 120 generations of 1,024 candidates, 16 refined (about a fifth of the default run; the tests use it).
 """
 import sys
 from pathlib import Path
@@ -15,9 +16,13 @@ from homa_jax.optimize.report import figures, format_table, write_plan
 from homa_jax.optimize.scenario import load_scenario
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "out/07_rendezvous")
-generations = int(sys.argv[2]) if len(sys.argv) > 2 else 600
+quick = sys.argv[2:3] == ["--quick"]
 problem, opt = load_scenario(None)  # the built-in Table 1 case
-result = hj.optimize.rendezvous(problem, population=opt["population"], generations=generations, seed=0,
+if quick:
+    opt.update(population=1024, generations=120, refine_top=16, refine_steps=300)
+elif len(sys.argv) > 2:
+    opt["generations"] = int(sys.argv[2])
+result = hj.optimize.rendezvous(problem, population=opt["population"], generations=opt["generations"], seed=0,
                                 refine_top=opt["refine_top"], refine_steps=opt["refine_steps"],
                                 memetic_steps=opt["memetic_steps"])
 print(format_table(result))

@@ -202,10 +202,12 @@ def test_omm_round_trip_and_python_sgp4_reads_ours(tmp_path, suffix):
     back = hs.load(path)
     assert [t.orbit_fields() for t in back.tles] == [t.orbit_fields() for t in tles]
     assert back.tles[0].name == "IRIDIUM 162" and back.tles[0].intl_designator == "18047G"
-    if suffix == ".json":
-        return
+    # python-sgp4 parses XML and CSV; JSON (CelesTrak's list of records) is the same fields as plain values,
+    # which its `initialize` reads as they are
     with path.open("rb" if suffix == ".xml" else "r") as f:
-        fields = list(sgp4_omm.parse_xml(f) if suffix == ".xml" else sgp4_omm.parse_csv(f))
+        fields = json.load(f) if suffix == ".json" else list(sgp4_omm.parse_xml(f) if suffix == ".xml" else
+                                                               sgp4_omm.parse_csv(f))
+    assert len(fields) == len(tles)
     for fields_i, sat in zip(fields, back.satrecs):
         reference = Satrec()
         sgp4_omm.initialize(reference, fields_i, WGS72)
