@@ -2,6 +2,10 @@
 for shooting in a force model (`lambert_perturbed`). Status arrays are int32 arrays of these codes."""
 from enum import IntEnum, unique
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+
 
 @unique
 class Status(IntEnum):
@@ -24,3 +28,26 @@ _LABELS = {Status.OK: "ok", Status.IMPACT: "impact", Status.MAX_STEPS: "max_step
            Status.NON_FINITE: "non-finite", Status.NO_GUESS: "no two-body solution",
            Status.NOT_CONVERGED: "not converged"}
 STATUS_NAMES = {int(s): s.label for s in Status}
+
+
+def strict_check(failed, describe):
+    """What `strict=True` does with a per-lane failure mask: nothing when no lane failed; otherwise, called
+    from Python, a ValueError with `describe(mask)`; under a trace (jit, vmap, grad), a
+    `jax.experimental.checkify` check, which a function wrapped in `checkify.checkify` returns as an error
+    (and plain `jax.jit` refuses to trace: strict under jit needs checkify)."""
+    if not isinstance(failed, jax.core.Tracer):
+        failed = np.asarray(failed)
+        if failed.any():
+            raise ValueError(describe(failed))
+        return
+    from jax.experimental import checkify
+
+    checkify.check(~jnp.any(failed), "{count} of {size} lanes failed (strict=True)", count=jnp.sum(failed),
+                   size=jnp.asarray(failed.size))
+
+
+def lanes_text(mask, at_most: int = 5) -> str:
+    """'lanes 3, 8 and 2 more' for the True entries of a mask (flat indices)."""
+    idx = np.flatnonzero(mask)
+    shown = ", ".join(str(i) for i in idx[:at_most])
+    return f"lane{'s' if idx.size > 1 else ''} {shown}" + (f" and {idx.size - at_most} more" if idx.size > at_most else "")

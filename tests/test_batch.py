@@ -45,6 +45,8 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     batch = np.concatenate([x0[:8], radial[None], x0[8:], broken[None]])
     model = hj.ForceModel()
     res = propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20, scheme=scheme)
+    with pytest.raises(ValueError, match=r"2 of 18 lanes stopped early: impact \(lane 8\); non-finite \(lane 17\)"):
+        propagate_batch(batch, 6000.0, model, step_s=30.0, save_every=20, scheme=scheme, strict=True)
     # the same batch with healthy orbits in place of the bad lanes: same shape, same places, so the same
     # arithmetic (XLA's rounding may differ between batch shapes, which is not what this checks)
     healthy = batch.copy()

@@ -375,6 +375,24 @@ def test_degenerate_and_impossible_inputs():
     assert np.all(np.isfinite(v1[0])) and np.all(np.isnan(v1[1:]))
 
 
+def test_strict_lambert_raises_from_python_and_reports_through_checkify_under_jit():
+    from jax.experimental import checkify
+
+    r1 = np.array([7000.0, 0, 0])
+    r2 = np.array([[0.0, 8000.0, 0.0], [7000.0, 0, 0], [0.0, 8000.0, 0.0]])
+    tof = np.array([3000.0, 3000.0, -1.0])
+    with pytest.raises(ValueError, match=r"2 of 3 Lambert problems have no solution \(lanes 1, 2\)"):
+        hj.lambert(r1, r2, tof, MU, strict=True)
+    v1, _ = hj.lambert(r1, r2[0], 3000.0, MU, strict=True)  # solvable: the same answer as without strict
+    np.testing.assert_array_equal(v1, hj.lambert(r1, r2[0], 3000.0, MU)[0])
+    solve = jax.jit(checkify.checkify(lambda a, b, t: hj.lambert(a, b, t, MU, strict=True)[0]))
+    err, v = solve(r1, r2, tof)
+    assert "2 of 3 lanes failed (strict=True)" in str(err.get())
+    assert np.all(np.isnan(np.asarray(v)[1:]))  # the per-lane values are still those of strict=False
+    err, _ = solve(r1, r2[[0, 0, 0]], np.full(3, 3000.0))
+    assert err.get() is None
+
+
 def test_near_180_degrees_is_solved():
     # 1e-6 rad short of 180 deg: well defined (if ill-conditioned), and the arc reaches r2
     r1 = np.array([7000.0, 0.0, 0.0])

@@ -35,7 +35,7 @@ from jax import lax
 
 from .._array import f64
 from .._compiled import fine_bucket, pad_lanes, under_trace
-from ..status import STATUS_NAMES as STATUS_NAMES, Status
+from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, legendre
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
@@ -83,14 +83,17 @@ def _rk8_step(f, t, y, h):
 
 def propagate_batch(states0, duration_s: float, model: ForceModel | None = None, *, step_s: float = 60.0,
                     save_every: int = 1, min_radius_km: float | None = None, params: dict | None = None,
-                    scheme: str = "rk8") -> BatchResult:
+                    scheme: str = "rk8", strict: bool = False) -> BatchResult:
     """Propagate states0 (N, 6) for duration_s with fixed steps; outputs every `save_every` steps.
 
     params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
     coefficient per lane, say); the batch is differentiable with respect to them and to states0.
     scheme: "rk8" (default, self-starting, any step) or "adams10" (at 1 mm per day in LEO: about 2.5x faster
     than rk8 for 1,024 orbits, 1.3x for 10,000; mind its step limit, see the module docstring).
-    duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s)."""
+    duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s).
+    strict=True: a lane that stops early (impact, non-finite state) is an error, a ValueError naming the lanes
+    and their status from Python, a `jax.experimental.checkify` check under jit; by default it is only
+    reported in `status`."""
     model = ForceModel() if model is None else model
     y0 = f64(states0)
     if y0.ndim != 2 or y0.shape[-1] != 6:
@@ -111,12 +114,18 @@ def propagate_batch(states0, duration_s: float, model: ForceModel | None = None,
                                 r_min, scheme), model=model)
     n = y0.shape[0]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        return program(y0, params)
-    # from Python: padded with copies of the last lane, so that batch sizes share a few compiled programs
-    # and every lane's arithmetic is the same whatever its place in the batch
-    lanes = fine_bucket(n)
-    out = program(pad_lanes(y0, lanes), {k: pad_lanes(v, lanes) for k, v in params.items()})
-    return BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
+        out = program(y0, params)
+    else:
+        # from Python: padded with copies of the last lane, so that batch sizes share a few compiled programs
+        # and every lane's arithmetic is the same whatever its place in the batch
+        lanes = fine_bucket(n)
+        out = program(pad_lanes(y0, lanes), {k: pad_lanes(v, lanes) for k, v in params.items()})
+        out = BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
+    if strict:
+        strict_check(out.status != OK, lambda bad: f"{bad.sum()} of {bad.size} lanes stopped early: " + "; ".join(
+            f"{Status(code).label} ({lanes_text(bad & (np.asarray(out.status) == code))})"
+            for code in np.unique(np.asarray(out.status)[bad])))
+    return out
 
 
 def _components_field(model: ForceModel):

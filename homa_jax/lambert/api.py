@@ -21,6 +21,7 @@ import numpy as np
 
 from .._array import check_finite, check_last_axis, check_mu, f64, is_concrete
 from .._compiled import compiled_call
+from ..status import lanes_text, strict_check
 from .izzo import lambert_izzo
 
 _BRANCHES = ("left", "right")
@@ -59,13 +60,18 @@ def _solve(r1, r2, tof, mu, revs, prograde, right):
     return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), revs, prograde, right)
 
 
-def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
+def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left", *, strict: bool = False):
     """(v1, v2) in km/s; NaN where there is no solution (see `lambert_with_status` for the flag).
 
     Called from Python, a RuntimeWarning says how many problems have no solution; `solve_lambert` raises
-    instead, saying why."""
+    instead, saying why. strict=True makes a missing solution an error: a ValueError naming the lanes
+    from Python, a `jax.experimental.checkify` check under jit (wrap the function in `checkify.checkify`)."""
     v1, v2, ok = lambert_with_status(r1, r2, tof, mu, revs, prograde, branch)
-    if is_concrete(ok):
+    if strict:
+        strict_check(~ok, lambda bad: f"{bad.sum()} of {bad.size} Lambert problems have no solution "
+                                      f"({lanes_text(bad)}): tof <= 0, a zero or non-finite position, a transfer "
+                                      "angle of 0 or 180 deg, or too short a tof for the revolutions")
+    elif is_concrete(ok):
         bad = int(np.size(ok) - np.count_nonzero(np.asarray(ok)))
         if bad:
             warnings.warn(f"{bad} of {np.size(ok)} Lambert problems have no solution (NaN): tof <= 0, a zero or "
