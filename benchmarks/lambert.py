@@ -5,7 +5,9 @@ Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6 with `hj.la
 (compiled by homa_jax, which splits XLA's temporary memory into 4 MB blocks on the CPU), at 10^6 also
 inside the caller's own `jax.jit` (one combined temporary block, which glibc maps afresh at every call:
 the kernel's zeroing of its pages is a large part of a call there; also with glibc's malloc told to keep
-freed memory, `KEEP_FREED_MEMORY`, in a subprocess), 2-revolution solves, the same on 2 host devices (the
+freed memory, `KEEP_FREED_MEMORY`, in a subprocess), 2-revolution solves (only those with a solution count),
+every solution up to 2 revolutions against pykep's multi_revs=2 call (solutions found per second on both
+sides), compilation time beside the rates called from Python, the same on 2 host devices (the
 batch sharded with jax.sharding; in a subprocess because the device count is fixed when JAX starts),
 reverse-mode gradient cost over the forward cost, the compiled memory per batch size (linear growth
 expected) and the page faults per call at 10^6.
@@ -93,13 +95,27 @@ def homa_rates(sizes, sharded=False):
         r1, r2, tof = (put(x) for x in problems(n))
         # best of 8 at 10^6: malloc's free lists take a few calls to settle there (see KEEP_FREED_MEMORY)
         repeat = 8 if n >= 10**6 else 3
-        out[f"0rev_{n}"] = n / time_jax(direct, r1, r2, tof, repeat=repeat)
+        t0 = time.perf_counter()
+        jax.block_until_ready(direct(r1, r2, tof))
+        first = time.perf_counter() - t0
+        best = time_jax(direct, r1, r2, tof, repeat=repeat)
+        out[f"0rev_{n}"], out[f"compile_{n}"] = n / best, first - best
         out[f"faults_{n}"] = page_faults_per_call(direct, r1, r2, tof)
         if n >= 10**6:
             out[f"0rev_{n}_own_jit"] = n / time_jax(in_own_jit, r1, r2, tof, repeat=repeat)
             out[f"faults_{n}_own_jit"] = page_faults_per_call(in_own_jit, r1, r2, tof)
     r1, r2, tof = (put(x) for x in problems(10**5))
-    out["2rev_100000"] = 10**5 / time_jax(lambda a, b, t: hj.lambert(a, b, t, MU, revs=2, branch="right"), r1, r2, tof * 4)
+    one_branch = lambda a, b, t: hj.lambert_with_status(a, b, t, MU, revs=2, branch="right")
+    found = int(np.count_nonzero(np.asarray(one_branch(r1, r2, tof * 4)[2])))  # only these count as solves
+    out["2rev_100000"] = found / time_jax(one_branch, r1, r2, tof * 4)
+    # every solution up to 2 revolutions (0, 1 left/right, 2 left/right), as pykep's multi_revs=2 call gives
+    # them: rates count only the solutions that exist
+    every = lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2)[2]
+    t0 = time.perf_counter()
+    found = int(np.count_nonzero(np.asarray(every(r1, r2, tof * 4))))
+    first = time.perf_counter() - t0
+    best = time_jax(every, r1, r2, tof * 4)
+    out.update(all2_solutions_per_s=found / best, all2_found=found, all2_compile_s=first - best)
     return out
 
 
@@ -151,9 +167,12 @@ def peer_rates(m=3000):
             pk.lambert_problem(r0=l1[i], r1=l2[i], tof=lt[i], mu=MU, cw=False, multi_revs=0)
         rates["pykep"] = m / (time.perf_counter() - t)
         t = time.perf_counter()
+        found = 0
         for i in range(m):
-            pk.lambert_problem(r0=l1[i], r1=l2[i], tof=4 * lt[i], mu=MU, cw=False, multi_revs=2)
-        rates["pykep_2rev_all"] = m / (time.perf_counter() - t)
+            found += len(pk.lambert_problem(r0=l1[i], r1=l2[i], tof=4 * lt[i], mu=MU, cw=False, multi_revs=2).v0)
+        seconds = time.perf_counter() - t
+        rates["pykep_2rev_all"] = m / seconds
+        rates.update(pykep_all2_solutions_per_s=found / seconds, pykep_all2_found_per_problem=found / m)
     except Exception as exc:
         rates["pykep_error"] = str(exc)
     try:
@@ -194,7 +213,7 @@ def main():
     mem = memory_per_size([10**3, 10**4, 10**5, 10**6])
 
     pk_rate = peers.get("pykep", float("nan"))
-    print(f"\n{'case':64s} {'solves/s':>14s} {'vs pykep':>10s}")
+    print(f"\n{'case':64s} {'solves/s':>14s} {'vs pykep':>10s} {'compile (s)':>12s}")
     rows = [("0-rev, batch 10^3", single, "0rev_1000"), ("0-rev, batch 10^5", single, "0rev_100000"),
             ("0-rev, batch 10^6", single, "0rev_1000000"),
             ("0-rev, batch 10^6, inside the caller's jax.jit", single, "0rev_1000000_own_jit"),
@@ -202,9 +221,16 @@ def main():
             ("0-rev, batch 10^6, 2 host devices", sharded, "0rev_1000000")]
     for label, rates, key in rows:
         if key in rates:  # a child's dict holds only "error" when it failed
-            print(f"{'homa_jax ' + label:64s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x")
-    print(f"{'homa_jax 2-rev (one branch), batch 10^5':64s} {single['2rev_100000']:14,.0f} "
-          f"{single['2rev_100000'] / peers.get('pykep_2rev_all', float('nan')):9.1f}x (vs pykep all 5 solutions)")
+            compile_s = rates.get(key.replace("0rev", "compile"), float("nan")) if key.count("_") == 1 else float("nan")
+            print(f"{'homa_jax ' + label:64s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x {compile_s:12.2f}")
+    print(f"{'homa_jax 2-rev (one branch), batch 10^5, solutions found':64s} {single['2rev_100000']:14,.0f}")
+    pk_all = peers.get("pykep_all2_solutions_per_s", float("nan"))
+    print("\nevery solution up to 2 revolutions (4x the times of flight), solutions found per second:")
+    print(f"{'homa_jax lambert_all(max_revs=2), batch 10^5':64s} {single['all2_solutions_per_s']:14,.0f} "
+          f"{single['all2_solutions_per_s'] / pk_all:9.1f}x  ({single['all2_found'] / 10**5:.2f} per problem; "
+          f"compilation {single['all2_compile_s']:.1f} s)")
+    print(f"{'pykep multi_revs=2, Python loop':64s} {pk_all:14,.0f} {1.0:9.1f}x  "
+          f"({peers.get('pykep_all2_found_per_problem', float('nan')):.2f} per problem)")
     if "2rev_100000" in sharded:
         print(f"{'homa_jax 2-rev, batch 10^5, 2 host devices':64s} {sharded['2rev_100000']:14,.0f}")
     for key in ("pykep", "pykep_2rev_all", "lamberthub"):

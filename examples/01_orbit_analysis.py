@@ -28,6 +28,6 @@ print(f"ode45 (Dopri5) vs analytic after one period: {np.linalg.norm(num[-1, :3]
 
 plot.plot_orbit_3d(traj, hj.EARTH, labels=["Sec. 5.1 orbit"], points=traj[:1], point_labels=["t0"],
                    path=out / "fig4_orbit_3d.png")
-plot.plot_state_history(ts, traj, labels=("spacecraft",), path=out / "fig5_state_history.png")
+plot.plot_state_history(ts, traj, path=out / "fig5_state_history.png")
 plot.plot_element_history(ts, hj.rv_to_coe(traj, hj.EARTH.mu), path=out / "fig6_element_history.png")
 print(f"figures written to {out}/")
