@@ -24,6 +24,7 @@ OPM_VERSION = "2.0"
 FRAMES = ("GCRF", "EME2000")  # the inertial frames we can write; states inside homa_jax are GCRF
 TIME_SYSTEMS = {"UTC": None, "TAI": 0.0, "TT": 32.184, "GPS": -19.0}  # offset from TAI (s) of each scale
 _STATE_KEYS = ("X", "Y", "Z", "X_DOT", "Y_DOT", "Z_DOT")
+OEM_SUFFIX = {"kvn": "oem", "xml": "oem.xml"}  # file name suffix per encoding, as the CLI writes them
 
 
 class OemSegment(NamedTuple):
@@ -127,6 +128,7 @@ def _in_frame(states: np.ndarray, frame: str) -> np.ndarray:
 def _check_choice(name, value, choices):
     if value not in choices:
         raise ValueError(f"{name} must be one of {', '.join(choices)}, got {value!r}")
+
 
 
 def write_oem(path: str | Path, epoch: str | tuple[float, float], ts: ArrayLike | Sequence[ArrayLike],

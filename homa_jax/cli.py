@@ -49,6 +49,8 @@ def _parser() -> argparse.ArgumentParser:
     o.add_argument("--duration", type=float, default=None, help="propagation span in seconds (overrides --revs)")
     o.add_argument("--points", type=int, default=721, help="output samples (default 721)")
     o.add_argument("--out", default="out/orbit", help="folder for the figures and report (default out/orbit)")
+    o.add_argument("--oem-format", choices=("kvn", "xml"), default="kvn",
+                   help="CCSDS OEM encoding: kvn writes orbit.oem, xml writes orbit.oem.xml (default kvn)")
     o.add_argument("--no-figures", action="store_true", help="print the report only")
     o.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
                    "track (MP4 with ffmpeg, else GIF)")
@@ -74,6 +76,9 @@ def _parser() -> argparse.ArgumentParser:
                         "else two-body); full = 20x20 gravity, Sun, Moon, drag and SRP")
     r.add_argument("--model-steps", type=int,
                    help=f"Adam steps of the perturbed stage (default {SEARCH_DEFAULTS.model_steps})")
+    r.add_argument("--oem-format", choices=("kvn", "xml"), default="kvn",
+                   help="CCSDS OEM encoding: kvn writes chaser.oem and target.oem, xml chaser.oem.xml and "
+                        "target.oem.xml (default kvn)")
     r.add_argument("--no-figures", action="store_true", help="write the plan only")
     r.add_argument("--animate", action="store_true", help="also write animations of the 3D view and the ground "
                    "track (MP4 with ffmpeg, else GIF)")
@@ -173,10 +178,11 @@ def cmd_orbit(args) -> int:
     else:  # SGP4 (osculating states in GCRF), as the HOMA paper's Figs. 16-21
         ts = np.linspace(0.0, duration, args.points)
         traj = hj.sgp4.states(hj.sgp4.load(*tle_lines), ts / 60.0, frame="gcrf")[0]
-    hj.ccsds.write_oem(out / "orbit.oem", epoch, ts, traj, object_name=label, center=central.name,
+    oem = hj.ccsds.write_oem(out / f"orbit.{hj.ccsds.OEM_SUFFIX[args.oem_format]}", epoch, ts, traj, object_name=label,
+                             center=central.name, format=args.oem_format,
                        comments=[f"{'SGP4, osculating' if tle_lines else 'two-body'}; written by homa_jax"])
     if args.no_figures:
-        print(f"wrote {out}/orbit.json and {out}/orbit.oem")
+        print(f"wrote {out}/orbit.json and {oem}")
         return 0
     import matplotlib.pyplot as plt
 
@@ -201,7 +207,7 @@ def cmd_orbit(args) -> int:
     from homa_jax.plot.viewer import write_orbit_report
 
     write_orbit_report(out / "report.html", label, epoch, central, ts, traj)
-    print(f"wrote {out}/orbit.json, {out}/orbit.oem, {out}/report.html and {len(written)} figures to {out}/")
+    print(f"wrote {out}/orbit.json, {oem}, {out}/report.html and {len(written)} figures to {out}/")
     if args.animate:
         from homa_jax.plot.animation import write_animations
         from homa_jax.plot.viewer import Track
@@ -263,7 +269,7 @@ def cmd_rendezvous(args) -> int:
           f"min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s; {'FEASIBLE' if result.feasible else 'NOT FEASIBLE'}")
     print(f"{result.evaluations:,} evaluations in {result.seconds:.1f} s (compilation included)")
     j, c = write_plan(result, out)
-    written = [j, c, *write_ephemerides(result, out)]
+    written = [j, c, *write_ephemerides(result, out, oem_format=args.oem_format)]
     if not args.no_figures:
         written += [write_report(result, out), *figures(result, out)]
     if args.animate:
@@ -273,12 +279,12 @@ def cmd_rendezvous(args) -> int:
 
 
 def cmd_view(args) -> int:
-    """report.html for a rendezvous folder (plan.json), an orbit folder (orbit.oem) or either file."""
+    """report.html for a rendezvous folder (plan.json), an orbit folder (orbit.oem, orbit.oem.xml) or such a file."""
     path = Path(args.path)
     if path.is_dir():
-        found = [path / name for name in ("plan.json", "orbit.oem") if (path / name).exists()]
+        found = [path / name for name in ("plan.json", "orbit.oem", "orbit.oem.xml") if (path / name).exists()]
         if not found:
-            return _fail(f"{path} holds neither plan.json (homa rendezvous) nor orbit.oem (homa orbit)")
+            return _fail(f"{path} holds neither plan.json (homa rendezvous) nor orbit.oem or orbit.oem.xml (homa orbit)")
         path = found[0]
     elif not path.exists():
         return _fail(f"no such file or folder: {path}")

@@ -28,6 +28,10 @@ def test_homa_orbit_default_is_homa_sec5_1(tmp_path, capsys):
     oem = hj.ccsds.read_oem(tmp_path / "orbit.oem")  # one revolution, 721 samples, from the state printed
     assert oem.states.shape == (721, 6) and oem.t_s[-1] == pytest.approx(16485.535, abs=1e-3)
     np.testing.assert_allclose(oem.states[0], info["state_km_km_s"], rtol=1e-15)
+    assert cli.main(["orbit", "--out", str(tmp_path / "xml"), "--no-figures", "--oem-format", "xml"]) == 0
+    xml = tmp_path / "xml" / "orbit.oem.xml"
+    assert xml.read_text().lstrip().startswith("<?xml") and "orbit.oem.xml" in capsys.readouterr().out
+    np.testing.assert_array_equal(hj.ccsds.read_oem(xml).states, oem.states)
 
 
 def test_homa_orbit_writes_figures(tmp_path):

@@ -121,3 +121,17 @@ def test_report_draws_the_scene_and_the_slider_moves_the_spacecraft(report, tmp_
     moved = np.any(np.abs(later - start) > 40, axis=-1)
     assert moved[100:720, 0:880].sum() > 100  # in the 3D view: the spacecraft and the turning Earth
     assert moved[100:720, 890:].sum() > 20  # on the ground track: the markers
+
+
+def test_plan_ephemerides_in_ccsds_xml_hold_the_same_states(report):
+    from homa_jax.optimize.report import read_plan, write_ephemerides
+
+    result = read_plan(report.parent / "plan.json")
+    xml = write_ephemerides(result, report.parent / "xml", oem_format="xml")
+    kvn = write_ephemerides(result, report.parent / "kvn")
+    assert [p.name for p in xml] == ["chaser.oem.xml", "target.oem.xml", "maneuvers.opm"]
+    for a, b in zip(xml[:2], kvn[:2]):
+        assert a.read_text().lstrip().startswith("<?xml")
+        np.testing.assert_array_equal(hj.ccsds.read_oem(a).states, hj.ccsds.read_oem(b).states)
+    with pytest.raises(ValueError, match="oem_format must be one of"):
+        write_ephemerides(result, report.parent / "bad", oem_format="json")

@@ -104,19 +104,24 @@ def write_plan(result: RendezvousResult, out: str | Path) -> tuple[Path, Path]:
     return j, c
 
 
-def write_ephemerides(result: RendezvousResult, out: str | Path) -> list[Path]:
-    """chaser.oem (one segment per coast, split at the burns), target.oem and maneuvers.opm (CCSDS, UTC, GCRF)."""
+def write_ephemerides(result: RendezvousResult, out: str | Path, oem_format: str = "kvn") -> list[Path]:
+    """chaser.oem (one segment per coast, split at the burns), target.oem and maneuvers.opm (CCSDS, UTC, GCRF);
+    oem_format="xml" writes the OEMs in CCSDS XML as chaser.oem.xml and target.oem.xml."""
+    if oem_format not in ccsds.OEM_SUFFIX:
+        raise ValueError(f"oem_format must be one of {tuple(ccsds.OEM_SUFFIX)}, got {oem_format!r}")
+    suffix = ccsds.OEM_SUFFIX[oem_format]
     out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
     p, flight = result.problem, _flight(result)
     arcs = [(t, x) for t, x in flight.arcs if t[-1] > t[0]]  # a burn at the epoch has no coast before it
     note = [f"{p.name}: {len(result.times)} impulses, total dv {result.total_dv:.6f} km/s, "
             f"dynamics {dynamics_name(p.dynamics)}, written by homa_jax {__version__}"]
     center = p.central.name.upper()
-    paths = [ccsds.write_oem(out / "chaser.oem", p.epoch, [t for t, _ in arcs], [x for _, x in arcs],
-                             object_name="chaser", center=center, comments=note)]
+    paths = [ccsds.write_oem(out / f"chaser.{suffix}", p.epoch, [t for t, _ in arcs], [x for _, x in arcs],
+                             object_name="chaser", center=center, format=oem_format, comments=note)]
     target = _tracks(result)[1]
-    paths.append(ccsds.write_oem(out / "target.oem", p.epoch, target.t, target.states, object_name="target",
-                                 center=center, comments=note))
+    paths.append(ccsds.write_oem(out / f"target.{suffix}", p.epoch, target.t, target.states, object_name="target",
+                                 center=center, format=oem_format, comments=note))
     paths.append(ccsds.write_opm_maneuvers(out / "maneuvers.opm", p.epoch, p.chaser_state0, result.times, result.dv,
                                            object_name="chaser", center=center, comments=note))
     return paths
