@@ -1,3 +1,4 @@
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -16,6 +17,16 @@ def test_two_body_propagation_matches_kepler():
     ref = hj.kepler(X0, ts, MU)
     assert traj.shape == (9, 6)
     assert float(jnp.max(jnp.linalg.norm(traj[:, :3] - ref[:, :3], axis=-1))) < 10 * ONE_MM
+
+
+def test_state_transition_matrix_by_forward_mode_is_keplers():
+    # derivatives="forward": jax.jacfwd through the adaptive integration (6 tangents, one pass), against the
+    # exact STM of the analytic solution
+    fwd = np.asarray(jax.jit(jax.jacfwd(lambda y: hj.propagate(y, [3000.0], derivatives="forward")[-1]))(X0))
+    exact = np.asarray(jax.jit(jax.jacfwd(lambda y: hj.kepler(y, 3000.0, MU)))(X0))
+    np.testing.assert_allclose(fwd, exact, rtol=0, atol=1e-11 * np.abs(exact).max())
+    with pytest.raises(ValueError, match="derivatives must be one of"):
+        hj.propagate(X0, [3000.0], derivatives="backward")
 
 
 def test_backward_propagation():

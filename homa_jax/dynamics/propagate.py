@@ -29,8 +29,13 @@ def _lane_params(model, params, lead_shape):
     return {k: v.reshape(-1) for k, v in model.params_per_lane(params, lead_shape).items()}
 
 
-@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "step_s", "throw"))
-def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw):
+# how derivatives pass through diffrax: reverse mode by recursive checkpointing (jax.grad, jacrev), or
+# forward mode (jax.jvp, jacfwd: cheaper for few inputs, such as a state transition matrix)
+ADJOINTS = {"reverse": diffrax.RecursiveCheckpointAdjoint(), "forward": diffrax.ForwardMode()}
+
+
+@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "step_s", "throw", "adjoint"))
+def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw, adjoint):
     solver = get_solver(solver_name)
     term = diffrax.ODETerm(model.vector_field)
     t1 = ts[-1]
@@ -44,7 +49,7 @@ def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps
     def one(y0, args):
         sol = diffrax.diffeqsolve(term, solver, t0=t0, t1=t1, dt0=dt0, y0=y0, args=args,
                                   saveat=diffrax.SaveAt(ts=ts), stepsize_controller=controller,
-                                  max_steps=max_steps, throw=throw)
+                                  max_steps=max_steps, throw=throw, adjoint=ADJOINTS[adjoint])
         return sol.ys
 
     flat = state0.reshape(-1, 6)
@@ -54,7 +59,7 @@ def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps
 
 def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dopri8", rtol: float = 1e-12,
               atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True,
-              params: dict | None = None, t0_s: float = 0.0):
+              params: dict | None = None, t0_s: float = 0.0, derivatives: str = "reverse"):
     """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t0_s.
 
     model: a `ForceModel` (default: two-body about the Earth). solver: a name from `solver_names()`
@@ -65,6 +70,9 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
     params: traced surface parameters, {"cd_area_over_mass_m2_kg": B, "cr_area_over_mass_m2_kg": C}, each a
     scalar or one value per state; they replace the model's values, and `jax.grad` (reverse mode) gives
     derivatives with respect to them, e.g. d(final state)/d(ballistic coefficient).
+    derivatives: "reverse" (default) supports `jax.grad` and `jax.jacrev`; "forward" supports `jax.jvp` and
+    `jax.jacfwd` instead (a 6x6 state transition matrix in one forward pass of 6 tangents). Each mode
+    refuses the other's transformations.
     """
     model = DEFAULT_MODEL if model is None else model
     if not isinstance(model, ForceModel):
@@ -87,8 +95,11 @@ def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dop
         raise ValueError(f"step_s must be positive, got {step_s}")
     if not (rtol > 0 and atol > 0):
         raise ValueError(f"rtol and atol must be positive, got rtol={rtol}, atol={atol}")
+    if derivatives not in ADJOINTS:
+        raise ValueError(f"derivatives must be one of {tuple(ADJOINTS)}, got {derivatives!r}")
     out = _propagate(f64(state0), f64(t0_s), ts, model.check_params(params), model, solver.strip().lower(),
-                     float(rtol), float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw))
+                     float(rtol), float(atol), int(max_steps), None if step_s is None else float(step_s), bool(throw),
+                     derivatives)
     if is_concrete(out):
         radii = np.linalg.norm(np.asarray(out)[..., :3], axis=-1)
         low = radii < model.central.radius
