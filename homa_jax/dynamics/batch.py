@@ -32,6 +32,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
+from jaxtyping import ArrayLike, Float
 
 from .._array import f64
 from .._compiled import fine_bucket, pad_lanes, under_trace
@@ -81,19 +82,33 @@ def _rk8_step(f, t, y, h):
     return y + h * sum(b_j * k for b_j, k in zip(_B, ks) if b_j != 0.0)
 
 
-def propagate_batch(states0, duration_s: float, model: ForceModel | None = None, *, step_s: float = 60.0,
-                    save_every: int = 1, min_radius_km: float | None = None, params: dict | None = None,
-                    scheme: str = "rk8", strict: bool = False) -> BatchResult:
-    """Propagate states0 (N, 6) for duration_s with fixed steps; outputs every `save_every` steps.
+def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: ForceModel | None = None, *,
+                    step_s: float = 60.0, save_every: int = 1, min_radius_km: float | None = None,
+                    params: dict | None = None, scheme: str = "rk8", strict: bool = False) -> BatchResult:
+    """Propagate a population for duration_s with fixed steps, all lanes in one array.
 
-    params: traced surface parameters as in `hj.propagate` (a scalar or (N,) each: one ballistic
-    coefficient per lane, say); the batch is differentiable with respect to them and to states0.
-    scheme: "rk8" (default, self-starting, any step) or "adams10" (at 1 mm per day in LEO: about 2.5x faster
-    than rk8 for 1,024 orbits, 1.3x for 10,000; mind its step limit, see the module docstring).
-    duration_s / step_s is rounded up to whole steps (the last step is shortened to end on duration_s).
-    strict=True: a lane that stops early (impact, non-finite state) is an error, a ValueError naming the lanes
-    and their status from Python, a `jax.experimental.checkify` check under jit; by default it is only
-    reported in `status`."""
+    Args:
+        states0: GCRF states [r, v] (km, km/s) at the model's epoch.
+        duration_s: span (s), rounded up to whole steps (the last one shortened to end on it).
+        model: a `ForceModel` (default: two-body about the Earth).
+        step_s: the step (s).
+        save_every: steps between outputs.
+        min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
+        params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
+            coefficient per lane, say); the batch is differentiable with respect to them and to states0.
+        scheme: "rk8" (self-starting, any step) or "adams10" (two force evaluations per step, faster at LEO
+            accuracies; mind its step limit, see the module docstring and BENCHMARKS.md).
+        strict: a lane that stops early (impact, non-finite state) is an error instead of a status.
+
+    Returns:
+        A `BatchResult`: output times t_s, states (N, outputs, 6), a `Status` per lane and the time of its
+        event (inf where none).
+
+    Raises:
+        ValueError: states0 not (N, 6), a non-positive duration or step, an unknown scheme; with strict=True
+            also a lane that stopped early, naming the lanes and their status (from Python). Under jit,
+            strict=True is a `jax.experimental.checkify` check.
+    """
     model = ForceModel() if model is None else model
     y0 = f64(states0)
     if y0.ndim != 2 or y0.shape[-1] != 6:

@@ -9,7 +9,8 @@ of `kepler` give the exact state transition matrix, not the derivative of an ite
 from __future__ import annotations
 
 import jax.numpy as jnp
-from jax import lax
+from jax import Array, lax
+from jaxtyping import ArrayLike, Float
 
 from .._array import check_last_axis, f64, implicit_root, norm
 from .._compiled import compiled_call
@@ -83,12 +84,23 @@ def _solve_universal(dt, r0, sigma0, alpha, sqrt_mu):
 _universal_anomaly = implicit_root(_universal_residual, _solve_universal)
 
 
-def kepler(state, dt, mu):
-    """Two-body state after `dt` seconds (negative allowed) from `state` `[r, v]` (km, km/s).
+def kepler(state: Float[ArrayLike, "*batch 6"], dt: Float[ArrayLike, "*batch"], mu: float) -> Float[Array, "*batch 6"]:
+    """Two-body state after `dt` seconds from `state`, for any conic and either sign of dt.
 
-    Shapes broadcast: state (..., 6) with dt (...) -> (..., 6). Any conic. Jit, vmap and grad compose;
-    derivatives are those of the exact solution. A zero position gives NaN. Called from Python, it runs
-    as one compiled program per padded batch size (`homa_jax._compiled`)."""
+    Jit, vmap and grad compose; derivatives are those of the exact solution. Called from Python, it runs
+    as one compiled program per padded batch size (`homa_jax._compiled`).
+
+    Args:
+        state: [r, v] (km, km/s); its leading shape broadcasts with dt's.
+        dt: time of flight (s), negative to go backwards.
+        mu: gravitational parameter (km^3/s^2).
+
+    Returns:
+        The states [r, v] after dt; NaN where the position is zero.
+
+    Raises:
+        ValueError: a last axis of state other than 6.
+    """
     check_last_axis("state", state, 6)
     return compiled_call(_kepler, state, dt, mu, core_ndims=(1, 0, 0))
 

@@ -15,6 +15,8 @@ import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import Array
+from jaxtyping import ArrayLike, Float
 
 from .._array import check_finite, check_last_axis, f64, is_concrete
 from ..status import STATUS_NAMES as STATUS_NAMES, Status
@@ -57,22 +59,39 @@ def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps
     return ys.reshape(state0.shape[:-1] + ts.shape + (6,))
 
 
-def propagate(state0, ts, model: ForceModel | None = None, *, solver: str = "dopri8", rtol: float = 1e-12,
-              atol: float = 1e-12, max_steps: int = 1_000_000, step_s: float | None = None, throw: bool = True,
-              params: dict | None = None, t0_s: float = 0.0, derivatives: str = "reverse"):
-    """States (..., len(ts), 6) at times `ts` (s from the model's epoch) from states (..., 6) at t0_s.
+def propagate(state0: Float[ArrayLike, "*batch 6"], ts: Float[ArrayLike, " T"], model: ForceModel | None = None, *,
+              solver: str = "dopri8", rtol: float = 1e-12, atol: float = 1e-12, max_steps: int = 1_000_000,
+              step_s: float | None = None, throw: bool = True, params: dict | None = None, t0_s: float = 0.0,
+              derivatives: str = "reverse") -> Float[Array, "*batch T 6"]:
+    """States at the times `ts` from states at t0_s, integrated in a force model by diffrax.
 
-    model: a `ForceModel` (default: two-body about the Earth). solver: a name from `solver_names()`
-    (diffrax or MATLAB names). rtol/atol: adaptive step tolerances; step_s: a fixed step instead.
-    ts must be monotonic and on one side of t0_s (default 0, the epoch; backward: ts <= t0_s, decreasing).
-    throw=True raises if a lane fails (max_steps, a NaN); throw=False fills that lane with inf instead,
-    the right choice for large batches where one bad lane must not stop the others.
-    params: traced surface parameters, {"cd_area_over_mass_m2_kg": B, "cr_area_over_mass_m2_kg": C}, each a
-    scalar or one value per state; they replace the model's values, and `jax.grad` (reverse mode) gives
-    derivatives with respect to them, e.g. d(final state)/d(ballistic coefficient).
-    derivatives: "reverse" (default) supports `jax.grad` and `jax.jacrev`; "forward" supports `jax.jvp` and
-    `jax.jacfwd` instead (a 6x6 state transition matrix in one forward pass of 6 tangents). Each mode
-    refuses the other's transformations.
+    Args:
+        state0: GCRF states [r, v] (km, km/s) at t0_s; each lane has its own step control (vmap).
+        ts: output times (s from the model's epoch), monotonic and on one side of t0_s (backward: ts <= t0_s,
+            decreasing).
+        model: a `ForceModel` (default: two-body about the Earth).
+        solver: a name from `solver_names()` (diffrax or MATLAB names).
+        rtol: relative tolerance of the adaptive steps.
+        atol: absolute tolerance (km, km/s).
+        max_steps: steps allowed per lane.
+        step_s: a fixed step (s) instead of adaptive ones.
+        throw: raise if a lane fails (max_steps, a NaN); False fills that lane with inf instead, the right
+            choice for large batches where one bad lane must not stop the others.
+        params: traced surface parameters, {"cd_area_over_mass_m2_kg": B, "cr_area_over_mass_m2_kg": C}, each
+            a scalar or one value per state; they replace the model's values and can be differentiated.
+        t0_s: time of state0 (s from the epoch).
+        derivatives: "reverse" (default) supports `jax.grad` and `jax.jacrev`; "forward" supports `jax.jvp`
+            and `jax.jacfwd` instead (a 6x6 state transition matrix in one pass of 6 tangents). Each mode
+            refuses the other's transformations.
+
+    Returns:
+        The states at ts (km, km/s). Called from Python, a RuntimeWarning says when a trajectory passes
+        below the central body's surface (`propagate_with_events` stops there).
+
+    Raises:
+        ValueError: a state0 without a last axis of 6 or not finite, ts not monotonic or on both sides of
+            t0_s, a non-positive step or tolerance, an unknown solver or derivatives mode.
+        TypeError: model is not a `ForceModel`.
     """
     model = DEFAULT_MODEL if model is None else model
     if not isinstance(model, ForceModel):

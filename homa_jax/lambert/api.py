@@ -18,6 +18,8 @@ import warnings
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax import Array
+from jaxtyping import ArrayLike, Bool, Float
 
 from .._array import check_finite, check_last_axis, check_mu, f64, is_concrete
 from .._compiled import compiled_call
@@ -44,11 +46,30 @@ def _check_static(revs, branch):
         raise ValueError(f"branch must be 'left' or 'right', got {branch!r}")
 
 
-def lambert_with_status(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
-    """(v1, v2, ok): velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions.
+def lambert_with_status(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "*batch 3"],
+                        tof: Float[ArrayLike, "*batch"], mu: float, revs: int = 0, prograde: bool = True,
+                        branch: str = "left") -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch 3"],
+                                                       Bool[Array, "*batch"]]:
+    """Velocities at r1 and r2 of the conic from r1 to r2 in `tof` with `revs` revolutions, and whether it exists.
 
-    ok is False (and v1, v2 NaN) where there is no solution: tof <= 0, r1 or r2 zero or non-finite, a
-    transfer angle of exactly 0 or 180 degrees, too short a tof for `revs` revolutions."""
+    Args:
+        r1: departure positions (km); leading shapes broadcast with r2 and tof.
+        r2: arrival positions (km).
+        tof: times of flight (s).
+        mu: gravitational parameter (km^3/s^2), positive.
+        revs: whole revolutions (static), 0 or more.
+        prograde: motion counter-clockwise about +z.
+        branch: "left" or "right" (Izzo's branches, for revs >= 1).
+
+    Returns:
+        v1: velocities at r1 (km/s), NaN where ok is False.
+        v2: velocities at r2 (km/s), NaN where ok is False.
+        ok: False where there is no solution: tof <= 0, r1 or r2 zero or non-finite, a transfer angle of
+            exactly 0 or 180 degrees, too short a tof for `revs` revolutions.
+
+    Raises:
+        ValueError: a last axis other than 3, mu not positive, revs or branch not allowed (before tracing).
+    """
     _check_static(revs, branch)
     check_last_axis("r1", r1, 3)
     check_last_axis("r2", r2, 3)
@@ -60,12 +81,31 @@ def _solve(r1, r2, tof, mu, revs, prograde, right):
     return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), revs, prograde, right)
 
 
-def lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left", *, strict: bool = False):
-    """(v1, v2) in km/s; NaN where there is no solution (see `lambert_with_status` for the flag).
+def lambert(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "*batch 3"], tof: Float[ArrayLike, "*batch"],
+            mu: float, revs: int = 0, prograde: bool = True, branch: str = "left", *,
+            strict: bool = False) -> tuple[Float[Array, "*batch 3"], Float[Array, "*batch 3"]]:
+    """Velocities (v1, v2) in km/s at r1 and r2 of the transfer from r1 to r2 in tof; NaN where there is none.
 
-    Called from Python, a RuntimeWarning says how many problems have no solution; `solve_lambert` raises
-    instead, saying why. strict=True makes a missing solution an error: a ValueError naming the lanes
-    from Python, a `jax.experimental.checkify` check under jit (wrap the function in `checkify.checkify`)."""
+    Args:
+        r1: departure positions (km), as in `lambert_with_status`.
+        r2: arrival positions (km).
+        tof: times of flight (s).
+        mu: gravitational parameter (km^3/s^2).
+        revs: whole revolutions (static).
+        prograde: motion counter-clockwise about +z.
+        branch: "left" or "right".
+        strict: make a missing solution an error instead of NaN.
+
+    Returns:
+        v1: velocities at r1 (km/s), NaN where there is no solution (called from Python, a RuntimeWarning
+            says how many; `lambert_with_status` gives the flag, `solve_lambert` raises saying why).
+        v2: velocities at r2 (km/s), NaN likewise.
+
+    Raises:
+        ValueError: as `lambert_with_status`; with strict=True also where a lane has no solution, naming the
+            lanes (from Python). Under jit, strict=True is a `jax.experimental.checkify` check: wrap the
+            function in `checkify.checkify` to receive it.
+    """
     v1, v2, ok = lambert_with_status(r1, r2, tof, mu, revs, prograde, branch)
     if strict:
         strict_check(~ok, lambda bad: f"{bad.sum()} of {bad.size} Lambert problems have no solution "
