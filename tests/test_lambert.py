@@ -10,7 +10,7 @@ import homa_jax as hj
 from conftest import ONE_MM_S
 from homa_jax.lambert import lambert_izzo
 from homa_jax.lambert.fastmath import acos_acosh, horner
-from homa_jax.lambert.izzo import BLOCKING, Blocking
+from homa_jax.lambert.blocking import BLOCKING, Blocking
 from homa_jax.lambert.roots import root
 from homa_jax.lambert.tof import Q_POLY, SERIES_S1, minimum_time_of_flight, time_of_flight
 
@@ -432,7 +432,7 @@ def test_blocked_and_gathered_paths_give_the_plain_solution(pykep_reference, rev
 
     plain = solve(BLOCKING)
     assert plain[2].sum() > 500
-    # parts of 500 and 501 lanes in blocks of 100 and 84 (a multiple of _ALIGN, the last block padded);
+    # parts of 500 and 501 lanes in blocks of 100 and 84 (a multiple of ALIGN, the last block padded);
     # then only 8 lanes gathered, fewer than move
     for blocking in (Blocking(block=100, tail=(1 / 8, 64)), Blocking(block=10**9, tail=(0.0, 8))):
         other = solve(blocking)

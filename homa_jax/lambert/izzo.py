@@ -18,48 +18,20 @@ are never differentiated. `roots._x_solver` carries the same theorem, so that th
 differentiated (second derivatives).
 
 Modules: `tof` (T(x) and T_min), `roots` (guesses and iterations for x), `fastmath` (the elementary
-functions they use), and here the geometry, the velocities, the derivative rule and the blocking of
-large batches.
+functions they use), `blocking` (how large batches are cut up), and here the geometry, the velocities
+and the derivative rule.
 """
 from __future__ import annotations
 
 from functools import partial
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax import lax
 
-from .roots import TAIL, explicitly_sharded, root, root_tangent, well_posed
+from .blocking import BLOCKING as BLOCKING, Blocking as Blocking, in_parts, map_in_blocks, root_in_blocks
+from .roots import explicitly_sharded, root_tangent, well_posed
 from .tof import y_of_x
-
-# Batches above `Blocking.block` lanes are split into _SPLIT independent parts (both cores busy), and their
-# roots are found block by block (lax.map), so that a block's intermediates stay in the CPU caches. The
-# geometry and the velocities are not blocked: XLA does not vectorise loops that read a component out of
-# lax.map's slice of a (..., 3) array, and scalar loops cost more than the memory traffic they save.
-_SPLIT = 2
-# The derivative's algebra (`_tangent_components`) runs in blocks of `Blocking.tangent_block` lanes under
-# jax.checkpoint: a reverse-mode gradient then keeps 16 numbers per lane for its backward pass (the
-# scalars of `_Q`, r1, r2, tof) instead of every intermediate, and recomputes the rest block by block.
-# Lanes of float64 per AVX register: blocks of a multiple of this many lanes start on a vector boundary.
-_ALIGN = 4
-
-
-class Blocking(NamedTuple):
-    """How `lambert_izzo` cuts up a batch: speed and memory only, the solutions agree to rounding.
-
-    block: above this many lanes, the roots are found in blocks of at most this many (and the batch in
-    _SPLIT parts); tangent_block: the same for the derivative's algebra; tail: (fraction of the batch,
-    at least this many lanes) that Householder's last steps gather."""
-
-    block: int = 65536
-    tangent_block: int = 4096
-    tail: tuple = TAIL
-
-
-BLOCKING = Blocking()
-
 
 def _norm3(x, y, z):
     sq = x * x + y * y + z * z
@@ -144,37 +116,6 @@ def _components(r):
     return tuple(r[..., k] for k in range(3))
 
 
-def _map_in_blocks(fn, lanes, block):
-    """fn(lanes) for flat per-lane arrays (leaves of shape (n,); others are passed whole), in blocks of at
-    most `block` lanes (padded with copies of the first lane, dropped afterwards)."""
-    leaves, tree = jax.tree_util.tree_flatten(lanes)
-    n = max(a.shape[0] for a in leaves if jnp.ndim(a) == 1)
-    blocks = -(-n // block)
-    # a few more blocks than needed where they divide the batch exactly: no padded copy of every lane then
-    blocks = next((b for b in range(blocks, 2 * blocks + 1) if n % (b * _ALIGN) == 0), blocks)
-    size = -(-n // (blocks * _ALIGN)) * _ALIGN  # every block starts on a vector boundary
-    per_lane = [jnp.ndim(a) == 1 for a in leaves]
-    pad = lambda a: jnp.concatenate([a, jnp.broadcast_to(a[:1], (blocks * size - n,))]).reshape(blocks, size)
-    blocked = [pad(a) for a, p in zip(leaves, per_lane) if p]
-
-    def body(xs):
-        it = iter(xs)
-        return fn(jax.tree_util.tree_unflatten(tree, [next(it) if p else a for a, p in zip(leaves, per_lane)]))
-    out = lax.map(body, blocked)
-    return jax.tree_util.tree_map(lambda a: a.reshape(blocks * size)[:n], out)
-
-
-def _root_in_blocks(lam, T, ok, right, revs, blocking):
-    """`root` on a batch of any size: whole up to `blocking.block` lanes, else in blocks (`_map_in_blocks`), so
-    that the intermediates of the iterations stay in the CPU caches."""
-    shape, n = lam.shape, lam.size
-    if n <= blocking.block or explicitly_sharded(lam):  # blocks would cut across the shards of the batch
-        return root(lam, T, ok, right, revs, blocking.tail)
-    lanes = [a.reshape(n) for a in (lam, T, ok)] + [jnp.broadcast_to(right, shape).reshape(n) if jnp.ndim(right) else right]
-    solved = _map_in_blocks(lambda a: root(*a, revs, blocking.tail), lanes, blocking.block)
-    return tuple(a.reshape(shape) for a in solved)
-
-
 # the scalars of a solution that its derivative needs
 _Q = ("x", "lam", "T", "r1n", "r2n", "c", "s", "hn", "sign")
 
@@ -184,7 +125,7 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking):
     `blocking.block` lanes): the geometry and the velocities on the whole of it, the roots block by block."""
     p1, p2 = _components(r1), _components(r2)
     g = _geometry(p1, p2, tof, mu, prograde)
-    x, ok = _root_in_blocks(g["lam"], g["T"], g["ok"], right, revs, blocking)
+    x, ok = root_in_blocks(g["lam"], g["T"], g["ok"], right, revs, blocking)
     # the dummy problem where there is no solution is set here, not returned by the loop over the blocks
     # (8 MB less at 10^6)
     lam, T = well_posed(ok, g["lam"], g["T"], revs)
@@ -197,11 +138,9 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=
     """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
     also their (dv1, dv2) (`_tangents_in_blocks`).
 
-    Above `blocking.block` lanes the batch is solved as _SPLIT independent parts (`_solve_lanes` each):
-    XLA's CPU runtime runs independent operations side by side (few single operations are split across
-    threads), so both cores stay busy, also through the loops over the blocks and their tails. Each part
-    also computes its own tangents: computed on the whole batch from the parts' concatenated scalars,
-    the loops that assemble dv1 and dv2 were not vectorised."""
+    Above `blocking.block` lanes the batch is solved in independent parts (`blocking.in_parts`, `_solve_lanes`
+    each). Each part also computes its own tangents: computed on the whole batch from the parts'
+    concatenated scalars, the loops that assemble dv1 and dv2 were not vectorised."""
 
     def solve(r1, r2, tof, mu, prograde, right, *tangents):
         out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking)
@@ -209,20 +148,7 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=
             return out
         return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs, blocking.tangent_block)
 
-    shape = tof.shape
-    n = tof.size
-    lanes = [r1, r2, tof, mu, prograde, right] + list(tangents or ())
-    if n <= blocking.block or explicitly_sharded(tof):
-        return solve(*lanes)
-    per_lane = [k for k, a in enumerate(lanes) if jnp.ndim(a) > 0]  # mu, prograde, right, dmu may be scalars
-    flat = [jnp.broadcast_to(a, shape + a.shape[len(shape):]).reshape((n,) + a.shape[len(shape):])
-            if k in per_lane else a for k, a in enumerate(lanes)]
-    # lax.split rather than slices: its transpose (in a reverse-mode gradient) is one concatenation, a
-    # slice's is a zero-padded copy of the whole batch per part
-    sizes = [n * (k + 1) // _SPLIT - n * k // _SPLIT for k in range(_SPLIT)]
-    pieces = [lax.split(a, sizes) if k in per_lane else [a] * _SPLIT for k, a in enumerate(flat)]
-    parts = [solve(*(p[i] for p in pieces)) for i in range(_SPLIT)]
-    return jax.tree_util.tree_map(lambda *xs: jnp.concatenate(xs).reshape(shape + xs[0].shape[1:]), *parts)
+    return in_parts(solve, [r1, r2, tof, mu, prograde, right] + list(tangents or ()), tof.shape, blocking.block)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(6, 7))
@@ -252,7 +178,7 @@ def _tangents_in_blocks(q, ok, r1, r2, tof, mu, dr1, dr2, dtof, dmu, revs, block
         out = f(lanes)
     else:
         flat = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) else a, lanes)
-        out = [a.reshape(shape) for a in _map_in_blocks(jax.checkpoint(f), flat, block)]
+        out = [a.reshape(shape) for a in map_in_blocks(jax.checkpoint(f), flat, block)]
     return jnp.stack(out[:3], axis=-1), jnp.stack(out[3:], axis=-1)
 
 
