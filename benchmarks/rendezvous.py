@@ -1,6 +1,7 @@
 """Benchmark: the HOMA Table 1 rendezvous, homa_jax against pykep + pygmo on the same formulation.
 
-Run: python benchmarks/rendezvous.py [--pygmo-evals N]
+Run: python benchmarks/rendezvous.py [--pygmo-evals N]   or   python benchmarks/rendezvous.py --seeds N
+--seeds N: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed quality).
 Reports homa_jax's total delta-v (feasibility verified independently), the time to reach it after
 compilation (the run is made twice with the persistent compilation cache; the second is timed),
 population evaluation throughput (plans/s), gradient cost over forward cost, and pygmo's SADE on the
@@ -148,6 +149,25 @@ def homa_side():
     return result, first, opt["population"] / t_f, t_g / t_f
 
 
+def seed_table(n_seeds: int):
+    """The default Table 1 run (`homa rendezvous`'s settings) for seeds 0..n_seeds-1 in one process: total
+    delta-v, feasibility and seconds of each (the first includes compilation), then best / median / worst."""
+    import homa_jax as hj
+    from homa_jax.optimize.scenario import load_scenario
+
+    problem, opt = load_scenario(None)
+    rows = []
+    for seed in range(n_seeds):
+        result = hj.optimize.rendezvous(problem, **{**opt, "seed": seed}, progress=False)
+        rows.append((seed, result.total_dv, result.feasible, result.seconds))
+        print(f"seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, {result.seconds:.1f} s", flush=True)
+    dv = np.array([r[1] for r in rows])
+    print(f"\n| seed | {' | '.join(str(r[0]) for r in rows)} | best | median | worst |")
+    print(f"|---|{'---:|' * (len(rows) + 3)}")
+    print(f"| total delta-v, km/s | {' | '.join(f'{r[1]:.3f}' + ('' if r[2] else ' (infeasible)') for r in rows)} | "
+          f"{dv.min():.3f} | {np.median(dv):.3f} | {dv.max():.3f} |")
+
+
 def main():
     if "--pygmo-child" in sys.argv:
         pygmo_child(int(sys.argv[sys.argv.index("--pygmo-child") + 1]), float(sys.argv[-1]))
@@ -155,6 +175,9 @@ def main():
     from _common import child_json, machine
 
     print(f"machine: {machine()}")
+    if "--seeds" in sys.argv:
+        seed_table(int(sys.argv[sys.argv.index("--seeds") + 1]))
+        return
     result, first, rate, grad_ratio = homa_side()
     budget = result.evaluations
     if "--pygmo-evals" in sys.argv:
