@@ -17,6 +17,7 @@ from homa_jax import cli
 from homa_jax.cases import get_case
 from homa_jax.optimize import RendezvousProblem, rendezvous, verify_plan
 from homa_jax.optimize import evaluate_plan, grad_total_dv_wrt_times, total_dv_of_times
+from homa_jax.optimize.problem import evaluate_plan_weights
 from homa_jax.optimize.scenario import TABLE1, load_scenario, scenario_from_dict
 
 MU = hj.EARTH.mu
@@ -53,6 +54,16 @@ def test_verify_plan_rejects_a_wrong_plan():
     bad[1, 0] += 1e-3  # 1 m/s off on the middle burn
     v = verify_plan(problem, plan.times, bad)
     assert not v["ok"] and v["position_error_km"] > 1.0
+    # the refinement's evaluation at two weights at once: the search's plan is evaluate_plan's, the stiff
+    # one weighs its penalties by 100 (the broken 1 m/s plan's candidate, and the middle of the bounds)
+    both = jax.jit(lambda x_: evaluate_plan_weights(problem, x_, (100.0, problem.penalty_weight)))
+    for xi in (x, lo + 0.9 * (hi - lo)):
+        stiff, soft = both(xi)
+        for a, b in zip(soft, evaluate(problem, xi)):
+            if a is not None:
+                np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        penalised = stiff.total_dv + 100.0 * (stiff.limit_violation + stiff.radius_violation / 1000.0)
+        assert stiff.fitness == pytest.approx(min(penalised, 1e3), rel=1e-14)  # capped as a missing solution
 
 
 def test_gradient_of_total_dv_wrt_times_matches_central_differences():

@@ -237,9 +237,15 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     """Everything about one decoded candidate (x of shape (D,); vmap for populations), as a `PlanEvaluation`
     with the chosen final arc's revolutions, branch and direction. penalty_weight overrides the problem's
     (refinement uses a stiffer one so that it ends feasible)."""
+    weight = problem.penalty_weight if penalty_weight is None else penalty_weight
+    return evaluate_plan_weights(problem, x, (weight,))[0]
+
+
+def evaluate_plan_weights(problem: RendezvousProblem, x, weights) -> tuple:
+    """`evaluate_plan` at each penalty weight of `weights`, sharing the flights and Lambert solutions (the
+    weight only chooses the final arc and scales the penalties): one `PlanEvaluation` per weight."""
     mu = problem.central.mu
     n = problem.impulses
-    weight = problem.penalty_weight if penalty_weight is None else penalty_weight
     x = f64(x)
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
@@ -262,7 +268,7 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
     # every option of the final arc, (revs, right branch, prograde), in one Lambert call per revs with one
     # lane per (branch, direction): the solver is compiled once per revs instead of once per option
     groups = final_arc_groups(problem.max_revs)
-    costs, v1s, v2s, penalties = [], [], [], []
+    d1s, d2s, v1s, v2s, pen_rs, pen_vs, oks = [], [], [], [], [], [], []
     for m, lanes in groups:
         right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
         r1_lanes = jnp.broadcast_to(r1, (len(lanes), 3))
@@ -273,30 +279,35 @@ def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
         d2 = norm(target_final[3:] - v2)
         r_low = arc_min_radius(jnp.concatenate([r1_lanes, v1], axis=-1), tof, mu, jnp.concatenate([
             jnp.broadcast_to(r2, r1_lanes.shape), v2], axis=-1))
-        pen_r = jnp.maximum(0.0, problem.r_min_km - r_low)
-        pen_v = jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s)
-        cost = d1 + d2 + weight * (pen_v + pen_r / 1000.0)
-        costs.append(jnp.where(ok, cost, _INVALID_DV))
+        pen_rs.append(jnp.maximum(0.0, problem.r_min_km - r_low))
+        pen_vs.append(jnp.maximum(0.0, d1 - problem.dv_max_km_s) + jnp.maximum(0.0, d2 - problem.dv_max_km_s))
+        d1s.append(d1)
+        d2s.append(d2)
         v1s.append(v1)
         v2s.append(v2)
-        penalties.append(jnp.where(ok, pen_r, 0.0))
-    costs = jnp.concatenate(costs)
-    best = jnp.argmin(costs)
-    v1, v2 = jnp.concatenate(v1s)[best], jnp.concatenate(v2s)[best]
-    dv = jnp.concatenate([dv_free_inertial, jnp.stack([v1 - state[3:], target_final[3:] - v2])])
-    dv_norm = norm(dv)
-    total = jnp.sum(dv_norm)
-    limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    radius_violation = jnp.max(jnp.append(radius_short, jnp.concatenate(penalties)[best]))  # coasts and final arc
-    fitness = total + weight * (limit_violation + radius_violation / 1000.0)
-    fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
+        oks.append(ok)
+    d1, d2, pen_r, pen_v, ok = (jnp.concatenate(a) for a in (d1s, d2s, pen_rs, pen_vs, oks))
+    v1_all, v2_all = jnp.concatenate(v1s), jnp.concatenate(v2s)
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
     option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
     option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
-    return PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation,
-                          jnp.concatenate([before_free, jnp.stack([state, jnp.concatenate([r2, v2])])]),
-                          final_revs=option_revs[best], final_right=option_right[best],
-                          final_prograde=option_prograde[best])
+    plans = []
+    for weight in weights:
+        best = jnp.argmin(jnp.where(ok, d1 + d2 + weight * (pen_v + pen_r / 1000.0), _INVALID_DV))
+        v1, v2 = v1_all[best], v2_all[best]
+        dv = jnp.concatenate([dv_free_inertial, jnp.stack([v1 - state[3:], target_final[3:] - v2])])
+        dv_norm = norm(dv)
+        total = jnp.sum(dv_norm)
+        limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
+        # coasts and final arc
+        radius_violation = jnp.max(jnp.append(radius_short, jnp.where(ok, pen_r, 0.0)[best]))
+        fitness = total + weight * (limit_violation + radius_violation / 1000.0)
+        fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
+        plans.append(PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation,
+                                    jnp.concatenate([before_free, jnp.stack([state, jnp.concatenate([r2, v2])])]),
+                                    final_revs=option_revs[best], final_right=option_right[best],
+                                    final_prograde=option_prograde[best]))
+    return tuple(plans)
 
 
 def fitness(problem: RendezvousProblem, x):

@@ -17,7 +17,7 @@ from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
 from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
-from .problem import RendezvousProblem, evaluate_plan, fitness
+from .problem import RendezvousProblem, evaluate_plan_weights, fitness
 from .refine import refine
 
 REFINE_PENALTY_WEIGHT = 100.0  # stiffer than the search's, so that refined plans end inside the limits
@@ -97,8 +97,10 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     (gradient refinement of refine_top candidates, then their plans); the rest is bookkeeping."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
-    refine_fn = partial(evaluate_plan, problem, penalty_weight=REFINE_PENALTY_WEIGHT)
-    fit_refine = lambda xi: refine_fn(xi).fitness
+    def fit_refine(xi):  # the stiffer fitness for the gradients, and the plan on the search's own scale
+        stiff, plan = evaluate_plan_weights(problem, xi, (REFINE_PENALTY_WEIGHT, problem.penalty_weight))
+        return stiff.fitness, plan
+
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
     sh_state = DEState(sh_mat, sh_vec, sh_rep, sh_rep)
     population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
@@ -121,8 +123,8 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     @jax.jit
     def polish(x, steps):
         """Refined candidates and their plans, with fitness on the search's own (softer) penalty scale."""
-        xr, _ = refine(fit_refine, x, lo, hi, steps)
-        return xr, jax.vmap(partial(evaluate_plan, problem))(xr)
+        xr, _, plans = refine(fit_refine, x, lo, hi, steps, has_aux=True)
+        return xr, plans
 
     def polish_on_one_device(x, steps):
         # the elite is small: refining it on the first device alone runs the same compiled program
