@@ -45,8 +45,8 @@ def scipy_flight(r1, v1, tof):
 
 # heaviest files first: with per-file distribution (pyproject) the two workers start on them and the
 # light files fill in at the end, which balances the workers
-_FIRST = ("test_rendezvous.py", "test_lambert.py", "test_propagate.py", "test_batch.py", "test_geopotential.py",
-          "test_rendezvous_table1.py", "test_examples.py", "test_viewer.py", "test_kepler.py",
+_FIRST = ("test_rendezvous.py", "test_rendezvous_table1.py", "test_lambert.py", "test_propagate.py", "test_batch.py",
+          "test_geopotential.py", "test_examples.py", "test_viewer.py", "test_kepler.py",
           "test_lambert_perturbed.py", "test_cli_plots_examples.py")
 
 
