@@ -71,21 +71,18 @@ def place_labels(ax, xy, texts, radii_pt=None, fontsize=8):
     pts = ax.transData.transform(xy) * to_pt
     radii = np.full(len(xy), 3.0) if radii_pt is None else np.broadcast_to(np.asarray(radii_pt, float), (len(xy),))
     dots = [(x - r, y - r, x + r, y + r) for (x, y), r in zip(pts, radii)]
+    angles = np.radians([45, 135, -45, -135, 90, -90, 0, 180])
     taken, artists = [], []
     for j, text in enumerate(texts):
-        choice = None
+        candidates = []  # (ring, offset in points, box), nearest ring first
         for ring, step in enumerate((1.0, 2.0, 3.2, 4.6)):
-            for angle in np.radians([45, 135, -45, -135, 90, -90, 0, 180]):
-                dist = radii[j] + step * (0.5 * fontsize + 3.0)
-                offset = (dist * np.cos(angle), dist * np.sin(angle))
-                box = _box(pts[j] + offset, text, fontsize)
-                if not any(_overlaps(box, b) for b in taken + dots):
-                    choice = ring, offset, box
-                    break
-            if choice:
-                break
-        ring, offset, box = choice or (3, (0.0, radii[j] + 4.6 * (0.5 * fontsize + 3.0)), None)
-        taken.append(box or _box(pts[j] + offset, text, fontsize))
+            dist = radii[j] + step * (0.5 * fontsize + 3.0)
+            for a in angles:
+                offset = (dist * np.cos(a), dist * np.sin(a))
+                candidates.append((ring, offset, _box(pts[j] + offset, text, fontsize)))
+        free = (c for c in candidates if not any(_overlaps(c[2], b) for b in taken + dots))
+        ring, offset, box = next(free, candidates[-1])  # crowded everywhere: the outermost place
+        taken.append(box)
         arrow = dict(arrowstyle="-", lw=0.6, color="0.3", shrinkA=0, shrinkB=radii[j]) if ring > 0 else None
         artists.append(ax.annotate(text, xy[j], xytext=offset, textcoords="offset points", ha="center",
                                    va="center", fontsize=fontsize, arrowprops=arrow, zorder=6))
