@@ -52,6 +52,17 @@ def time_jax(f, *args, repeat=3, min_seconds=0.3):
     return best
 
 
+def compile_and_best(f, *args, repeat=3):
+    """(seconds of compilation: the first call less the best, the best call, the first call's result) of f(*args)."""
+    import jax
+
+    t = time.perf_counter()
+    result = jax.block_until_ready(f(*args))
+    first = time.perf_counter() - t
+    best = time_jax(f, *args, repeat=repeat)
+    return first - best, best, result
+
+
 # glibc's malloc environment: never return freed memory to the kernel (no mmap for large blocks, no trimming,
 # one arena shared by XLA's threads), so each call reuses the pages of the one before
 KEEP_FREED_MEMORY = {"MALLOC_MMAP_MAX_": "0", "MALLOC_TRIM_THRESHOLD_": str(10**12), "MALLOC_ARENA_MAX": "1"}
@@ -95,11 +106,8 @@ def homa_rates(sizes, sharded=False):
         r1, r2, tof = (put(x) for x in problems(n))
         # best of 8 at 10^6: malloc's free lists take a few calls to settle there (see KEEP_FREED_MEMORY)
         repeat = 8 if n >= 10**6 else 3
-        t0 = time.perf_counter()
-        jax.block_until_ready(direct(r1, r2, tof))
-        first = time.perf_counter() - t0
-        best = time_jax(direct, r1, r2, tof, repeat=repeat)
-        out[f"0rev_{n}"], out[f"compile_{n}"] = n / best, first - best
+        out[f"compile_{n}"], best, _ = compile_and_best(direct, r1, r2, tof, repeat=repeat)
+        out[f"0rev_{n}"] = n / best
         out[f"faults_{n}"] = page_faults_per_call(direct, r1, r2, tof)
         if n >= 10**6:
             out[f"0rev_{n}_own_jit"] = n / time_jax(in_own_jit, r1, r2, tof, repeat=repeat)
@@ -111,11 +119,9 @@ def homa_rates(sizes, sharded=False):
     # every solution up to 2 revolutions (0, 1 left/right, 2 left/right), as pykep's multi_revs=2 call gives
     # them: rates count only the solutions that exist
     every = lambda a, b, t: hj.lambert_all(a, b, t, MU, max_revs=2)[2]
-    t0 = time.perf_counter()
-    found = int(np.count_nonzero(np.asarray(every(r1, r2, tof * 4))))
-    first = time.perf_counter() - t0
-    best = time_jax(every, r1, r2, tof * 4)
-    out.update(all2_solutions_per_s=found / best, all2_found=found, all2_compile_s=first - best)
+    compile_s, best, ok = compile_and_best(every, r1, r2, tof * 4)
+    found = int(np.count_nonzero(np.asarray(ok)))
+    out.update(all2_solutions_per_s=found / best, all2_found=found, all2_compile_s=compile_s)
     return out
 
 
@@ -214,14 +220,16 @@ def main():
 
     pk_rate = peers.get("pykep", float("nan"))
     print(f"\n{'case':64s} {'solves/s':>14s} {'vs pykep':>10s} {'compile (s)':>12s}")
-    rows = [("0-rev, batch 10^3", single, "0rev_1000"), ("0-rev, batch 10^5", single, "0rev_100000"),
-            ("0-rev, batch 10^6", single, "0rev_1000000"),
-            ("0-rev, batch 10^6, inside the caller's jax.jit", single, "0rev_1000000_own_jit"),
-            ("0-rev, batch 10^6, caller's jit, malloc keeping memory", kept, "0rev_1000000_own_jit"),
-            ("0-rev, batch 10^6, 2 host devices", sharded, "0rev_1000000")]
-    for label, rates, key in rows:
+    # (label, the run's rates, the rate's key, its compile time's key: None where not measured)
+    rows = [("0-rev, batch 10^3", single, "0rev_1000", "compile_1000"),
+            ("0-rev, batch 10^5", single, "0rev_100000", "compile_100000"),
+            ("0-rev, batch 10^6", single, "0rev_1000000", "compile_1000000"),
+            ("0-rev, batch 10^6, inside the caller's jax.jit", single, "0rev_1000000_own_jit", None),
+            ("0-rev, batch 10^6, caller's jit, malloc keeping memory", kept, "0rev_1000000_own_jit", None),
+            ("0-rev, batch 10^6, 2 host devices", sharded, "0rev_1000000", "compile_1000000")]
+    for label, rates, key, compile_key in rows:
         if key in rates:  # a child's dict holds only "error" when it failed
-            compile_s = rates.get(key.replace("0rev", "compile"), float("nan")) if key.count("_") == 1 else float("nan")
+            compile_s = rates.get(compile_key, float("nan"))
             print(f"{'homa_jax ' + label:64s} {rates[key]:14,.0f} {rates[key] / pk_rate:9.1f}x {compile_s:12.2f}")
     print(f"{'homa_jax 2-rev (one branch), batch 10^5, solutions found':64s} {single['2rev_100000']:14,.0f}")
     pk_all = peers.get("pykep_all2_solutions_per_s", float("nan"))

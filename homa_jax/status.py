@@ -2,9 +2,10 @@
 for shooting in a force model (`lambert_perturbed`). Status arrays are int32 arrays of these codes."""
 from enum import IntEnum, unique
 
-import jax
 import jax.numpy as jnp
 import numpy as np
+
+from ._array import is_concrete
 
 
 @unique
@@ -35,7 +36,7 @@ def strict_check(failed, describe):
     from Python, a ValueError with `describe(mask)`; under a trace (jit, vmap, grad), a
     `jax.experimental.checkify` check, which a function wrapped in `checkify.checkify` returns as an error
     (and plain `jax.jit` refuses to trace: strict under jit needs checkify)."""
-    if not isinstance(failed, jax.core.Tracer):
+    if is_concrete(failed):
         failed = np.asarray(failed)
         if failed.any():
             raise ValueError(describe(failed))

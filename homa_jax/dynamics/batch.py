@@ -137,10 +137,14 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         out = program(pad_lanes(y0, lanes), {k: pad_lanes(v, lanes) for k, v in params.items()})
         out = BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
     if strict:
-        strict_check(out.status != OK, lambda bad: f"{bad.sum()} of {bad.size} lanes stopped early: " + "; ".join(
-            f"{Status(code).label} ({lanes_text(bad & (np.asarray(out.status) == code))})"
-            for code in np.unique(np.asarray(out.status)[bad])))
+        strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
+
+
+def _stopped_early(status, bad):
+    """strict=True's message: how many lanes stopped early, by status, naming them."""
+    by_status = "; ".join(f"{Status(code).label} ({lanes_text(status == code)})" for code in np.unique(status[bad]))
+    return f"{bad.sum()} of {bad.size} lanes stopped early: {by_status}"
 
 
 def _components_field(model: ForceModel):

@@ -2,7 +2,6 @@
 block's intermediates in the CPU caches. Speed and memory only: the solutions agree to rounding."""
 from __future__ import annotations
 
-import math
 from typing import NamedTuple
 
 import jax
@@ -69,13 +68,13 @@ def root_in_blocks(lam, T, ok, right, revs, blocking):
     return tuple(a.reshape(shape) for a in solved)
 
 
-def in_parts(solve, lanes, shape, block):
-    """solve(*lanes) for lanes broadcast to the batch `shape` (or scalars): whole up to `block` lanes (or when
-    explicitly sharded), else as SPLIT independent parts, concatenated. XLA's CPU runtime runs independent
+def in_parts(solve, lanes, like, block):
+    """solve(*lanes) for lanes broadcast to the batch shape of `like` (or scalars): whole up to `block` lanes
+    (or when `like` is explicitly sharded), else as SPLIT independent parts, concatenated. XLA's CPU runtime runs independent
     operations side by side (few single operations are split across threads), so both cores stay busy,
     also through the loops over the blocks and their tails."""
-    n = math.prod(shape)
-    if n <= block or explicitly_sharded(lanes[2]):
+    shape, n = like.shape, like.size
+    if n <= block or explicitly_sharded(like):
         return solve(*lanes)
     per_lane = [k for k, a in enumerate(lanes) if jnp.ndim(a) > 0]  # mu, prograde, right, dmu may be scalars
     flat = [jnp.broadcast_to(a, shape + a.shape[len(shape):]).reshape((n,) + a.shape[len(shape):])

@@ -148,7 +148,7 @@ def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=
             return out
         return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs, blocking.tangent_block)
 
-    return in_parts(solve, [r1, r2, tof, mu, prograde, right] + list(tangents or ()), tof.shape, blocking.block)
+    return in_parts(solve, [r1, r2, tof, mu, prograde, right] + list(tangents or ()), tof, blocking.block)
 
 
 @partial(jax.custom_jvp, nondiff_argnums=(6, 7))
