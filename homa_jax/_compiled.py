@@ -4,7 +4,7 @@ Run eagerly, a core function goes operation by operation (a Kepler step or one L
 quarter to half a second that way, against well under a millisecond compiled). `compiled_call` runs it
 as one jitted program when called from Python, and inline when called under a trace (the caller's jit,
 grad or vmap), where the caller's compilation decides. With `core_ndims`, the batch is flattened and
-padded to the next power of two, so that a new batch size reuses one of a few compiled programs.
+padded (`fine_bucket`), so that a new batch size reuses one of a few compiled programs.
 """
 from __future__ import annotations
 
@@ -55,7 +55,7 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     """fn(*arrays, **static), compiled once per static arguments (and per padded shape) from Python.
 
     core_ndims, one per array (e.g. (1, 0) for a state (..., 6) and a time (...)), turns on padding: the
-    arrays are broadcast over their leading (batch) axes, flattened to n lanes and padded to `bucket(n)`
+    arrays are broadcast over their leading (batch) axes, flattened to n lanes and padded to `fine_bucket(n)`
     with copies of the last lane; arrays without batch axes pass as they are. Outputs must have the
     padded lanes as their leading axis; they come back cut and reshaped to the batch. compiler_options
     apply to the top-level program only (JAX refuses them on a nested jit)."""
@@ -73,7 +73,7 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     n = int(np.prod(batch))
     if not batch or n == 0:
         return program(*arrays)
-    lanes = bucket(n)
+    lanes = fine_bucket(n)
     padded = []
     for a, c in zip(arrays, core_ndims):
         if a.ndim == c:

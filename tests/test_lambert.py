@@ -499,6 +499,25 @@ def test_jitted_lambert_does_not_recompile():
     assert f._cache_size() == n
 
 
+def test_calls_from_python_compile_one_program_per_padded_batch_size(caplog):
+    # 33..40 lanes share the program padded to 40; each lane's answer is the one it has in the largest call
+    rng = np.random.default_rng(5)
+    r1, r2 = rng.uniform(-9000, 9000, (2, 40, 3)) + [[[7000.0, 0, 0]], [[0, 8000.0, 0]]]
+    tof = rng.uniform(2000.0, 6000.0, 40)
+    sizes = (33, 36, 40)
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        one = [hj.lambert_with_status(r1[:n], r2[:n], tof[:n], MU) for n in sizes]
+        every = [hj.lambert_all(r1[:n], r2[:n], tof[:n], MU) for n in sizes]
+    for name, out in (("_solve", one), ("_solve_all", every)):
+        compiles = [r for r in caplog.records if f"Compiling jit({name})" in r.getMessage()]
+        assert len(compiles) == 1, [r.getMessage()[:80] for r in compiles]
+        for n, x in zip(sizes, out):
+            assert x[0].shape[:1] == (n,)
+            for a, b in zip(x[:3], out[-1][:3]):
+                np.testing.assert_array_equal(np.asarray(a), np.asarray(b)[:n])
+    assert np.all(one[-1][2])
+
+
 def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
     from homa_jax.lambert import api
 

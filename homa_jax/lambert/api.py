@@ -74,7 +74,8 @@ def lambert_with_status(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "
     check_last_axis("r1", r1, 3)
     check_last_axis("r2", r2, 3)
     check_mu(mu)
-    return _call(_solve, r1, r2, tof, mu, revs=int(revs), prograde=bool(prograde), right=branch == "right")
+    return _call(_solve, r1, r2, tof, mu, core_ndims=(1, 1, 0, 0), revs=int(revs), prograde=bool(prograde),
+                 right=branch == "right")
 
 
 def _solve(r1, r2, tof, mu, revs, prograde, right):
@@ -127,8 +128,7 @@ def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
     K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, 2 right, ...]."""
     _check_static(max_revs, "left")
     plan = ((0, False),) + tuple((m, right) for m in range(1, max_revs + 1) for right in (False, True))
-    # padded to power-of-two batches from Python: every option is a solver copy, so compilations are dear
-    # (the direction is an argument, not static: both directions share the program)
+    # the direction is an argument, not static: both directions share the program
     v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, np.asarray(bool(prograde)), core_ndims=(1, 1, 0, 0, 0), plan=plan)
     return v1, v2, ok, np.array([m for m, _ in plan]), np.array([r for _, r in plan])
 
