@@ -27,7 +27,6 @@ from fractions import Fraction
 from functools import lru_cache, partial
 from typing import NamedTuple
 
-import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -38,14 +37,9 @@ from .._array import f64
 from .._compiled import fine_bucket, pad_lanes, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, legendre
+from .rk8 import rk8_step, rk8_step_unrolled
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
-
-_TABLEAU = diffrax.Dopri8.tableau
-_C = np.asarray(_TABLEAU.c[:12])                          # nodes of stages 2..13
-_A = [np.asarray(row) for row in _TABLEAU.a_lower[:12]]   # their coefficients
-_B = np.asarray(_TABLEAU.b_sol[:13])                      # weights (the 14th stage is first-same-as-last)
-
 
 ADAMS_ORDER = 10
 
@@ -73,13 +67,6 @@ class BatchResult(NamedTuple):
     states: jax.Array        # (N, K, 6) km, km/s
     status: jax.Array        # (N,) Status: OK, IMPACT or NON_FINITE
     event_t_s: jax.Array     # (N,) time of the event (inf where none)
-
-
-def _rk8_step(f, t, y, h):
-    ks = [f(t, y)]
-    for c, a in zip(_C, _A):
-        ks.append(f(t + c * h, y + h * sum(a_j * k for a_j, k in zip(a, ks) if a_j != 0.0)))
-    return y + h * sum(b_j * k for b_j, k in zip(_B, ks) if b_j != 0.0)
 
 
 def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: ForceModel | None = None, *,
@@ -186,6 +173,8 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
     fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
+    # a cheap field compiles fast written out and runs fastest so; a full model's stages go in a loop
+    rk8 = rk8_step_unrolled if lanes_last else rk8_step
     adams = scheme == "adams10"
     ab, am = _adams_weights(ADAMS_ORDER)
     weights = jnp.asarray(np.stack([ab, am[1:] + [0.0]]))  # predictor and corrector weights, newest first
@@ -211,7 +200,7 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
             y_new = y + h * (am[0] * f(t + h, y_pred) + sums[1])
             history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), jnp.mod(i, ADAMS_ORDER), 0)
         else:
-            y_new = _rk8_step(f, t, y, h)
+            y_new = rk8(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
         active = status == OK
         finite = all_finite(y_new)
@@ -233,7 +222,7 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
             return (), status
         history, yb, bad = [f(0.0, y)], y, jnp.zeros_like(status, dtype=bool)
         for j in range(1, ADAMS_ORDER):
-            yb = _rk8_step(f, -(j - 1) * h, yb, -h)
+            yb = rk8(f, -(j - 1) * h, yb, -h)
             history.append(f(-j * h, yb))
             bad = bad | ~all_finite(yb) | (radius(yb) < r_min)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K

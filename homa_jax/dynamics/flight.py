@@ -14,31 +14,12 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from jax import lax
 
 from .._array import f64, norm
-from .batch import _A, _B, _C
 from .forces import ForceModel
 from .kepler import arc_min_radius
-
-_STAGES = len(_B)
-_A_FULL = np.zeros((_STAGES, _STAGES))
-for _i, _row in enumerate(_A):
-    _A_FULL[_i + 1, : len(_row)] = _row
-_C_FULL = np.concatenate([[0.0], _C])
-
-
-def rk8_step(f, t, y, h):
-    """One step of Dormand and Prince's RK8 (the tableau of `batch._rk8_step`, which unrolls them) with its 13 stages in a loop:
-    a small program to compile and to differentiate, where the unrolled stages take ten times longer."""
-    a, c = jnp.asarray(_A_FULL), jnp.asarray(_C_FULL)
-
-    def stage(i, k):
-        return k.at[i].set(f(t + c[i] * h, y + h * jnp.tensordot(a[i], k, axes=1)))
-
-    k = lax.fori_loop(0, _STAGES, stage, jnp.zeros((_STAGES,) + y.shape, y.dtype))
-    return y + h * jnp.tensordot(jnp.asarray(_B), k, axes=1)
+from .rk8 import rk8_step
 
 
 def fly(model: ForceModel, state, t0, duration, steps: int, lowest: bool = True):
