@@ -1,8 +1,8 @@
 """Benchmark: batched propagation of LEO populations (two-body + J2, one day) against peers, one run.
 
 Side by side: homa_jax `propagate_batch` (fixed steps over the population: RK8, and Adams-Bashforth-Moulton
-order 10), heyoka's batch mode
-(`taylor_adaptive_batch`, SIMD lanes, one core), scipy's DOP853 in a Python loop, and a naive
+order 10), on both cores and on one, heyoka's batch mode
+(`taylor_adaptive_batch`, SIMD lanes) in one process and in two at once, scipy's DOP853 in a Python loop, and a naive
 `jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
 lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun + Moon model on 1,024
@@ -10,9 +10,12 @@ orbits, and the compiled memory of homa_jax's batch.
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only]   (default 10000; --table-only stops after
 the J2 throughput table)
 """
-from _common import best_of, machine  # first: it keeps benchmarks/sgp4.py from shadowing the sgp4 package
+import os
+import sys
 
-import sys  # noqa: E402
+sys.path.append(os.path.dirname(os.path.abspath(__file__)))  # last: spawned heyoka workers find _common too
+from _common import best_of, machine  # noqa: E402  (before homa_jax: benchmarks/sgp4.py must not shadow sgp4)
+
 import time  # noqa: E402
 
 import jax  # noqa: E402
@@ -20,7 +23,7 @@ import numpy as np  # noqa: E402
 
 import homa_jax as hj  # noqa: E402
 
-MU, RE, J2 = hj.EARTH.mu, hj.EARTH.radius, hj.EARTH.zonal[0]
+MU, RE, J2 = hj.EARTH.mu, hj.EARTH.gravity_radius, hj.EARTH.zonal[0]  # J2 at its own reference radius
 DAY = 86400.0
 ONE_MM = 1e-6
 
@@ -46,7 +49,9 @@ def j2_rhs(t, s):
     return [s[3], s[4], s[5], g * x, g * y, -MU / r3 * (1 + k * (3 - 5 * z2)) * z]
 
 
-def heyoka_run(x0, tol):
+def heyoka_run(x0, tol, barrier=None):
+    """(final states, seconds) of heyoka's batch mode; the clock starts after the integrator is built (and,
+    with a barrier, once every process has built its own)."""
     import heyoka as hy
 
     x, y, z, vx, vy, vz = hy.make_vars("x", "y", "z", "vx", "vy", "vz")
@@ -62,6 +67,8 @@ def heyoka_run(x0, tol):
     xs = np.concatenate([x0, np.repeat(x0[-1:], pad, 0)])
     ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol)
     out = np.empty_like(xs)
+    if barrier is not None:
+        barrier.wait()
     t0 = time.perf_counter()
     for i in range(0, len(xs), b):
         ta.set_time(np.zeros(b))
@@ -69,6 +76,28 @@ def heyoka_run(x0, tol):
         ta.propagate_until(np.full(b, DAY))
         out[i:i + b] = ta.state.T
     return out[:n], time.perf_counter() - t0
+
+
+def _heyoka_part(x0, tol, barrier, queue, i):
+    queue.put((i, *heyoka_run(x0, tol, barrier)))
+
+
+def heyoka_processes(x0, tol, k=2):
+    """heyoka's batch mode on k processes at once, a part of the population each: (final states, seconds
+    until the slowest part is done). heyoka's own thread ensemble copies the integrator per SIMD batch and
+    runs slower than one core here, so separate processes are the fair use of the machine."""
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(k), ctx.Queue()
+    procs = [ctx.Process(target=_heyoka_part, args=(part, tol, barrier, queue, i))
+             for i, part in enumerate(np.array_split(x0, k))]
+    for p in procs:
+        p.start()
+    results = sorted(queue.get() for _ in procs)
+    for p in procs:
+        p.join()
+    return np.concatenate([r[1] for r in results]), max(r[2] for r in results)
 
 
 def scipy_run(x0, rtol):
@@ -80,12 +109,16 @@ def scipy_run(x0, rtol):
     return out, time.perf_counter() - t0
 
 
-def homa_batch(x0, step, model=None, scheme="rk8", repeat=2):
+def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
+    """(final states, best seconds, result, compilation seconds: the first call less the best)."""
     model = model or hj.ForceModel(gravity="J2")
     run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=int(DAY / step),
-                                                           scheme=scheme))
+                                                           scheme=scheme, threads=threads))
+    t = time.perf_counter()
     res = run()
-    return np.asarray(res.states[:, -1]), best_of(run, repeat=repeat), res
+    first = time.perf_counter() - t
+    best = best_of(run, repeat=repeat)
+    return np.asarray(res.states[:, -1]), best, res, max(first - best, 0.0)
 
 
 def diffrax_vmap(x0, rtol):
@@ -118,39 +151,43 @@ def main(n_large=10_000, table_only=False):
     rows = []
     for n in (1024, n_large):
         x0 = population(n)
-        _, t_h, _ = homa_batch(x0, step)
-        _, t_ad, _ = homa_batch(x0, step_ad, scheme="adams10")
-        _, t_hy = heyoka_run(x0, tol_hy)
-        rows.append((n, "homa_jax propagate_batch rk8 (2 cores)", n / t_h))
-        rows.append((n, "homa_jax propagate_batch adams10 (2 cores)", n / t_ad))
-        rows.append((n, "heyoka taylor_adaptive_batch (1 core)", n / t_hy))
+        for scheme, h in (("rk8", step), ("adams10", step_ad)):
+            for threads, cores in ((None, "both cores"), (1, "1 core")):
+                _, t, _, c = homa_batch(x0, h, scheme=scheme, repeat=3, threads=threads)
+                rows.append((n, f"homa_jax propagate_batch {scheme} ({cores})", n / t, c))
+        rows.append((n, "heyoka taylor_adaptive_batch (1 process)", n / heyoka_run(x0, tol_hy)[1], None))
+        rows.append((n, "heyoka taylor_adaptive_batch (2 processes)", n / heyoka_processes(x0, tol_hy)[1], None))
         if n == 1024:
             _, t_dx = diffrax_vmap(x0, tol_dx)
-            rows.append((n, "diffrax vmap over adaptive Dopri8", n / t_dx))
+            rows.append((n, "diffrax vmap over adaptive Dopri8", n / t_dx, None))
             _, t_sp = scipy_run(x0[:16], tol_sp)
-            rows.append((n, "scipy DOP853 loop (16 orbits timed)", 16 / t_sp))
-    print("\n| orbits | method | orbit-days/s |\n|---|---|---:|")
-    for n, label, rate in rows:
-        print(f"| {n} | {label} | {rate:,.0f} |")
-    by = {(n, label.split()[0] + (" " + label.split()[2] if label.startswith("homa") else "")): rate
-          for n, label, rate in rows}
+            rows.append((n, "scipy DOP853 loop (16 orbits timed)", 16 / t_sp, None))
+    print("\n| orbits | method | orbit-days/s | compile (s) |\n|---|---|---:|---:|")
+    for n, label, rate, c in rows:
+        print(f"| {n} | {label} | {rate:,.0f} | {'' if c is None else f'{c:.1f}'} |")
+    by = {(n, label): rate for n, label, rate, _ in rows}
+    rate = lambda n, start: next(r for (m, label), r in by.items() if m == n and label.startswith(start))
     for n in (1024, n_large):
         for scheme in ("rk8", "adams10"):
-            print(f"homa_jax {scheme} / heyoka at {n}: {by[(n, 'homa_jax ' + scheme)] / by[(n, 'heyoka')]:.2f}")
+            both = rate(n, f"homa_jax propagate_batch {scheme} (both")
+            one = rate(n, f"homa_jax propagate_batch {scheme} (1 core")
+            print(f"homa_jax {scheme} at {n}: both cores / heyoka on 2 processes "
+                  f"{both / rate(n, 'heyoka taylor_adaptive_batch (2'):.2f}; 1 core / heyoka 1 process "
+                  f"{one / rate(n, 'heyoka taylor_adaptive_batch (1'):.2f}")
     for scheme in ("rk8", "adams10"):
-        h = by[(1024, "homa_jax " + scheme)]
-        print(f"homa_jax {scheme} at 1024: {h / by[(1024, 'scipy')]:.0f}x scipy, {h / by[(1024, 'diffrax')]:.1f}x diffrax vmap")
+        h = rate(1024, f"homa_jax propagate_batch {scheme} (both")
+        print(f"homa_jax {scheme} at 1024: {h / rate(1024, 'scipy'):.0f}x scipy, {h / rate(1024, 'diffrax'):.1f}x diffrax vmap")
     if table_only:
         return
 
     bad = population(1024, radial=10)
-    _, t_clean, _ = homa_batch(population(1024), step)
-    _, t_bad, res = homa_batch(bad, step)
+    _, t_clean, *_ = homa_batch(population(1024), step)
+    _, t_bad, res, _ = homa_batch(bad, step)
     status = np.asarray(res.status)
     print(f"pathological batch (10 near-radial lanes of 1024), rk8: {t_bad:.3f} s vs clean {t_clean:.3f} s "
           f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == 1).sum())}")
-    _, t_clean, _ = homa_batch(population(1024), step_ad, scheme="adams10")
-    _, t_bad, res = homa_batch(bad, step_ad, scheme="adams10")
+    _, t_clean, *_ = homa_batch(population(1024), step_ad, scheme="adams10")
+    _, t_bad, res, _ = homa_batch(bad, step_ad, scheme="adams10")
     status = np.asarray(res.status)
     print(f"pathological batch, adams10: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
           f"lanes flagged impact: {int((status == 1).sum())}, non-finite: {int((status == 2).sum())}")
@@ -170,8 +207,8 @@ def main(n_large=10_000, table_only=False):
     full = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
                          table_span_days=(-0.1, 1.1))
     x0 = population(1024)
-    _, t_full, _ = homa_batch(x0, 60.0, full, repeat=1)
-    print(f"20x20 + Sun + Moon, 1024 orbits, 60 s steps: {1024 / t_full:,.0f} orbit-days/s")
+    _, t_full, _, c_full = homa_batch(x0, 60.0, full, repeat=1)
+    print(f"20x20 + Sun + Moon, 1024 orbits, 60 s steps: {1024 / t_full:,.1f} orbit-days/s (compilation {c_full:.1f} s)")
     f = jax.jit(lambda x: hj.propagate_batch(x, DAY, hj.ForceModel(gravity="J2"), step_s=step,
                                              save_every=int(DAY / step)).states)
     for n in (1024, n_large):

@@ -82,5 +82,9 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
         flat = np.broadcast_to(a, batch + a.shape[a.ndim - c:]).reshape((n,) + a.shape[a.ndim - c:])
         padded.append(pad_lanes(flat, lanes))
     out = program(*padded)
-    # cut on the host: slicing a device array would compile a program for every n
-    return jax.tree_util.tree_map(lambda y: jax.device_put(np.asarray(y)[:n].reshape(batch + y.shape[1:])), out)
+    if lanes == n and batch == (n,):
+        return out
+    # cut on the host (slicing a device array would compile a program for every n), back in one transfer
+    leaves, tree = jax.tree_util.tree_flatten(out)
+    cut = jax.device_put([np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in leaves])
+    return jax.tree_util.tree_unflatten(tree, cut)

@@ -157,3 +157,24 @@ def test_batch_sizes_from_python_share_padded_programs(caplog):
     for n, res in zip((33, 36, 40), out):
         assert res.states.shape == (n, 2, 6) and res.status.shape == (n,) and res.event_t_s.shape == (n,)
         np.testing.assert_array_equal(np.asarray(res.states), np.asarray(out[-1].states)[:n])
+
+
+def test_a_large_batch_runs_in_parts_on_threads_with_the_same_result_for_any_number():
+    # 1,100 lanes: two parts of 640 lanes (the second padded), each a call of one compiled program; the
+    # parts depend on the batch size alone, so one thread and two give the same bits, and a J2 lane with
+    # drag per lane sees its own coefficient wherever it falls
+    x0 = leo_population(1100, seed=3)
+    model = hj.ForceModel(gravity="J2", drag=hj.Drag(0.01), epoch="2024-01-01T00:00:00Z", table_span_days=(-0.1, 0.1))
+    b = np.linspace(0.0, 0.02, 1100)
+    runs = [propagate_batch(x0, 600.0, model, step_s=60.0, save_every=10, params={"cd_area_over_mass_m2_kg": b},
+                            threads=t) for t in (1, 2, 3)]
+    for r in runs[1:]:
+        for a, c in zip(runs[0][1:], r[1:]):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(c))
+    assert runs[0].states.shape == (1100, 2, 6) and np.all(np.asarray(runs[0].status) == 0)
+    lane = 1000  # in the second part
+    alone = propagate_batch(x0[lane:lane + 1], 600.0, model, step_s=60.0, save_every=10,
+                            params={"cd_area_over_mass_m2_kg": b[lane:lane + 1]})
+    np.testing.assert_allclose(np.asarray(alone.states[0]), np.asarray(runs[0].states[lane]), rtol=1e-13, atol=1e-12)
+    with pytest.raises(ValueError, match="threads must be a positive integer"):
+        propagate_batch(x0[:2], 600.0, model, threads=0)

@@ -106,8 +106,8 @@ def test_agrees_with_pykep_on_15000_geometries(pykep_reference, prograde):
 
 
 def test_kepler_round_trip_lands_on_r2(pykep_reference):
-    # 6,000 lanes: the padded batch (8,192) of the pykep comparisons above, whose compiled program this reuses
-    r1, r2, tof = (pykep_reference[k][:6000] for k in ("r1", "r2", "tof"))
+    # 7,500 lanes: the padded batch (8,192) of the pykep comparisons above, whose compiled program this reuses
+    r1, r2, tof = (pykep_reference[k][:7500] for k in ("r1", "r2", "tof"))
     v1, _, ok, revs, _ = hj.lambert_all(r1, r2, tof, MU, max_revs=2)
     lane, option = np.nonzero(np.asarray(ok))  # every solution of every option, propagated in one batch
     assert set(option) == set(range(len(revs)))

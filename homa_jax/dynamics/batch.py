@@ -23,6 +23,8 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from fractions import Fraction
 from functools import lru_cache, partial
 from typing import NamedTuple
@@ -71,7 +73,8 @@ class BatchResult(NamedTuple):
 
 def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: ForceModel | None = None, *,
                     step_s: float = 60.0, save_every: int = 1, min_radius_km: float | None = None,
-                    params: dict | None = None, scheme: str = "rk8", strict: bool = False) -> BatchResult:
+                    params: dict | None = None, scheme: str = "rk8", strict: bool = False,
+                    threads: int | None = None) -> BatchResult:
     """Propagate a population for duration_s with fixed steps, all lanes in one array.
 
     Args:
@@ -86,6 +89,9 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         scheme: "rk8" (self-starting, any step) or "adams10" (two force evaluations per step, faster at LEO
             accuracies; mind its step limit, see the module docstring and BENCHMARKS.md).
         strict: a lane that stops early (impact, non-finite state) is an error instead of a status.
+        threads: threads that run the parts of a large batch called from Python (default: one per core
+            this process may use). The parts depend on the batch size alone, so the result is the same,
+            bit for bit, for any number of threads.
 
     Returns:
         A `BatchResult`: output times t_s, states (N, outputs, 6), a `Status` per lane and the time of its
@@ -104,6 +110,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         raise ValueError(f"duration_s and step_s must be positive, got {duration_s}, {step_s}")
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+    if threads is not None and not (isinstance(threads, int) and threads >= 1):
+        raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
     if not (isinstance(save_every, int) and save_every >= 1):
         raise ValueError(f"save_every must be a positive integer, got {save_every}")
     n_steps = int(np.ceil(duration_s / step_s - 1e-9))
@@ -118,14 +126,40 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         out = program(y0, params)
     else:
-        # from Python: padded with copies of the last lane, so that batch sizes share a few compiled programs
-        # and every lane's arithmetic is the same whatever its place in the batch
-        lanes = fine_bucket(n)
-        out = program(pad_lanes(y0, lanes), {k: pad_lanes(v, lanes) for k, v in params.items()})
-        out = BatchResult(out.t_s, *(jax.device_put(np.asarray(a)[:n]) for a in out[1:]))
+        out = _in_parts(program, y0, params, n, _threads(threads))
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
+
+
+# From Python, a batch of more than PART_LANES lanes runs as up to MAX_PARTS parts of equal (padded) size,
+# each one call of the same compiled program, side by side in threads: XLA runs one such program on one core.
+PART_LANES, MAX_PARTS = 512, 16
+_POOL: dict[int, ThreadPoolExecutor] = {}
+
+
+def _threads(threads: int | None) -> int:
+    return threads if threads is not None else len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
+        else os.cpu_count() or 1
+
+
+def _in_parts(program, y0, params, n: int, threads: int) -> BatchResult:
+    """program on n lanes from Python: split into parts by n alone, each padded with copies of the last lane
+    (so that batch sizes share a few compiled programs and a lane's arithmetic never depends on its place
+    or on the threads), run on `threads` threads, joined and cut to n lanes."""
+    parts = min(MAX_PARTS, max(1, n // PART_LANES))
+    lanes = fine_bucket(-(-n // parts))
+    parts = -(-n // lanes)
+    y0 = pad_lanes(y0, parts * lanes)
+    params = {k: pad_lanes(v, parts * lanes) for k, v in params.items()}
+    run = lambda i: program(y0[i * lanes:(i + 1) * lanes], {k: v[i * lanes:(i + 1) * lanes] for k, v in params.items()})
+    if threads == 1 or parts == 1:
+        outs = [run(i) for i in range(parts)]
+    else:
+        pool = _POOL.setdefault(threads, ThreadPoolExecutor(threads, thread_name_prefix="homa_jax_batch"))
+        outs = list(pool.map(lambda i: jax.block_until_ready(run(i)), range(parts)))
+    join = lambda *a: jax.device_put(np.concatenate([np.asarray(x) for x in a])[:n])
+    return BatchResult(outs[0].t_s, *(join(*(o[k] for o in outs)) for k in range(1, 4)))
 
 
 def _stopped_early(status, bad):
