@@ -7,6 +7,7 @@ from _common import best_of, child_json, machine  # first: it keeps benchmarks/s
 
 import json  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 
 import jax  # noqa: E402
 import numpy as np  # noqa: E402
@@ -54,9 +55,12 @@ def main(n=1_000_000):
     print(f"machine: {machine()}")
     x, dt = random_states(n)
     f = jax.jit(hj.kepler)
+    t = time.perf_counter()
     f(x, dt, MU).block_until_ready()
+    first = time.perf_counter() - t
     t_hj = best_of(lambda: f(x, dt, MU).block_until_ready(), 3)
     rate_hj = n / t_hj
+    print(f"homa_jax kepler compilation (first call less the best): {first - t_hj:.2f} s")
     m = 2000
     t_np = best_of(lambda: [numpy_kepler_one(x[i], dt[i]) for i in range(m)], 2) / m
     rows = [("homa_jax kepler (jit, batch)", rate_hj, 1.0), ("NumPy loop, same algorithm", 1 / t_np, rate_hj * t_np)]

@@ -20,6 +20,12 @@ the event time interpolated linearly in radius between the two steps; a lane who
 finite is frozen with status NON_FINITE. Frozen lanes keep their last valid state in the outputs.
 Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentric orbit of the batch
 (about 1/100 of its perigee-crossing time scale; `hj.propagate` is the adaptive alternative).
+
+Called from Python, the batch is padded with copies of its last lane to one of four sizes an octave, so
+that batch sizes share a few compiled programs, and a batch of more than PART_LANES lanes runs as parts
+of equal size, each a call of the same program, on one thread per core (`threads=`): the parts depend on
+the batch size alone, so the result is the same for any number of threads. Under the caller's jit, grad or
+vmap the batch is one program of the caller's shapes.
 """
 from __future__ import annotations
 
@@ -126,7 +132,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         out = program(y0, params)
     else:
-        out = _in_parts(program, y0, params, n, _threads(threads))
+        out = _run_parts(program, y0, params, n, _threads(threads))
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -139,11 +145,13 @@ _POOL: dict[int, ThreadPoolExecutor] = {}
 
 
 def _threads(threads: int | None) -> int:
-    return threads if threads is not None else len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") \
-        else os.cpu_count() or 1
+    """threads, or one per core this process may use."""
+    if threads is not None:
+        return threads
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _in_parts(program, y0, params, n: int, threads: int) -> BatchResult:
+def _run_parts(program, y0, params, n: int, threads: int) -> BatchResult:
     """program on n lanes from Python: split into parts by n alone, each padded with copies of the last lane
     (so that batch sizes share a few compiled programs and a lane's arithmetic never depends on its place
     or on the threads), run on `threads` threads, joined and cut to n lanes."""
