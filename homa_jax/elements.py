@@ -37,8 +37,18 @@ def _rotation_perifocal_to_inertial(raan, inc, argp):
 def coe_to_rv(coe, mu):
     """State `[x, y, z, vx, vy, vz]` (km, km/s) from classical elements `[a, e, i, raan, argp, nu]`.
 
-    Called with concrete values, an impossible set (e >= 1 with a > 0, a point beyond a hyperbola's
-    asymptote, i outside [0, pi]) raises ValueError (`validate_coe`); inside jit it gives NaN."""
+    Args:
+        coe: elements (..., 6): a (km, negative for a hyperbola), e, then i, raan, argp and the true
+            anomaly nu in radians; any leading shape.
+        mu: gravitational parameter (km^3/s^2), positive.
+
+    Returns:
+        States (..., 6) in the frame the angles refer to (GCRF for the Earth in homa_jax).
+
+    Raises:
+        ValueError: a last axis other than 6, a non-finite value or mu not positive, or an impossible
+            set (e < 0, e >= 1 with a > 0, e = 1, a point beyond a hyperbola's asymptote, i outside
+            [0, pi]; `validate_coe`), from Python. Inside jit an impossible set gives NaN."""
     from ._compiled import compiled_call, under_trace
 
     check_last_axis("coe", coe, 6)
@@ -87,7 +97,18 @@ def validate_coe(coe, name: str = "coe"):
 
 
 def rv_to_coe(state, mu):
-    """Classical elements `[a, e, i, raan, argp, nu]` from a state; see the module doc for conventions."""
+    """Classical elements `[a, e, i, raan, argp, nu]` from a state; see the module doc for conventions.
+
+    Args:
+        state: states (..., 6) [r, v] (km, km/s); any leading shape.
+        mu: gravitational parameter (km^3/s^2).
+
+    Returns:
+        Elements (..., 6): a (km, negative for a hyperbola), e, then i, raan, argp and nu in radians,
+        with the module doc's choices for circular and equatorial orbits.
+
+    Raises:
+        ValueError: a last axis other than 6."""
     from ._compiled import compiled_call
 
     check_last_axis("state", state, 6)

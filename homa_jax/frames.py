@@ -89,8 +89,18 @@ def geodetic_to_itrf(lat, lon, alt, body: Body = EARTH):
 def geodetic(states_gcrf, epoch, ts):
     """Ground track: geodetic latitude (deg), longitude (deg, in [-180, 180)) and altitude (km).
 
-    states_gcrf (..., 6) or (..., 3) at times ts (s from the UTC epoch), broadcast against
-    states.shape[:-1]; e.g. a trajectory (N, 6) with ts (N,)."""
+    Args:
+        states_gcrf: GCRF states (..., 6) or positions (..., 3) (km).
+        epoch: the UTC epoch of ts (ISO 8601 text, or the tuple `hj.time.parse_epoch` returns).
+        ts: times (s from the epoch), broadcast against states_gcrf.shape[:-1]; e.g. a trajectory (N, 6)
+            with ts (N,).
+
+    Returns:
+        latitude (deg), longitude (deg, in [-180, 180)) and altitude above the WGS-84 ellipsoid (km),
+        each of the broadcast shape.
+
+    Raises:
+        ValueError: an epoch that cannot be read."""
     from ._compiled import compiled_call
 
     epoch = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch

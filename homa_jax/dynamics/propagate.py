@@ -178,7 +178,20 @@ def propagate_with_events(state0, ts, model: ForceModel | None = None, *, min_ra
     100 km for an altitude threshold) stops there: status IMPACT, `event_t_s` the event time (Newton
     root of |r|^2 - r_min^2), and its later outputs hold the state at the event. A lane that exhausts
     `max_steps` reports MAX_STEPS (its later outputs hold its last state); the other lanes are unaffected.
-    Forward propagation only (ts >= 0); params as in `propagate`."""
+
+    Args:
+        state0: GCRF states (..., 6) [r, v] (km, km/s) at ts = 0; any leading shape.
+        ts: output times (s from the model's epoch), one-dimensional, increasing, from 0 or later.
+        model, solver, rtol, atol, max_steps, params: as in `propagate`.
+        min_radius_km: the event's radius (default: the central body's radius).
+
+    Returns:
+        A `PropagationResult`: states (..., len(ts), 6), a `Status` per lane (OK, IMPACT, MAX_STEPS,
+        FAILED) and the event time per lane (inf where none).
+
+    Raises:
+        ValueError: ts not increasing from 0 or later, state0 not (..., 6) or not finite, an unknown
+            solver or parameter name."""
     model = DEFAULT_MODEL if model is None else model
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     ts_np = np.atleast_1d(np.asarray(ts, float))

@@ -123,9 +123,21 @@ def lambert(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "*batch 3"], 
 
 
 def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
-    """Every solution with 0..max_revs revolutions: v1, v2 (..., K, 3), ok (..., K), revs (K,), right (K,).
+    """Every solution with 0..max_revs revolutions, both branches, in one call.
 
-    K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, 2 right, ...]."""
+    Args:
+        r1, r2: departure and arrival positions (..., 3) (km); leading shapes broadcast with tof.
+        tof: times of flight (...) (s).
+        mu: gravitational parameter (km^3/s^2), positive.
+        max_revs: the most whole revolutions (static), 0 or more.
+        prograde: motion counter-clockwise about +z.
+
+    Returns:
+        v1, v2 (..., K, 3) and ok (..., K) per option, as in `lambert_with_status`, with revs (K,) and
+        right (K,) naming the options: K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, ...].
+
+    Raises:
+        ValueError: max_revs not a non-negative integer (before tracing)."""
     _check_static(max_revs, "left")
     plan = ((0, False),) + tuple((m, right) for m in range(1, max_revs + 1) for right in (False, True))
     # the direction is an argument, not static: both directions share the program
@@ -140,7 +152,18 @@ def _solve_all(r1, r2, tof, mu, prograde, plan):
 
 
 def solve_lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):
-    """Edge wrapper of `lambert`: the same result, or a ValueError that says why there is no solution."""
+    """Edge wrapper of `lambert` for concrete inputs: the same result, or an error that says why not.
+
+    Args:
+        r1, r2, tof, mu, revs, prograde, branch: as in `lambert_with_status`.
+
+    Returns:
+        v1, v2 (..., 3) (km/s).
+
+    Raises:
+        ValueError: a bad argument (as in `lambert_with_status`, or non-finite values, tof <= 0, a zero
+            position), or a problem without a solution: a transfer angle of 0 or 180 degrees, a tof below
+            the minimum for `revs` revolutions, or no convergence."""
     _check_static(revs, branch)
     check_last_axis("r1", r1, 3)
     check_last_axis("r2", r2, 3)
