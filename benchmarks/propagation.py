@@ -185,12 +185,13 @@ def main(n_large=10_000, table_only=False):
     _, t_bad, res, _ = homa_batch(bad, step)
     status = np.asarray(res.status)
     print(f"pathological batch (10 near-radial lanes of 1024), rk8: {t_bad:.3f} s vs clean {t_clean:.3f} s "
-          f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == 1).sum())}")
+          f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}")
     _, t_clean, *_ = homa_batch(population(1024), step_ad, scheme="adams10")
     _, t_bad, res, _ = homa_batch(bad, step_ad, scheme="adams10")
     status = np.asarray(res.status)
     print(f"pathological batch, adams10: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
-          f"lanes flagged impact: {int((status == 1).sum())}, non-finite: {int((status == 2).sum())}")
+          f"lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
+          f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
     t_dclean = time.perf_counter() - t
