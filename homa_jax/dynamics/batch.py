@@ -166,8 +166,11 @@ def _run_parts(program, y0, params, n: int, threads: int) -> BatchResult:
     else:
         pool = _POOL.setdefault(threads, ThreadPoolExecutor(threads, thread_name_prefix="homa_jax_batch"))
         outs = list(pool.map(lambda i: jax.block_until_ready(run(i)), range(parts)))
-    join = lambda *a: jax.device_put(np.concatenate([np.asarray(x) for x in a])[:n])
-    return BatchResult(outs[0].t_s, *(join(*(o[k] for o in outs)) for k in range(1, 4)))
+    if parts == 1 and lanes == n:  # nothing to join or cut
+        return outs[0]
+    # joined and cut on the host (slicing a device array would compile a program for every n), in one transfer
+    joined = [np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(1, 4)]
+    return BatchResult(outs[0].t_s, *jax.device_put(joined))
 
 
 def _stopped_early(status, bad):

@@ -287,6 +287,7 @@ def evaluate_plan_weights(problem: RendezvousProblem, x, weights) -> tuple:
         v2s.append(v2)
         oks.append(ok)
     d1, d2, pen_r, pen_v, ok = (jnp.concatenate(a) for a in (d1s, d2s, pen_rs, pen_vs, oks))
+    arc_radius_short = jnp.where(ok, pen_r, 0.0)
     v1_all, v2_all = jnp.concatenate(v1s), jnp.concatenate(v2s)
     option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
     option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
@@ -300,7 +301,7 @@ def evaluate_plan_weights(problem: RendezvousProblem, x, weights) -> tuple:
         total = jnp.sum(dv_norm)
         limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
         # coasts and final arc
-        radius_violation = jnp.max(jnp.append(radius_short, jnp.where(ok, pen_r, 0.0)[best]))
+        radius_violation = jnp.max(jnp.append(radius_short, arc_radius_short[best]))
         fitness = total + weight * (limit_violation + radius_violation / 1000.0)
         fitness = jnp.where(jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
         plans.append(PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation,
