@@ -518,6 +518,28 @@ def test_calls_from_python_compile_one_program_per_padded_batch_size(caplog):
     assert np.all(one[-1][2])
 
 
+def test_every_multi_revolution_option_shares_one_program_and_matches_lambert_all(caplog):
+    # revs, branch and direction are arguments of the compiled solver, not part of its key: twelve options
+    # of a 40-lane batch compile at most the zero-revolution program and the multi-revolution one (fewer
+    # where an earlier test compiled them for this padded size), where they once compiled twelve
+    rng = np.random.default_rng(6)
+    r1, r2 = rng.uniform(-9000, 9000, (2, 40, 3)) + [[[7000.0, 0, 0]], [[0, 30000.0, 0]]]
+    tof = rng.uniform(1.5, 3.0, 40) * 86400.0
+    options = [(m, branch, pro) for m in (0, 1, 2) for branch in ("left", "right") for pro in (True, False)]
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        out = {o: hj.lambert_with_status(r1, r2, tof, MU, *o[:1], prograde=o[2], branch=o[1]) for o in options}
+    compiles = [r for r in caplog.records if "Compiling jit(_solve)" in r.getMessage()]
+    assert len(compiles) <= 2, [r.getMessage()[:80] for r in compiles]
+    for pro in (True, False):
+        v1, v2, ok, revs, right = hj.lambert_all(r1, r2, tof, MU, max_revs=2, prograde=pro)
+        for k, (m, is_right) in enumerate(zip(revs, right)):
+            a1, a2, a_ok = out[(m, "right" if is_right else "left", pro)]
+            np.testing.assert_array_equal(np.asarray(a_ok), np.asarray(ok[:, k]))
+            np.testing.assert_allclose(np.asarray(a1), np.asarray(v1[:, k]), rtol=1e-13, atol=1e-13)
+            np.testing.assert_allclose(np.asarray(a2), np.asarray(v2[:, k]), rtol=1e-13, atol=1e-13)
+        assert np.asarray(ok)[:, 1:].any()
+
+
 def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
     from homa_jax.lambert import api
 

@@ -74,12 +74,14 @@ def lambert_with_status(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "
     check_last_axis("r1", r1, 3)
     check_last_axis("r2", r2, 3)
     check_mu(mu)
-    return _call(_solve, r1, r2, tof, mu, core_ndims=(1, 1, 0, 0), revs=int(revs), prograde=bool(prograde),
-                 right=branch == "right")
+    # the number of revolutions, the direction and the branch are arguments, not static: every multi-revolution
+    # option shares one program (per padded batch size), and the zero-revolution ones another
+    return _call(_solve, r1, r2, tof, mu, np.float64(revs), np.asarray(bool(prograde)), np.asarray(branch == "right"),
+                 core_ndims=(1, 1, 0, 0, 0, 0, 0), multi=bool(revs > 0))
 
 
-def _solve(r1, r2, tof, mu, revs, prograde, right):
-    return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), revs, prograde, right)
+def _solve(r1, r2, tof, mu, revs, prograde, right, multi):
+    return lambert_izzo(f64(r1), f64(r2), f64(tof), f64(mu), revs if multi else 0, prograde, right)
 
 
 def lambert(r1: Float[ArrayLike, "*batch 3"], r2: Float[ArrayLike, "*batch 3"], tof: Float[ArrayLike, "*batch"],
@@ -139,16 +141,32 @@ def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
     Raises:
         ValueError: max_revs not a non-negative integer (before tracing)."""
     _check_static(max_revs, "left")
-    plan = ((0, False),) + tuple((m, right) for m in range(1, max_revs + 1) for right in (False, True))
     # the direction is an argument, not static: both directions share the program
-    v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, np.asarray(bool(prograde)), core_ndims=(1, 1, 0, 0, 0), plan=plan)
-    return v1, v2, ok, np.array([m for m, _ in plan]), np.array([r for _, r in plan])
+    v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, np.asarray(bool(prograde)), core_ndims=(1, 1, 0, 0, 0),
+                       max_revs=int(max_revs))
+    revs, right = _multi_options(max_revs)
+    return v1, v2, ok, np.concatenate([[0], revs]), np.concatenate([[False], right])
 
 
-def _solve_all(r1, r2, tof, mu, prograde, plan):
-    outs = [_solve(r1, r2, tof, mu, m, prograde, right) for m, right in plan]
-    return (jnp.stack([o[0] for o in outs], axis=-2), jnp.stack([o[1] for o in outs], axis=-2),
-            jnp.stack([o[2] for o in outs], axis=-1))
+def _multi_options(max_revs: int):
+    """(revs, right) of the multi-revolution options, in `lambert_all`'s order: 1 left, 1 right, 2 left, ..."""
+    return np.repeat(np.arange(1, max_revs + 1), 2), np.tile([False, True], max_revs)
+
+
+def _solve_all(r1, r2, tof, mu, prograde, max_revs):
+    """The zero-revolution solution, then every multi-revolution option in one call of the multi-revolution
+    solver, with the options as a trailing batch axis: two compiled solvers for any max_revs."""
+    r1, r2, tof = f64(r1), f64(r2), f64(tof)
+    v1, v2, ok = _solve(r1, r2, tof, mu, 0, prograde, False, False)
+    v1, v2, ok = v1[..., None, :], v2[..., None, :], ok[..., None]
+    if max_revs:
+        revs, right = _multi_options(max_revs)
+        lead = jnp.broadcast_shapes(r1.shape[:-1], r2.shape[:-1], tof.shape) + revs.shape
+        per_option = lambda r: jnp.broadcast_to(r[..., None, :], lead + (3,))
+        m1, m2, m_ok = _solve(per_option(r1), per_option(r2), jnp.broadcast_to(tof[..., None], lead), mu,
+                              revs.astype(float), prograde, right, True)
+        v1, v2, ok = (jnp.concatenate(pair, axis=axis) for pair, axis in (((v1, m1), -2), ((v2, m2), -2), ((ok, m_ok), -1)))
+    return v1, v2, ok
 
 
 def solve_lambert(r1, r2, tof, mu, revs: int = 0, prograde: bool = True, branch: str = "left"):

@@ -63,8 +63,9 @@ def root_in_blocks(lam, T, ok, right, revs, blocking):
     shape, n = lam.shape, lam.size
     if n <= blocking.block or explicitly_sharded(lam):  # blocks would cut across the shards of the batch
         return root(lam, T, ok, right, revs, blocking.tail)
-    lanes = [a.reshape(n) for a in (lam, T, ok)] + [jnp.broadcast_to(right, shape).reshape(n) if jnp.ndim(right) else right]
-    solved = map_in_blocks(lambda a: root(*a, revs, blocking.tail), lanes, blocking.block)
+    per_lane = lambda a: jnp.broadcast_to(a, shape).reshape(n) if jnp.ndim(a) else a
+    lanes = [a.reshape(n) for a in (lam, T, ok)] + [per_lane(right), per_lane(revs)]
+    solved = map_in_blocks(lambda a: root(*a, blocking.tail), lanes, blocking.block)
     return tuple(a.reshape(shape) for a in solved)
 
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from .blocking import BLOCKING as BLOCKING, Blocking as Blocking, in_parts, map_in_blocks, root_in_blocks
 from .roots import explicitly_sharded, root_tangent, well_posed
-from .tof import y_of_x
+from .tof import is_multi, y_of_x
 
 def _norm3(x, y, z):
     sq = x * x + y * y + z * z
@@ -134,35 +134,38 @@ def _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking):
     return (jnp.stack(v1, axis=-1), jnp.stack(v2, axis=-1), ok), {k: g[k] for k in _Q}
 
 
-def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking, tangents=None):
+def _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, multi, blocking, tangents=None):
     """(v1, v2, ok) for a batch of any shape (see `lambert_izzo`), and with tangents = (dr1, dr2, dtof, dmu)
     also their (dv1, dv2) (`_tangents_in_blocks`).
 
     Above `blocking.block` lanes the batch is solved in independent parts (`blocking.in_parts`, `_solve_lanes`
     each). Each part also computes its own tangents: computed on the whole batch from the parts'
-    concatenated scalars, the loops that assemble dv1 and dv2 were not vectorised."""
+    concatenated scalars, the loops that assemble dv1 and dv2 were not vectorised. revs is an array (one
+    number or one per lane) where `multi`, ignored where not."""
 
-    def solve(r1, r2, tof, mu, prograde, right, *tangents):
+    def solve(r1, r2, tof, mu, prograde, right, revs, *tangents):
+        revs = revs if multi else 0
         out, q = _solve_lanes(r1, r2, tof, mu, prograde, right, revs, blocking)
         if not tangents:
             return out
-        return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, revs, blocking.tangent_block)
+        # the derivative rule needs only which solver it was (`root_tangent`), not the number of revolutions
+        return out, _tangents_in_blocks(q, out[2], r1, r2, tof, mu, *tangents, int(multi), blocking.tangent_block)
 
-    return in_parts(solve, [r1, r2, tof, mu, prograde, right] + list(tangents or ()), tof, blocking.block)
+    return in_parts(solve, [r1, r2, tof, mu, prograde, right, revs] + list(tangents or ()), tof, blocking.block)
 
 
-@partial(jax.custom_jvp, nondiff_argnums=(6, 7))
-def _lambert(r1, r2, tof, mu, prograde, right, revs, blocking):
-    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking)
+@partial(jax.custom_jvp, nondiff_argnums=(7, 8))
+def _lambert(r1, r2, tof, mu, prograde, right, revs, multi, blocking):
+    return _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, multi, blocking)
 
 
 @_lambert.defjvp
-def _lambert_jvp(revs, blocking, primals, tangents):
+def _lambert_jvp(multi, blocking, primals, tangents):
     """Derivative of the solution through a handful of scalars per lane (`_tangent_components`); the vector
     geometry of the forward pass is never differentiated."""
-    r1, r2, tof, mu, prograde, right = primals
-    dr1, dr2, dtof, dmu, _, _ = tangents
-    (v1, v2, ok), (dv1, dv2) = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, blocking,
+    r1, r2, tof, mu, prograde, right, revs = primals
+    dr1, dr2, dtof, dmu = tangents[:4]
+    (v1, v2, ok), (dv1, dv2) = _solve_in_blocks(r1, r2, tof, mu, prograde, right, revs, multi, blocking,
                                                tangents=(dr1, dr2, dtof, dmu))
     return (v1, v2, ok), (dv1, dv2, np.zeros(np.shape(ok), dtype=jax.dtypes.float0))
 
@@ -210,13 +213,15 @@ def _tangent_components(q, ok, p1, p2, d1, d2, tof, mu, dtof, dmu, revs):
     return (*dv1, *dv2)
 
 
-def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=False,
+def lambert_izzo(r1, r2, tof, mu, revs=0, prograde=True, right_branch=False,
                  blocking: Blocking = BLOCKING):
     """Core solver: returns (v1, v2, ok) for arrays r1, r2 (..., 3), tof (...), broadcast together.
 
-    revs is static; prograde and right_branch are bools, or bool arrays that broadcast against the batch
-    shape (one direction and branch per lane: several options of a transfer in one call, which compiles
-    the solver once instead of once per option). `blocking` (static, a `Blocking`) sets how large batches
+    revs is 0 (the zero-revolution solver), or whole numbers >= 1: an int, or an array that broadcasts
+    against the batch shape, traced or not (the multi-revolution solver, one compiled program for every
+    number of revolutions; a lane whose revs is not a whole number >= 1 is not ok). prograde and
+    right_branch are bools, or bool arrays that broadcast likewise (one direction and branch per lane:
+    several options of a transfer in one call, which compiles the solver once instead of once per option). `blocking` (static, a `Blocking`) sets how large batches
     are cut up; it changes speed and memory, not the solutions beyond rounding.
 
     ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
@@ -234,4 +239,7 @@ def lambert_izzo(r1, r2, tof, mu, revs: int = 0, prograde=True, right_branch=Fal
     tof = jnp.broadcast_to(tof, batch)
     flags = (jnp.asarray(f, bool) for f in (prograde, right_branch))
     prograde, right = (f if f.ndim == 0 else jnp.broadcast_to(f, batch) for f in flags)
-    return _lambert(r1, r2, tof, mu, prograde, right, revs, Blocking(*blocking))
+    multi = is_multi(revs)
+    revs = jnp.asarray(revs if multi else 0, r1.dtype)
+    revs = revs if revs.ndim == 0 else jnp.broadcast_to(revs, batch)
+    return _lambert(r1, r2, tof, mu, prograde, right, revs, multi, Blocking(*blocking))

@@ -10,7 +10,7 @@ import numpy as np
 from jax import lax
 
 from .fastmath import acos_acosh, exp2_guess, log2_guess
-from .tof import dtof_dx, minimum_time_of_flight, time_of_flight, tof_derivatives, y_of_x
+from .tof import dtof_dx, is_multi, minimum_time_of_flight, time_of_flight, tof_derivatives, y_of_x
 
 _MAX_HOUSEHOLDER = 20
 # Householder steps on the whole batch (revs = 0, revs >= 1), then the tail on the lanes still moving
@@ -34,7 +34,7 @@ def explicitly_sharded(a):
 def _householder_step(x, lam, T_target, revs):
     """One Householder step; returns (x_new, dx), with dx = inf where the step was not a root step
     (not finite, or cut short by the domain edge: that catches lanes pinned there with no root)."""
-    upper = 1.0 - 1e-15 if revs > 0 else jnp.inf  # multi-revolution solutions are ellipses: x < 1
+    upper = 1.0 - 1e-15 if is_multi(revs) else jnp.inf  # multi-revolution solutions are ellipses: x < 1
     T = time_of_flight(x, lam, revs)
     f = T - T_target
     d1, d2, d3 = tof_derivatives(x, T, lam)
@@ -50,7 +50,7 @@ def _tail_loop(lam, T_target, revs, stop):
     """(body, cond) of a while loop over (i, x, dx) that steps every lane for the first _FULL_STEPS
     steps, then only the lanes whose last step was not below `stop` (settled lanes keep their value
     bit for bit)."""
-    full = _FULL_STEPS[revs > 0]
+    full = _FULL_STEPS[is_multi(revs)]
 
     def cond(carry):
         i, _, dx = carry
@@ -67,13 +67,14 @@ def _tail_loop(lam, T_target, revs, stop):
 def _householder(x0, lam, T_target, revs, tail=TAIL):
     """Householder iterations until every lane's last step is below its stop tolerance; (x, converged).
 
-    From Izzo's guesses _FULL_STEPS[revs > 0] steps settle all but a few per cent of the lanes, so those
+    From Izzo's guesses _FULL_STEPS steps settle all but a few per cent of the lanes, so those
     steps run on the whole batch and the rest only on the lanes still moving, gathered into a block of
     `tail` = (fraction of the batch, at least this many lanes): the batch pays about one pass less than
     iterating everyone until the slowest lane is done. Should more lanes be moving than the block holds, a last loop over the whole
     batch finishes them (never entered in practice; under vmap it costs nothing while not entered). For
     revs = 0 the tail is skipped where no lane is moving, the usual case."""
-    stop = _X_STOP[0] if revs == 0 else _X_STOP[1]
+    multi = is_multi(revs)
+    stop = _X_STOP[multi]
     x, dx = x0, jnp.full_like(x0, jnp.inf)
     n = x.size
     k = min(n, max(tail[1], int(n * tail[0])))
@@ -81,10 +82,12 @@ def _householder(x0, lam, T_target, revs, tail=TAIL):
         body, cond = _tail_loop(lam, T_target, revs, stop)  # no gathering, and one copy of the step to compile
         _, x, dx = lax.while_loop(cond, body, (0, x, dx))
         return x, jnp.abs(dx) <= stop
-    for _ in range(_FULL_STEPS[revs > 0]):  # unrolled: faster than a fori_loop
+    for _ in range(_FULL_STEPS[multi]):  # unrolled: faster than a fori_loop
         x, dx = _householder_step(x, lam, T_target, revs)
     shape = x.shape
     x, dx, lam_f, T_f = (a.reshape(-1) for a in (x, dx, lam, T_target))
+    per_lane = jnp.ndim(revs) > 0
+    revs_f = jnp.broadcast_to(revs, shape).reshape(-1) if per_lane else revs
     moving = ~(jnp.abs(dx) <= stop)
 
     def tail(x, dx):
@@ -94,17 +97,18 @@ def _householder(x0, lam, T_target, revs, tail=TAIL):
         idx = jnp.full((k,), n, jnp.int32).at[jnp.where(moving, slot, k)].set(jnp.arange(n, dtype=jnp.int32), mode="drop")
         take = lambda a: a.at[idx].get(mode="fill", fill_value=0.5)
         xs, dxs, lam_s, T_s = take(x), take(dx), take(lam_f), take(T_f)
+        revs_s = jnp.maximum(take(revs_f), 1.0) if per_lane else revs  # padded slots: any valid number
         dxs = jnp.where(idx < n, dxs, 0.0)
-        body, cond = _tail_loop(lam_s, T_s, revs, stop)
-        _, xs, dxs = lax.while_loop(cond, body, (_FULL_STEPS[revs > 0], xs, dxs))
+        body, cond = _tail_loop(lam_s, T_s, revs_s, stop)
+        _, xs, dxs = lax.while_loop(cond, body, (_FULL_STEPS[multi], xs, dxs))
         x = x.at[idx].set(xs, mode="drop")
         dx = dx.at[idx].set(dxs, mode="drop")
         overflow = jnp.sum(moving) > k
-        body, cond = _tail_loop(lam_f, T_f, revs, stop)
-        _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[revs > 0], x, dx))
+        body, cond = _tail_loop(lam_f, T_f, revs_f, stop)
+        _, x, dx = lax.while_loop(lambda c: overflow & cond(c), body, (_FULL_STEPS[multi], x, dx))
         return x, dx
 
-    if revs > 0:  # a few per cent of the lanes are still moving after the full steps
+    if multi:  # a few per cent of the lanes are still moving after the full steps
         x, dx = tail(x, dx)
     else:  # usually none is, and gathering them would cost a good part of the roots' time
         x, dx = lax.cond(jnp.any(moving), tail, lambda x, dx: (x, dx), x, dx)
@@ -163,7 +167,7 @@ def _initial_guess(lam, T, revs, right, minimum=None):
     known where it was computed: within _NEAR_MIN of T_min the two roots straddle x_min, and the
     paper's guesses can start on the wrong side of it (or on the flat bottom, where the iteration stalls),
     so there the guess is x_min -+ sqrt(2 (T - T_min) / T''(x_min)), the roots of the parabola at the minimum."""
-    if revs == 0:
+    if not is_multi(revs):
         # T0 = T(x = 0) = arccos(lambda) + lambda sqrt(1 - lambda^2)
         w = jnp.sqrt((1.0 - lam) * (1.0 + lam))
         T0 = acos_acosh(lam, w, True) + lam * w
@@ -203,8 +207,9 @@ def root_tangent(x, lam, T, dlam, dT, revs):
 
 
 @lru_cache(maxsize=None)
-def _x_solver(revs: int, tail=TAIL):
-    """(x, converged)(lambda, T, x0, split, right) for `revs` revolutions, from the initial guess x0, on the
+def _x_solver(multi: bool, tail=TAIL):
+    """(x, converged)(lambda, T, x0, split, right, revs) for `revs` revolutions (0 unless `multi`: then one
+    number, or one per lane, traced or not), from the initial guess x0, on the
     branch `right` whose interval ends at `split` (see `_bracketed_retry`); x is differentiated by the
     implicit function theorem on T(x, lambda) = T*, with both partial derivatives in closed form: dT/dx as
     `dtof_dx`, and dT/dlambda = -2 lambda^2 / y (from Lancaster's form, cos psi = x y + lambda (1 - x^2),
@@ -212,18 +217,19 @@ def _x_solver(revs: int, tail=TAIL):
     operations instead of a pass through T. The solver itself is never differentiated."""
 
     @jax.custom_jvp
-    def solve(lam, T, x0, split, right):
+    def solve(lam, T, x0, split, right, revs):
+        revs = revs if multi else 0
         x, converged = _householder(x0, lam, T, revs, tail)
-        if revs == 0:  # T(x) is monotonic over the whole domain, and every lane converges (tested)
+        if not multi:  # T(x) is monotonic over the whole domain, and every lane converges (tested)
             return x, converged
         return _bracketed_retry(x, converged, lam, T, split, right, revs)
 
     @solve.defjvp
     def solve_jvp(primals, tangents):
-        lam, T, x0, split, right = primals
+        lam, T, x0, split, right, revs = primals
         dlam, dT = tangents[:2]  # the root does not depend on where the iteration starts
-        x, converged = solve(lam, T, x0, split, right)
-        dx = root_tangent(x, lam, T, dlam, dT, revs)
+        x, converged = solve(lam, T, x0, split, right, revs)
+        dx = root_tangent(x, lam, T, dlam, dT, revs if multi else 0)
         return (x, converged), (dx, np.zeros(np.shape(converged), dtype=jax.dtypes.float0))
 
     return solve
@@ -238,9 +244,17 @@ def well_posed(ok, lam, T, revs):
 
 def root(lam, T, ok, right, revs, tail=TAIL):
     """(x, ok): the root x where ok (0 elsewhere), and ok also False where revs is too high for T or no
-    root was found. `tail`: how many lanes Householder's last steps gather (`_householder`)."""
+    root was found. revs: 0, or see `is_multi` (a lane whose revs is not a whole number >= 1 is not ok).
+    `tail`: how many lanes Householder's last steps gather (`_householder`)."""
     minimum, split = None, jnp.zeros_like(lam)
-    if revs > 0:
+    multi = is_multi(revs)
+    if multi:
+        if not isinstance(revs, (int, np.integer)):
+            revs = jnp.asarray(revs, lam.dtype)
+            whole = (revs >= 1) & (revs == jnp.round(revs))
+            ok = ok & whole
+            revs = jnp.where(whole, revs, 1.0)  # a valid number where not ok: the masked lanes stay finite
+
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
         needed = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
         x_min, t_min = minimum_time_of_flight(lam, revs, needed=needed)
@@ -249,7 +263,8 @@ def root(lam, T, ok, right, revs, tail=TAIL):
         minimum = (x_min, t_min, needed & ok)
     lam_s, T_s = well_posed(ok, lam, T, revs)
     x0 = _initial_guess(lam_s, T_s, revs, right, minimum)
-    solve = _x_solver(revs, tuple(tail))
-    x, converged = solve(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)))
+    solve = _x_solver(multi, tuple(tail))
+    x, converged = solve(lam_s, T_s, x0, jnp.where(ok, split, 0.0), jnp.broadcast_to(right, jnp.shape(lam)),
+                         revs if multi else jnp.zeros(()))
     ok = ok & converged & jnp.isfinite(x)
     return jnp.where(ok, x, 0.0), ok

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from jax import lax
 
 from .fastmath import acos_acosh, horner
@@ -16,6 +17,13 @@ SERIES_S1 = 0.1
 Q_POLY = (1.0, 1.1999999999999915, 1.3714285714285381, 1.523809523833436, 1.662337662390937,
            1.790209771107418, 1.909557077640812, 2.021890533676451, 2.1283080438813364, 2.228561187154101,
            2.325258299229419, 2.5058576748173977, 2.6052198653108287)
+
+
+def is_multi(revs) -> bool:
+    """Whether `revs` selects the multi-revolution solver: a whole number >= 1, or an array of them (one
+    per lane, traced or not: one compiled program for every number of revolutions). 0 is the only static
+    value of the zero-revolution solver, whose time of flight and iterations differ in form."""
+    return not (isinstance(revs, (int, np.integer)) and revs == 0)
 
 
 def y_of_x(x, lam):
@@ -46,10 +54,10 @@ def _tof_lancaster(x, lam, y, revs):
     return ((psi + revs * jnp.pi) / root - x + lam * y) * inv
 
 
-def time_of_flight(x, lam, revs: int = 0):
-    """Non-dimensional time of flight T(x; lambda, revs), element-wise."""
+def time_of_flight(x, lam, revs=0):
+    """Non-dimensional time of flight T(x; lambda, revs), element-wise (revs: 0, or see `is_multi`)."""
     y = y_of_x(x, lam)
-    if revs > 0:
+    if is_multi(revs):
         return _tof_lancaster(x, lam, y, revs)
     eta = y - lam * x
     s1 = 0.5 * (1.0 - lam - x * eta)
@@ -75,7 +83,7 @@ def dtof_dx(x, T, lam, revs):
     """dT/dx at fixed lambda: Izzo's eq. 22 from T itself, or, where Battin's series is used (around the
     parabola x = 1, where eq. 22 divides 0 by 0), the derivative of the series, a polynomial."""
     d1 = tof_derivatives(x, T, lam)[0]
-    if revs > 0:
+    if is_multi(revs):
         return d1
     y = y_of_x(x, lam)
     eta = y - lam * x
@@ -117,9 +125,9 @@ def _halley_tmin(lam, revs, lanes, bracketed):
     return x, step
 
 
-def minimum_time_of_flight(lam, revs: int, needed=None):
-    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1, by Halley's iteration on
-    dT/dx = 0 from x = 0. Lanes where `needed` is False are not iterated: their x stays 0.
+def minimum_time_of_flight(lam, revs, needed=None):
+    """(x, T) of the minimum non-dimensional time of flight for `revs` >= 1 (a number or one per lane), by
+    Halley's iteration on dT/dx = 0 from x = 0. Lanes where `needed` is False are not iterated: their x stays 0.
 
     For lambda near -1 Halley's steps from 0 can overshoot to the edge of the domain: the lanes that end
     there or have not converged are solved again with a bracketed iteration (`_halley_tmin`), a loop that

@@ -115,10 +115,9 @@ def _cheapest_two_body_start(problem, state, target, tof):
     state, target, tof = (jax.lax.stop_gradient(a) for a in (state, target, tof))
     mu = problem.central.mu
     starts, costs = [], []
-    for m, lanes in final_arc_groups(problem.max_revs):
-        right, pro = jnp.array([o[0] for o in lanes]), jnp.array([o[1] for o in lanes])
-        r1 = jnp.broadcast_to(state[:3], (len(lanes), 3))
-        v1, v2, ok = lambert_izzo(r1, target[:3], tof, mu, m, pro, right)
+    for revs, right, pro in final_arc_groups(problem.max_revs):
+        r1 = jnp.broadcast_to(state[:3], (len(right), 3))
+        v1, v2, ok = lambert_izzo(r1, target[:3], tof, mu, revs, pro, right)
         cost = norm(v1 - state[3:]) + norm(target[3:] - v2)
         costs.append(jnp.where(ok & jnp.isfinite(cost), cost, jnp.inf))
         starts.append(jnp.where(ok[:, None], v1, state[3:]))

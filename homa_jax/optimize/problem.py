@@ -228,9 +228,15 @@ class PlanEvaluation(NamedTuple):
 
 
 def final_arc_groups(max_revs: int) -> list:
-    """The options of the final Lambert arc grouped by revolutions: [(revs, [(right branch, prograde), ...])]."""
-    groups = [(0, [(False, True), (False, False)])]
-    return groups + [(m, [(right, pro) for right in (False, True) for pro in (True, False)]) for m in range(1, max_revs + 1)]
+    """The options of the final Lambert arc, one group per solver: [(revs, right branch, prograde)] with one
+    entry per option in each, zero revolutions first, then every multi-revolution option (a single compiled
+    solver for any max_revs). revs is the solver's argument: 0, or an array of the options' revolutions."""
+    groups = [(0, np.array([False, False]), np.array([True, False]))]
+    multi = [(m, right, pro) for m in range(1, max_revs + 1) for right in (False, True) for pro in (True, False)]
+    if multi:
+        revs, right, pro = (np.array(column) for column in zip(*multi))
+        groups.append((revs.astype(float), right, pro))
+    return groups
 
 
 def evaluate_plan(problem: RendezvousProblem, x, penalty_weight=None):
@@ -265,14 +271,13 @@ def evaluate_plan_weights(problem: RendezvousProblem, x, weights) -> tuple:
                                                                          (dv_free, jnp.diff(times)[: n - 2]))
     tof = times[-1] - times[-2]
     r1, r2 = state[:3], target_final[:3]
-    # every option of the final arc, (revs, right branch, prograde), in one Lambert call per revs with one
-    # lane per (branch, direction): the solver is compiled once per revs instead of once per option
+    # every option of the final arc, (revs, right branch, prograde), one lane each, in two Lambert calls (zero
+    # and multi-revolution): the solver is compiled twice instead of once per option
     groups = final_arc_groups(problem.max_revs)
     d1s, d2s, v1s, v2s, pen_rs, pen_vs, oks = [], [], [], [], [], [], []
-    for m, lanes in groups:
-        right, prograde = (jnp.array([lane[i] for lane in lanes]) for i in (0, 1))
-        r1_lanes = jnp.broadcast_to(r1, (len(lanes), 3))
-        v1, v2, ok = lambert_izzo(r1_lanes, r2, tof, mu, m, prograde, right)
+    for revs, right, prograde in groups:
+        r1_lanes = jnp.broadcast_to(r1, (len(right), 3))
+        v1, v2, ok = lambert_izzo(r1_lanes, r2, tof, mu, revs, prograde, right)
         # zero (not NaN) where there is no solution: a NaN would poison the gradient through the mask
         v1, v2 = jnp.where(ok[:, None], v1, 0.0), jnp.where(ok[:, None], v2, 0.0)
         d1 = norm(v1 - state[3:])
@@ -289,9 +294,9 @@ def evaluate_plan_weights(problem: RendezvousProblem, x, weights) -> tuple:
     d1, d2, pen_r, pen_v, ok = (jnp.concatenate(a) for a in (d1s, d2s, pen_rs, pen_vs, oks))
     arc_radius_short = jnp.where(ok, pen_r, 0.0)
     v1_all, v2_all = jnp.concatenate(v1s), jnp.concatenate(v2s)
-    option_revs = jnp.array([m for m, lanes in groups for _ in lanes])
-    option_right = jnp.array([right for _, lanes in groups for right, _ in lanes])
-    option_prograde = jnp.array([pro for _, lanes in groups for _, pro in lanes])
+    option_revs, option_right, option_prograde = (
+        jnp.asarray(np.concatenate([np.broadcast_to(g[k], g[1].shape) for g in groups])) for k in range(3))
+    option_revs = option_revs.astype(int)
     plans = []
     for weight in weights:
         best = jnp.argmin(jnp.where(ok, d1 + d2 + weight * (pen_v + pen_r / 1000.0), _INVALID_DV))
