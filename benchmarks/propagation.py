@@ -6,9 +6,11 @@ order 10), on both cores and on one, heyoka's batch mode
 `jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
 lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun + Moon model on 1,024
-orbits, and the compiled memory of homa_jax's batch.
-Run: python benchmarks/propagation.py [N_LARGE] [--table-only]   (default 10000; --table-only stops after
-the J2 throughput table)
+orbits, and the compiled memory of homa_jax's batch. Then a mixed LEO/MEO/GEO population, where one
+step sized for LEO wastes work on the high orbits: `propagate_batch` with that step, and with a step per
+lane (classes of steps), against heyoka (whose batch mode steps each lane on its own).
+Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only]   (default 10000;
+--table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone)
 """
 import os
 import sys
@@ -37,6 +39,27 @@ def population(n, seed=0, radial=0):
     if radial:  # near-radial lanes: mostly radial velocity, perigee far inside the Earth
         x[:radial, 3:] = x[:radial, :3] / np.linalg.norm(x[:radial, :3], axis=-1, keepdims=True) * 1.0
     return x
+
+
+def mixed_population(n, seed=0):
+    """60 % LEO (as `population`), 25 % MEO (a 25,500-29,600 km, e < 0.01) and 15 % GEO (a within 50 km of
+    42,164, e < 0.001), interleaved at random, random orientations."""
+    rng = np.random.default_rng(seed)
+    kind = rng.choice(3, n, p=[0.6, 0.25, 0.15])
+    x = population(n, seed=seed)
+    a = np.where(kind == 1, rng.uniform(25500.0, 29600.0, n), rng.uniform(42114.0, 42214.0, n))
+    e = np.where(kind == 1, rng.uniform(0.0, 0.01, n), rng.uniform(0.0, 0.001, n))
+    coe = np.stack([a, e, rng.uniform(0, np.pi, n), *rng.uniform(0, 2 * np.pi, (3, n))], -1)
+    high = kind > 0
+    x[high] = np.array(hj.coe_to_rv(coe[high], MU))
+    return x
+
+
+def perigee_steps(x0, step_leo):
+    """A step per lane: `step_leo` for a perigee of 6,578 km (the lowest of `population`), growing as the
+    time scale of the perigee pass, (r_p / 6578 km)^(3/2)."""
+    coe = np.asarray(hj.rv_to_coe(x0, MU))
+    return step_leo * (coe[:, 0] * (1.0 - coe[:, 1]) / 6578.0) ** 1.5
 
 
 def j2_rhs(t, s):
@@ -110,9 +133,11 @@ def scipy_run(x0, rtol):
 
 
 def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
-    """(final states, best seconds, result, compilation seconds: the first call less the best)."""
+    """(final states, best seconds, result, compilation seconds: the first call less the best); step is one
+    number or one per lane, and only the final state is saved."""
     model = model or hj.ForceModel(gravity="J2")
-    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=int(DAY / step),
+    save_every = int(np.ceil(DAY / np.max(step) - 1e-9))
+    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=save_every,
                                                            scheme=scheme, threads=threads))
     t = time.perf_counter()
     res = run()
@@ -133,14 +158,54 @@ def miss_mm(a, b):
     return np.linalg.norm(a[:, :3] - b[:, :3], axis=-1).max() / ONE_MM
 
 
-def main(n_large=10_000, table_only=False):
+def adams_step(ref_x, ref):
+    """The longest adams10 step (s) that gives at most 1 mm after a day on the reference orbits."""
+    return max(s for s in (30.0, 36.0, 40.0, 43.2, 45.0, 48.0)
+               if miss_mm(homa_batch(ref_x, s, scheme="adams10")[0], ref) <= 1.0)
+
+
+def mixed(n_large, step_ad):
+    """The mixed LEO/MEO/GEO table: adams10 with the LEO step on every lane and with per-lane steps, against
+    heyoka; settings again for at most 1 mm against heyoka at tol 1e-15 on 64 mixed orbits."""
+    ref_x = mixed_population(64, seed=1)
+    ref, _ = heyoka_run(ref_x, 1e-15)
+    step_leo = max(s for s in (step_ad, 0.9 * step_ad, 0.8 * step_ad)
+                   if miss_mm(homa_batch(ref_x, perigee_steps(ref_x, s), scheme="adams10")[0], ref) <= 1.0)
+    tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
+    uniform_miss = miss_mm(homa_batch(ref_x, step_ad, scheme="adams10")[0], ref)
+    print(f"\nmixed population (60 % LEO, 25 % MEO, 15 % GEO): adams10 with {step_ad:g} s on every lane misses "
+          f"by {uniform_miss:.2f} mm; per-lane steps {step_leo:g} s x (r_p / 6578 km)^1.5 (miss "
+          f"{miss_mm(homa_batch(ref_x, perigee_steps(ref_x, step_leo), scheme='adams10')[0], ref):.2f} mm); "
+          f"heyoka tol {tol_hy:g}; heyoka's lanes sorted by semi-major axis (its SIMD batches then hold alike orbits)")
+    rows = []
+    for n in (1024, n_large):
+        x0 = mixed_population(n)
+        steps = perigee_steps(x0, step_leo)
+        rows.append((n, f"homa_jax adams10, {step_ad:g} s on every lane (both cores)",
+                     *homa_batch(x0, step_ad, scheme="adams10", repeat=3)[1::2]))
+        for threads, cores in ((None, "both cores"), (1, "1 core")):
+            rows.append((n, f"homa_jax adams10, per-lane steps ({cores})",
+                         *homa_batch(x0, steps, scheme="adams10", repeat=3, threads=threads)[1::2]))
+        by_a = x0[np.argsort(np.asarray(hj.rv_to_coe(x0, MU))[:, 0])]
+        rows.append((n, "heyoka taylor_adaptive_batch (1 process)", heyoka_run(by_a, tol_hy)[1], None))
+        rows.append((n, "heyoka taylor_adaptive_batch (2 processes)", heyoka_processes(by_a, tol_hy)[1], None))
+    print("\n| orbits | method | orbit-days/s | vs heyoka, same cores | compile (s) |\n|---|---|---:|---:|---:|")
+    for n, label, t, c in rows:
+        peer = next(u for m, lab, u, _ in rows if m == n and lab.startswith("heyoka")
+                    and ("(1 process" in lab) == ("1 core" in label))
+        ratio = "" if label.startswith("heyoka") else f"{peer / t:.2f}"
+        print(f"| {n} | {label} | {n / t:,.0f} | {ratio} | {'' if c is None else f'{c:.1f}'} |")
+
+
+def main(n_large=10_000, table_only=False, mixed_only=False):
     print(f"# {machine()}")
     ref_x = population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
     # settings for about 1 mm at one day, chosen against the reference
+    step_ad = adams_step(ref_x, ref)
+    if mixed_only:
+        return mixed(n_large, step_ad)
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
-    step_ad = max(s for s in (30.0, 36.0, 40.0, 43.2, 45.0, 48.0)
-                  if miss_mm(homa_batch(ref_x, s, scheme="adams10")[0], ref) <= 1.0)
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
     tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
@@ -216,8 +281,9 @@ def main(n_large=10_000, table_only=False):
         m = f.lower(population(n)).compile().memory_analysis()
         total = m.temp_size_in_bytes + m.output_size_in_bytes + m.argument_size_in_bytes
         print(f"compiled memory, {n} orbits: {total / 1e6:.1f} MB ({total / n:.0f} bytes per orbit)")
+    mixed(n_large, step_ad)
 
 
 if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
-    main(*numbers[:1], table_only="--table-only" in sys.argv)
+    main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv)

@@ -160,7 +160,7 @@ def test_batch_sizes_from_python_share_padded_programs(caplog):
 
 
 def test_a_large_batch_runs_in_parts_on_threads_with_the_same_result_for_any_number():
-    # 1,100 lanes: two parts of 640 lanes (the second padded), each a call of one compiled program; the
+    # 1,100 lanes: four parts of 320 lanes (the last padded), each a call of one compiled program; the
     # parts depend on the batch size alone, so one thread and two give the same bits, and a J2 lane with
     # drag per lane sees its own coefficient wherever it falls
     x0 = leo_population(1100, seed=3)
@@ -172,9 +172,48 @@ def test_a_large_batch_runs_in_parts_on_threads_with_the_same_result_for_any_num
         for a, c in zip(runs[0][1:], r[1:]):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(c))
     assert runs[0].states.shape == (1100, 2, 6) and np.all(np.asarray(runs[0].status) == 0)
-    lane = 1000  # in the second part
+    lane = 1000  # in the last part
     alone = propagate_batch(x0[lane:lane + 1], 600.0, model, step_s=60.0, save_every=10,
                             params={"cd_area_over_mass_m2_kg": b[lane:lane + 1]})
     np.testing.assert_allclose(np.asarray(alone.states[0]), np.asarray(runs[0].states[lane]), rtol=1e-13, atol=1e-12)
     with pytest.raises(ValueError, match="threads must be a positive integer"):
         propagate_batch(x0[:2], 600.0, model, threads=0)
+
+
+def mixed_population(n, seed=0):
+    """LEO, MEO (GPS-like) and GEO lanes, interleaved."""
+    rng = np.random.default_rng(seed)
+    a = np.resize([7000.0, 26560.0, 42164.0], n) + rng.uniform(-200.0, 200.0, n)
+    coe = np.stack([a, rng.uniform(0.0, 0.01, n), rng.uniform(0, np.pi, n), *rng.uniform(0, 2 * np.pi, (3, n))], -1)
+    return np.asarray(hj.coe_to_rv(coe, MU)), a
+
+
+@pytest.mark.parametrize("scheme", ["rk8", "adams10"])
+def test_per_lane_steps_meet_the_reference_with_far_fewer_steps_on_high_orbits(scheme):
+    # steps that grow with the orbital period: GEO lanes take about a twentieth of the LEO lanes' steps;
+    # every lane still meets the adaptive J2 reference within a millimetre, in its own place
+    x0, a = mixed_population(12)
+    model = hj.ForceModel(gravity="J2")
+    leo = 40.0
+    steps = leo * (a / 7000.0) ** 1.5
+    res = propagate_batch(x0, 86400.0, model, step_s=steps, save_every=4, scheme=scheme)
+    ref = np.asarray(hj.propagate(x0, np.asarray(res.t_s), model, rtol=1e-13, atol=1e-13))
+    assert res.states.shape == ref.shape and np.all(np.asarray(res.status) == OK)
+    miss = np.linalg.norm(np.asarray(res.states[..., :3]) - ref[..., :3], axis=-1)
+    assert miss.max() < ONE_MM, miss.max(axis=1)
+    # the output grid: every 4 steps of the longest step (a GEO lane's), the span in whole steps
+    h = 86400.0 / np.ceil(86400.0 / steps.max() / 4) / 4
+    np.testing.assert_allclose(np.asarray(res.t_s), 4 * h * np.arange(len(res.t_s)), rtol=1e-15)
+    assert h <= steps.max() and res.t_s[-1] == pytest.approx(86400.0, rel=1e-15)
+    # under the caller's jit, one call per class of steps (unpadded: other shapes, so round-off that grows to
+    # micrometres over the day), scattered back to the same places (a misplaced lane would be thousands of km off)
+    traced = jax.jit(lambda x: propagate_batch(x, 86400.0, model, step_s=steps, save_every=4, scheme=scheme).states)(x0)
+    np.testing.assert_allclose(np.asarray(traced), np.asarray(res.states), rtol=0, atol=0.01 * ONE_MM)
+
+
+def test_per_lane_steps_are_checked():
+    x0, _ = mixed_population(3)
+    with pytest.raises(ValueError, match=r"step_s must be a number or one per lane \(3,\)"):
+        propagate_batch(x0, 600.0, step_s=np.ones(2))
+    with pytest.raises(ValueError, match="step_s must be positive"):
+        propagate_batch(x0, 600.0, step_s=np.array([60.0, 0.0, 60.0]))

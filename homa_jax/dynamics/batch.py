@@ -4,6 +4,8 @@ Adaptive solvers under `vmap` run every lane as long as the slowest one (a near-
 batch made diffrax's adaptive vmap hit max_steps and drag all lanes with it). Here the population is
 one array and every step advances every lane with the same step: the cost is the same for any mix of
 orbits, each force evaluation is one vectorised call, and XLA fuses the stages over the population.
+A step per lane (`step_s` of shape (N,)) puts the lanes in a few classes of steps, each such an array:
+a GEO lane then takes a twentieth of a LEO lane's steps.
 The scheme is Dormand & Prince's 8th-order method (the tableau of `diffrax.Dopri8`, 13 evaluations per
 step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../shared/REFERENCES.md).
 
@@ -78,7 +80,7 @@ class BatchResult(NamedTuple):
 
 
 def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: ForceModel | None = None, *,
-                    step_s: float = 60.0, save_every: int = 1, min_radius_km: float | None = None,
+                    step_s: float | Float[ArrayLike, "N"] = 60.0, save_every: int = 1, min_radius_km: float | None = None,
                     params: dict | None = None, scheme: str = "rk8", strict: bool = False,
                     threads: int | None = None) -> BatchResult:
     """Propagate a population for duration_s with fixed steps, all lanes in one array.
@@ -87,8 +89,11 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         states0: GCRF states [r, v] (km, km/s) at the model's epoch.
         duration_s: span (s), rounded up to whole steps (the last one shortened to end on it).
         model: a `ForceModel` (default: two-body about the Earth).
-        step_s: the step (s).
-        save_every: steps between outputs.
+        step_s: the step (s), or the longest step each lane may take (N,): a mixed population (LEO to GEO,
+            say) then runs in classes of lanes with steps H / m, H at most the longest step_s and a whole
+            fraction of the span, m from 1, 2, 3, 4, 6, 8, 12, ... the fewest that keeps the lane within
+            its own step (H is chosen for the least work); the classes share one compiled program.
+        save_every: steps between outputs (steps of H where steps are per lane).
         min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
         params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
             coefficient per lane, say); the batch is differentiable with respect to them and to states0.
@@ -112,27 +117,34 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     y0 = f64(states0)
     if y0.ndim != 2 or y0.shape[-1] != 6:
         raise ValueError(f"states0 must have shape (N, 6), got {y0.shape}")
-    if not duration_s > 0 or not step_s > 0:
-        raise ValueError(f"duration_s and step_s must be positive, got {duration_s}, {step_s}")
+    steps = np.asarray(step_s, dtype=float)
+    if steps.ndim not in (0, 1) or (steps.ndim == 1 and steps.shape != y0.shape[:1]):
+        raise ValueError(f"step_s must be a number or one per lane ({y0.shape[0]},), got shape {steps.shape}")
+    if not duration_s > 0 or not np.all(steps > 0) or not np.all(np.isfinite(steps)):
+        raise ValueError(f"duration_s and step_s must be positive and finite, got {duration_s}, {step_s}")
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
     if threads is not None and not (isinstance(threads, int) and threads >= 1):
         raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
     if not (isinstance(save_every, int) and save_every >= 1):
         raise ValueError(f"save_every must be a positive integer, got {save_every}")
-    n_steps = int(np.ceil(duration_s / step_s - 1e-9))
-    n_steps = int(np.ceil(n_steps / save_every)) * save_every
+    n = y0.shape[0]
+    if steps.ndim == 0 or n == 0:
+        longest = float(steps.max()) if steps.size else duration_s
+        n_steps = int(np.ceil(np.ceil(duration_s / longest - 1e-9) / save_every)) * save_every
+        m = np.ones(n, int)
+    else:  # each lane's class: m steps of h / m per step of h
+        n_steps, m = _step_classes(duration_s, steps, save_every)
     h = duration_s / n_steps
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = model.params_per_lane(params, y0.shape[:1])
     # keyed by the model's static part: a model that differs only in its tables (its epoch) reuses the program
-    program = partial(_compiled(jax.tree_util.tree_structure(model), float(h), n_steps // save_every, save_every,
-                                r_min, scheme), model=model)
-    n = y0.shape[0]
+    run = _compiled(jax.tree_util.tree_structure(model), n_steps // save_every, r_min, scheme)
+    classes = [(np.float64(h / c), np.int32(save_every * c), np.flatnonzero(m == c)) for c in map(int, np.unique(m))]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        out = program(y0, params)
+        out = _run_classes_traced(run, model, classes, y0, params, n) if n else run(y0, params, h, save_every, model)
     else:
-        out = _run_parts(program, y0, params, n, _threads(threads))
+        out = _run_parts(run, model, classes, y0, params, n, _threads(threads))
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -140,7 +152,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
 
 # From Python, a batch of more than PART_LANES lanes runs as up to MAX_PARTS parts of equal (padded) size,
 # each one call of the same compiled program, side by side in threads: XLA runs one such program on one core.
-PART_LANES, MAX_PARTS = 512, 16
+PART_LANES, MAX_PARTS = 256, 16
 _POOL: dict[int, ThreadPoolExecutor] = {}
 
 
@@ -151,26 +163,73 @@ def _threads(threads: int | None) -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def _run_parts(program, y0, params, n: int, threads: int) -> BatchResult:
-    """program on n lanes from Python: split into parts by n alone, each padded with copies of the last lane
-    (so that batch sizes share a few compiled programs and a lane's arithmetic never depends on its place
-    or on the threads), run on `threads` threads, joined and cut to n lanes."""
-    parts = min(MAX_PARTS, max(1, n // PART_LANES))
-    lanes = fine_bucket(-(-n // parts))
-    parts = -(-n // lanes)
-    y0 = pad_lanes(y0, parts * lanes)
-    params = {k: pad_lanes(v, parts * lanes) for k, v in params.items()}
-    run = lambda i: program(y0[i * lanes:(i + 1) * lanes], {k: v[i * lanes:(i + 1) * lanes] for k, v in params.items()})
-    if threads == 1 or parts == 1:
-        outs = [run(i) for i in range(parts)]
+def _run_parts(run, model, classes, y0, params, n: int, threads: int) -> BatchResult:
+    """run on n lanes from Python: each step class [(h, substeps, lanes)] split into parts by the classes'
+    numbers of lanes alone, each part padded with copies of the class's last lane (so that batch sizes share
+    a few compiled programs and a lane's arithmetic never depends on its place or on the threads); every
+    part of every class on `threads` threads, joined on the host and cut to n lanes."""
+    y0, params = np.asarray(y0), {k: np.asarray(v) for k, v in params.items()}
+    counts = [len(lanes) for _, _, lanes in classes]
+    sizes = [fine_bucket(-(-c // min(MAX_PARTS, max(1, c // PART_LANES)))) for c in counts]
+    padded_to = lambda c, size: -(-c // size) * size
+    work = [padded_to(c, size) * int(substeps) for c, size, (_, substeps, _) in zip(counts, sizes, classes)]
+    # the part size of the class with the most work also for the classes it pads by little (at most a tenth
+    # more work in all): fewer programs to compile
+    common, budget = sizes[int(np.argmax(work))], 0.1 * sum(work)
+    extra = [(padded_to(c, common) - padded_to(c, size)) * int(cl[1]) for c, size, cl in zip(counts, sizes, classes)]
+    for k in np.argsort(extra, kind="stable"):
+        if extra[k] <= budget:
+            sizes[k], budget = common, budget - extra[k]
+    parts = []  # (h, substeps, lanes of the part, how many of them are real)
+    for size, (h, substeps, lanes) in zip(sizes, classes):
+        padded = pad_lanes(lanes, padded_to(len(lanes), size))
+        parts += [(h, substeps, padded[i:i + size], min(size, len(lanes) - i)) for i in range(0, len(padded), size)]
+
+    def part(task):
+        h, substeps, lanes, _ = task
+        return jax.block_until_ready(run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
+    if threads == 1 or len(parts) == 1:
+        outs = [part(p) for p in parts]
     else:
         pool = _POOL.setdefault(threads, ThreadPoolExecutor(threads, thread_name_prefix="homa_jax_batch"))
-        outs = list(pool.map(lambda i: jax.block_until_ready(run(i)), range(parts)))
-    if parts == 1 and lanes == n:  # nothing to join or cut
+        outs = list(pool.map(part, parts))
+    if len(parts) == 1 and parts[0][3] == len(parts[0][2]) == n:  # nothing to join or cut
         return outs[0]
-    # joined and cut on the host (slicing a device array would compile a program for every n), in one transfer
-    joined = [np.concatenate([np.asarray(o[k]) for o in outs])[:n] for k in range(1, 4)]
+    # joined on the host (slicing a device array would compile a program for every n), back in one transfer
+    joined = [np.empty((n,) + outs[0][k].shape[1:], outs[0][k].dtype) for k in range(1, 4)]
+    for (_, _, lanes, real), out in zip(parts, outs):
+        for a, b in zip(joined, out[1:]):
+            a[lanes[:real]] = np.asarray(b)[:real]
     return BatchResult(outs[0].t_s, *jax.device_put(joined))
+
+
+def _run_classes_traced(run, model, classes, y0, params, n: int) -> BatchResult:
+    """run under the caller's trace: one call per step class, its lanes gathered and scattered back."""
+    if len(classes) == 1:
+        h, substeps, _ = classes[0]
+        return run(y0, params, h, substeps, model)
+    outs = [(lanes, run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
+            for h, substeps, lanes in classes]
+    joined = [jnp.zeros((n,) + outs[0][1][k].shape[1:], outs[0][1][k].dtype) for k in range(1, 4)]
+    for lanes, out in outs:
+        joined = [a.at[lanes].set(b) for a, b in zip(joined, out[1:])]
+    return BatchResult(outs[0][1].t_s, *joined)
+
+
+def _step_classes(duration_s: float, steps: np.ndarray, save_every: int, tries: int = 32):
+    """(n_steps, m) for per-lane steps: n_steps steps of h = duration_s / n_steps (a multiple of save_every,
+    h at most the longest of `steps`), and for each lane the m steps of h / m it takes per step of h, the
+    fewest within its own step from 1, 2, 3, 4, 6, 8, 12, 16, ... (two an octave: few classes, at most a
+    third more steps than it needs). Of the first `tries` such n_steps, the one with the least work."""
+    first = int(np.ceil(np.ceil(duration_s / steps.max() - 1e-9) / save_every))
+    best = None
+    for n_steps in save_every * np.arange(first, first + tries):
+        need = np.maximum(np.ceil(duration_s / n_steps / steps - 1e-9), 1).astype(np.int64)
+        octave = 1 << (np.frexp(need)[1] - 1)  # the power of two at or below need
+        m = np.where(need <= octave, octave, np.where(2 * need <= 3 * octave, 3 * octave // 2, 2 * octave))
+        if best is None or n_steps * m.sum() < best[0] * best[1].sum():
+            best = (int(n_steps), m)
+    return best
 
 
 def _stopped_early(status, bad):
@@ -214,7 +273,9 @@ def _components_field(model: ForceModel):
 
 
 @lru_cache(maxsize=64)
-def _compiled(structure, h, n_out, save_every, r_min, scheme):
+def _compiled(structure, n_out, r_min, scheme):
+    """run(y0, params, h, substeps, model): n_out outputs every `substeps` steps of h (both traced: step
+    classes and spans share the program)."""
     fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
@@ -234,7 +295,7 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
     def lane(mask):  # a per-lane mask broadcast against the state layout
         return mask[None, :] if lanes_last else mask[:, None]
 
-    def step(carry, f):
+    def step(carry, f, h):
         """One step of the whole population; carry = (t, i, y, status, event_t, history). For Adams the
         history is a ring (K, ...) of f: step i writes slot i mod K, so nothing is shifted or copied."""
         t, i, y, status, event_t, history = carry
@@ -256,11 +317,11 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
         return t + h, i + 1, jnp.where(lane(status == OK), y_new, y), status, event_t, history
 
-    def chunk(carry, f):
-        carry, _ = lax.scan(lambda c, _: (step(c, f), None), carry, None, length=save_every)
+    def chunk(carry, f, h, substeps):
+        carry = lax.fori_loop(0, substeps, lambda _, c: step(c, f, h), carry)
         return carry, carry[2]
 
-    def start(y, f, status):
+    def start(y, f, status, h):
         """Back values f(t_0), f(t_-1), ... for Adams, from RK8 steps backwards; lanes that fail there are
         flagged NON_FINITE."""
         if not adams:
@@ -274,15 +335,15 @@ def _compiled(structure, h, n_out, save_every, r_min, scheme):
         return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
 
     @jax.jit
-    def run(y0, params, model):
+    def run(y0, params, h, substeps, model):
         f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
         y = y0.T if lanes_last else y0
         status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
-        history, status0 = start(y, f, status0)
-        carry0 = (jnp.asarray(0.0), jnp.asarray(0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
-        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f), carry0, None, length=n_out)
+        history, status0 = start(y, f, status0, h)
+        carry0 = (jnp.zeros_like(h), jnp.asarray(0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
+        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f, h, substeps), carry0, None, length=n_out)
         ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
-        return BatchResult(h * save_every * jnp.arange(n_out + 1), states, status, event_t)
+        return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
     return run
