@@ -63,7 +63,13 @@ _kepler_hyperbola = implicit_root(_kepler_hyperbola_residual, _solve_kepler_hype
 def mean_to_eccentric(M, e):
     """Eccentric anomaly E from mean anomaly M (Kepler's equation M = E - e sin E), 0 <= e < 1.
 
-    E is continuous in M (not wrapped); e >= 1 gives NaN."""
+    Args:
+        M: mean anomalies (rad), any shape; broadcast with e.
+        e: eccentricities.
+
+    Returns:
+        E (rad), continuous in M (not wrapped); NaN where e is not in [0, 1). Differentiable (implicit
+        function theorem on Kepler's equation)."""
     M, e = jnp.broadcast_arrays(f64(M), f64(e))
     ok = (e >= 0.0) & (e < 1.0)
     E = _kepler_ellipse(M, jnp.where(ok, e, 0.5))
@@ -71,7 +77,14 @@ def mean_to_eccentric(M, e):
 
 
 def mean_to_hyperbolic(M, e):
-    """Hyperbolic anomaly H from mean anomaly M = e sinh H - H, e > 1; e <= 1 gives NaN."""
+    """Hyperbolic anomaly H from mean anomaly M = e sinh H - H.
+
+    Args:
+        M: mean anomalies (rad), any shape; broadcast with e.
+        e: eccentricities, > 1.
+
+    Returns:
+        H (rad); NaN where e <= 1."""
     M, e = jnp.broadcast_arrays(f64(M), f64(e))
     ok = e > 1.0
     H = _kepler_hyperbola(M, jnp.where(ok, e, 2.0))
@@ -79,32 +92,36 @@ def mean_to_hyperbolic(M, e):
 
 
 def eccentric_to_mean(E, e):
+    """Mean anomaly M = E - e sin E (rad) from eccentric anomaly E (rad), element-wise."""
     return f64(E) - f64(e) * jnp.sin(E)
 
 
 def hyperbolic_to_mean(H, e):
+    """Mean anomaly M = e sinh H - H (rad) from hyperbolic anomaly H (rad), element-wise."""
     return f64(e) * jnp.sinh(H) - f64(H)
 
 
 def eccentric_to_true(E, e):
-    """True anomaly from eccentric anomaly, in (-pi, pi]."""
+    """True anomaly (rad, in (-pi, pi]) from eccentric anomaly E (rad), 0 <= e < 1, element-wise."""
     E, e = f64(E), f64(e)
     return jnp.arctan2(jnp.sqrt(1.0 - e * e) * jnp.sin(E), jnp.cos(E) - e)
 
 
 def true_to_eccentric(nu, e):
-    """Eccentric anomaly from true anomaly, in (-pi, pi]."""
+    """Eccentric anomaly (rad, in (-pi, pi]) from true anomaly nu (rad), 0 <= e < 1, element-wise."""
     nu, e = f64(nu), f64(e)
     return jnp.arctan2(jnp.sqrt(1.0 - e * e) * jnp.sin(nu), e + jnp.cos(nu))
 
 
 def hyperbolic_to_true(H, e):
+    """True anomaly (rad, within the asymptotes) from hyperbolic anomaly H (rad), e > 1, element-wise."""
     H, e = f64(H), f64(e)
     return 2.0 * jnp.arctan(jnp.sqrt((e + 1.0) / (e - 1.0)) * jnp.tanh(H / 2.0))
 
 
 def true_to_hyperbolic(nu, e):
-    """Hyperbolic anomaly from true anomaly; NaN beyond the asymptotes (|nu| >= arccos(-1/e))."""
+    """Hyperbolic anomaly (rad) from true anomaly nu (rad), e > 1, element-wise; NaN beyond the asymptotes
+    (|nu| >= arccos(-1/e))."""
     nu, e = f64(nu), f64(e)
     return 2.0 * jnp.arctanh(jnp.sqrt((e - 1.0) / (e + 1.0)) * jnp.tan(nu / 2.0))
 
@@ -112,7 +129,13 @@ def true_to_hyperbolic(nu, e):
 def mean_to_true(M, e):
     """True anomaly from mean anomaly for an ellipse (e < 1) or a hyperbola (e > 1).
 
-    Parabolas (e == 1) give NaN: propagate them with `kepler` (universal variables) instead."""
+    Args:
+        M: mean anomalies (rad), any shape; broadcast with e.
+        e: eccentricities, >= 0.
+
+    Returns:
+        nu (rad): for ellipses continuous with M (the whole turns of M kept), for hyperbolas within the
+        asymptotes. NaN for parabolas (e == 1): propagate them with `kepler` (universal variables)."""
     M, e = jnp.broadcast_arrays(f64(M), f64(e))
     ell = e < 1.0
     nu_ell = eccentric_to_true(mean_to_eccentric(M, jnp.where(ell, e, 0.5)), jnp.where(ell, e, 0.5))
@@ -124,7 +147,14 @@ def mean_to_true(M, e):
 
 
 def true_to_mean(nu, e):
-    """Mean anomaly from true anomaly for an ellipse (in (-pi, pi]) or a hyperbola."""
+    """Mean anomaly from true anomaly for an ellipse or a hyperbola.
+
+    Args:
+        nu: true anomalies (rad), any shape; broadcast with e.
+        e: eccentricities, >= 0.
+
+    Returns:
+        M (rad): in (-pi, pi] for ellipses; for hyperbolas NaN beyond the asymptotes; NaN for e == 1."""
     nu, e = jnp.broadcast_arrays(f64(nu), f64(e))
     ell = e < 1.0
     e_ell = jnp.where(ell, e, 0.5)
@@ -136,6 +166,14 @@ def true_to_mean(nu, e):
 
 
 def flight_path_angle(nu, e):
-    """Flight path angle (angle of the velocity above the local horizontal), any conic."""
+    """Flight path angle: the angle of the velocity above the local horizontal, for any conic.
+
+    Args:
+        nu: true anomalies (rad), any shape; broadcast with e.
+        e: eccentricities, >= 0.
+
+    Returns:
+        gamma (rad) in (-pi/2, pi/2): positive while the radius grows (0 at periapsis), from
+        tan(gamma) = e sin(nu) / (1 + e cos(nu))."""
     nu, e = f64(nu), f64(e)
     return jnp.arctan2(e * jnp.sin(nu), 1.0 + e * jnp.cos(nu))

@@ -73,7 +73,19 @@ def _coe_to_rv(coe, mu):
 
 
 def validate_coe(coe, name: str = "coe"):
-    """Edge check of classical elements; raises ValueError naming what is wrong. Returns float64 array."""
+    """Edge check of classical elements, for values from users and files.
+
+    Args:
+        coe: (..., 6) `[a, e, i, raan, argp, nu]` (km, rad).
+        name: what the message calls them (a scenario key, say).
+
+    Returns:
+        coe as a float64 array (unchecked beyond shape and finiteness under a trace).
+
+    Raises:
+        ValueError: naming `name` and what is wrong: last axis not 6, non-finite values, e < 0, a <= 0 for an
+            ellipse or a >= 0 for a hyperbola, e = 1, an inclination outside [0, pi], a true anomaly beyond
+            a hyperbola's asymptotes."""
     check_last_axis(name, coe, 6)
     check_finite(name, coe)
     if not is_concrete(coe):
@@ -151,7 +163,15 @@ def _rv_to_coe(state, mu):
 
 
 def coe_to_equinoctial(coe):
-    """Modified equinoctial elements `[p, f, g, h, k, L]` from classical ones (prograde set)."""
+    """Modified equinoctial elements from classical ones (the prograde set, Walker et al. 1985).
+
+    Args:
+        coe: classical elements (..., 6) `[a, e, i, raan, argp, nu]` (km, rad).
+
+    Returns:
+        (..., 6) `[p, f, g, h, k, L]`: semi-latus rectum p = a (1 - e^2) (km), f, g = e cos, sin(raan + argp),
+        h, k = tan(i/2) cos, sin(raan), true longitude L = raan + argp + nu in [0, 2 pi) (rad); singular only
+        at i = pi."""
     coe = f64(coe)
     a, e, inc, raan, argp, nu = (coe[..., j] for j in range(6))
     lon_peri = raan + argp
@@ -170,7 +190,14 @@ def _equinoctial_frame(h, k):
 
 
 def equinoctial_to_rv(eq, mu):
-    """State from modified equinoctial elements `[p, f, g, h, k, L]` (any conic: p > 0)."""
+    """State from modified equinoctial elements, for any conic (parabolas included).
+
+    Args:
+        eq: (..., 6) `[p, f, g, h, k, L]` as in `coe_to_equinoctial` (p > 0, km; L in rad).
+        mu: gravitational parameter (km^3/s^2).
+
+    Returns:
+        States (..., 6) `[r, v]` (km, km/s) in the frame of the elements."""
     eq = f64(eq)
     p, f, g, h, k, L = (eq[..., j] for j in range(6))
     f_hat, g_hat = _equinoctial_frame(h, k)
@@ -183,7 +210,15 @@ def equinoctial_to_rv(eq, mu):
 
 
 def rv_to_equinoctial(state, mu):
-    """Modified equinoctial elements `[p, f, g, h, k, L]` from a state; defined for every orbit but i = pi."""
+    """Modified equinoctial elements from a state: defined for every orbit but i = pi (circular and
+    equatorial ones included, where classical elements are singular).
+
+    Args:
+        state: (..., 6) `[r, v]` (km, km/s).
+        mu: gravitational parameter (km^3/s^2).
+
+    Returns:
+        (..., 6) `[p, f, g, h, k, L]` as in `coe_to_equinoctial`."""
     state = f64(state)
     r, v = state[..., :3], state[..., 3:]
     rn = norm(r)
@@ -202,6 +237,13 @@ def rv_to_equinoctial(state, mu):
 
 
 def period(a, mu):
-    """Orbital period 2*pi*sqrt(a^3/mu) (s); NaN for a <= 0 (open orbits)."""
+    """Orbital period 2 pi sqrt(a^3 / mu).
+
+    Args:
+        a: semi-major axes (km), any shape.
+        mu: gravitational parameter (km^3/s^2).
+
+    Returns:
+        Periods (s); NaN where a <= 0 (open orbits)."""
     a = f64(a)
     return jnp.where(a > 0, TWO_PI * jnp.sqrt(jnp.where(a > 0, a, 1.0) ** 3 / mu), jnp.nan)

@@ -47,7 +47,17 @@ def gcrf_to_itrf_matrix(epoch, t_s):
 
 
 def gcrf_to_itrf(states, epoch, t_s, body: Body = EARTH):
-    """Earth-fixed states (..., 6): r' = R r, v' = R v - omega x r' (rotation of the Earth)."""
+    """Earth-fixed states from GCRF ones: r' = R r, v' = R v - omega x r' (the rotation of the Earth).
+
+    Args:
+        states: GCRF states (..., 6) `[r, v]` (km, km/s).
+        epoch: the epoch of t_s = 0 (an ISO 8601 UTC string, or parsed by `time.parse_epoch`).
+        t_s: seconds after the epoch (...), broadcast with the states.
+        body: the central body, for its rotation rate (default: the Earth).
+
+    Returns:
+        ITRF states (..., 6) (km, km/s); the rotation R is `gcrf_to_itrf_matrix` (IAU 1976 precession and
+        GMST: arcsecond-level, see the module docstring)."""
     states = f64(states)
     R = gcrf_to_itrf_matrix(epoch, t_s)
     r = jnp.einsum("...ij,...j->...i", R, states[..., :3])

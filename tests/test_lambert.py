@@ -369,6 +369,10 @@ def test_degenerate_and_impossible_inputs():
         hj.lambert(np.array([7000.0, 0.0]), np.array([0.0, 8000.0]), 3000.0, MU)
     with pytest.raises(ValueError, match="mu must be positive"):
         hj.lambert(r1, np.array([0.0, 8000.0, 0.0]), 3000.0, -MU)
+    with pytest.raises(ValueError, match=r"r2 must have shape \(..., 3\), got shape \(2,\)"):
+        hj.lambert_all(r1, np.array([0.0, 8000.0]), 3000.0, MU)
+    with pytest.raises(ValueError, match="mu must be positive"):
+        hj.lambert_all(r1, np.array([0.0, 8000.0, 0.0]), 3000.0, 0.0)
     with pytest.warns(RuntimeWarning, match="2 of 3 Lambert problems have no solution"):
         v1, _ = hj.lambert(np.stack([r1, r1, r1]), np.array([[0.0, 8000.0, 0.0], r1, [0.0, 8000.0, 0.0]]),
                            np.array([3000.0, 3000.0, -1.0]), MU)

@@ -39,6 +39,7 @@ MATLAB_ALIASES = {
 
 
 def solver_names() -> list[str]:
+    """The names `hj.propagate(solver=...)` takes: the catalogue's own, then the MATLAB-style aliases."""
     return sorted(SOLVERS) + sorted(MATLAB_ALIASES)
 
 

@@ -139,8 +139,12 @@ def lambert_all(r1, r2, tof, mu, max_revs: int = 0, prograde: bool = True):
         right (K,) naming the options: K = 1 + 2 max_revs, ordered [0 rev, 1 left, 1 right, 2 left, ...].
 
     Raises:
-        ValueError: max_revs not a non-negative integer (before tracing)."""
+        ValueError: a last axis other than 3, mu not positive, max_revs not a non-negative integer (before
+            tracing)."""
     _check_static(max_revs, "left")
+    check_last_axis("r1", r1, 3)
+    check_last_axis("r2", r2, 3)
+    check_mu(mu)
     # the direction is an argument, not static: both directions share the program
     v1, v2, ok = _call(_solve_all, r1, r2, tof, mu, np.asarray(bool(prograde)), core_ndims=(1, 1, 0, 0, 0),
                        max_revs=int(max_revs))

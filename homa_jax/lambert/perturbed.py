@@ -123,15 +123,29 @@ def _solve_jit(r1, r2, tof, t0, model, steps, revs, prograde, right, tol_km, max
 def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0, prograde: bool = True,
                       branch: str = "left", step_s: float = 120.0, steps: int | None = None, tol_km: float = 1e-6,
                       max_iter: int = 12):
-    """(v1, v2, status): the velocities at r1 (time t0_s, s from the model's epoch) and at r2 (tof seconds
-    later) of the flight in `model` that joins them, by shooting from the two-body solution with `revs`
-    revolutions, `prograde` and `branch` as in `hj.lambert`.
+    """The velocities at r1 and r2 of the flight in `model` that joins them in tof: Lambert's problem in a
+    force model, by shooting from the two-body solution.
 
-    r1, r2 (..., 3) km, tof (...) s, t0_s (...) s: leading shapes broadcast. Each lane flies in `steps`
-    equal RK8 steps (default: enough for steps of at most step_s on the longest tof, rounded up to a
-    power of 2; give `steps` under your own jit, where tof is not known). A lane converges when it
-    misses r2 by at most tol_km. status per lane: see the module docstring; v1, v2 are NaN where it is
-    not OK. Differentiable (jvp and grad) with respect to r1, r2, tof and t0_s."""
+    Args:
+        r1: departure positions (..., 3) (km), at t0_s; leading shapes broadcast with r2, tof and t0_s.
+        r2: arrival positions (..., 3) (km), tof seconds later.
+        tof: times of flight (...) (s), positive.
+        model: the `ForceModel` flown (its epoch is t = 0).
+        t0_s: departure times (...) (s from the model's epoch).
+        revs, prograde, branch: the two-body solution shooting starts from, as in `hj.lambert`.
+        step_s: the longest RK8 step (s) when `steps` is not given.
+        steps: equal RK8 steps per lane (default: enough for step_s on the longest tof, rounded up to a
+            power of 2); give it under your own jit, where tof is not known.
+        tol_km: a lane converges when it misses r2 by at most this (km).
+        max_iter: Newton iterations at most.
+
+    Returns:
+        v1, v2 (..., 3) (km/s), NaN where status is not OK, and status (...): a `Status` per lane (the
+        module docstring lists them). Differentiable (jvp and grad) with respect to r1, r2, tof and t0_s.
+
+    Raises:
+        ValueError: not a ForceModel, a bad branch or revs, a last axis other than 3, non-positive tol_km,
+            step_s or max_iter; from Python also non-finite inputs, tof <= 0 or a zero position."""
     if not isinstance(model, ForceModel):
         raise ValueError(f"model must be a homa_jax.ForceModel, got {type(model).__name__}")
     if branch not in ("left", "right"):
