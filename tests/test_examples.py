@@ -7,7 +7,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 # the rendezvous examples run the optimiser for minutes: 07 runs in its quick mode in test_rendezvous_table1,
 # 09 (Table 1 in J2) is not run: its stage in the model is covered on the small problem by test_rendezvous
-SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("0[1-468]_*.py"))
+SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("0[1-68]_*.py"))
 
 
 @pytest.mark.parametrize("script", SCRIPTS)

@@ -36,7 +36,7 @@ def _lane_params(model, params, lead_shape):
 ADJOINTS = {"reverse": diffrax.RecursiveCheckpointAdjoint(), "forward": diffrax.ForwardMode()}
 
 
-@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "step_s", "throw", "adjoint"))
+@partial(jax.jit, static_argnames=("solver_name", "max_steps", "step_s", "throw", "adjoint"))
 def _propagate(state0, t0, ts, params, model, solver_name, rtol, atol, max_steps, step_s, throw, adjoint):
     solver = get_solver(solver_name)
     term = diffrax.ODETerm(model.vector_field)
@@ -71,8 +71,9 @@ def propagate(state0: Float[ArrayLike, "*batch 6"], ts: Float[ArrayLike, " T"], 
             decreasing).
         model: a `ForceModel` (default: two-body about the Earth).
         solver: a name from `solver_names()` (diffrax or MATLAB names).
-        rtol: relative tolerance of the adaptive steps.
-        atol: absolute tolerance (km, km/s).
+        rtol: relative tolerance of the adaptive steps (an argument of the compiled program, not part of its
+            key: a new tolerance does not compile again).
+        atol: absolute tolerance (km, km/s), likewise.
         max_steps: steps allowed per lane.
         step_s: a fixed step (s) instead of adaptive ones.
         throw: raise if a lane fails (max_steps, a NaN); False fills that lane with inf instead, the right
@@ -139,7 +140,7 @@ class PropagationResult(NamedTuple):
 OK, IMPACT, MAX_STEPS, FAILED = (int(s) for s in (Status.OK, Status.IMPACT, Status.MAX_STEPS, Status.FAILED))
 
 
-@partial(jax.jit, static_argnames=("solver_name", "rtol", "atol", "max_steps", "min_radius_km"))
+@partial(jax.jit, static_argnames=("solver_name", "max_steps", "min_radius_km"))
 def _propagate_events(state0, ts, params, model, solver_name, rtol, atol, max_steps, min_radius_km):
     import optimistix as optx
 
