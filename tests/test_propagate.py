@@ -244,3 +244,16 @@ def test_a_model_at_another_epoch_reuses_the_compiled_programs(caplog):
         as_arguments = jax.jit(lambda m_, y_: m_.acceleration(1800.0, y_))(m, y)
         as_constants = jax.jit(lambda y_: m.acceleration(1800.0, y_))(y)
         np.testing.assert_allclose(as_arguments, as_constants, rtol=1e-14, atol=1e-20)
+
+
+def test_a_new_tolerance_reuses_the_compiled_program(caplog):
+    # rtol and atol are arguments of the program, not part of its key: a sweep compiles once
+    x0 = np.array([7000.0, 0.0, 0.0, 0.0, 7.5, 1.0])
+    ts = np.linspace(0.0, 6000.0, 3)
+    model = hj.ForceModel(gravity="J2", extra=(lambda t, s: 0.0 * s[..., :3],))  # a program of this test's own
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        out = [np.asarray(hj.propagate(x0, ts, model, rtol=tol, atol=tol)) for tol in (1e-8, 1e-11, 1e-13)]
+    compiles = [r for r in caplog.records if "Compiling jit(_propagate)" in r.getMessage()]
+    assert len(compiles) == 1, [r.getMessage()[:80] for r in compiles]
+    # and each tolerance is honoured: the loose one differs from the tight one, more than the middle one does
+    assert np.abs(out[0] - out[2]).max() > np.abs(out[1] - out[2]).max() > 0
