@@ -544,6 +544,20 @@ def test_every_multi_revolution_option_shares_one_program_and_matches_lambert_al
         assert np.asarray(ok)[:, 1:].any()
 
 
+def test_the_core_solver_takes_one_number_of_revolutions_per_lane():
+    # one call of the multi-revolution solver with revs per lane: each lane's answer is the one it has alone,
+    # and a lane whose revs is not a whole number >= 1 is not ok
+    r1, r2 = np.array(DER_R1), np.array(DER_R2)
+    revs = np.array([1.0, 2.0, 0.0, 1.5])
+    v1, v2, ok = jax.jit(lambda m: lambert_izzo(np.tile(r1, (4, 1)), r2, 3 * 86400.0, MU, m))(revs)
+    np.testing.assert_array_equal(np.asarray(ok), [True, True, False, False])
+    for k in (0, 1):
+        alone = hj.lambert(r1, r2, 3 * 86400.0, MU, revs=int(revs[k]))
+        np.testing.assert_allclose(np.asarray(v1[k]), np.asarray(alone[0]), rtol=1e-13)
+        np.testing.assert_allclose(np.asarray(v2[k]), np.asarray(alone[1]), rtol=1e-13)
+    assert np.all(np.isnan(np.asarray(v1[2:])))
+
+
 def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
     from homa_jax.lambert import api
 

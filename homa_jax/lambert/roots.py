@@ -254,7 +254,6 @@ def root(lam, T, ok, right, revs, tail=TAIL):
             whole = (revs >= 1) & (revs == jnp.round(revs))
             ok = ok & whole
             revs = jnp.where(whole, revs, 1.0)  # a valid number where not ok: the masked lanes stay finite
-
         # a solution exists where T >= T_min; T(x = 0) >= T_min, so T_min is needed only below T(0)
         needed = T < time_of_flight(jnp.zeros_like(lam), lam, revs)
         x_min, t_min = minimum_time_of_flight(lam, revs, needed=needed)
