@@ -2,7 +2,7 @@
 
 Run: python benchmarks/lambert.py
 Zero-revolution solves per second for batches of 10^3, 10^5 and 10^6 with `hj.lambert` called from Python
-(compiled by homa_jax, which splits XLA's temporary memory into 4 MB blocks on the CPU), at 10^6 also
+(compiled by homa_jax, which splits XLA's temporary memory into 4 MiB blocks on the CPU), at 10^6 also
 inside the caller's own `jax.jit` (one combined temporary block, which glibc maps afresh at every call:
 the kernel's zeroing of its pages is a large part of a call there; also with glibc's malloc told to keep
 freed memory, `KEEP_FREED_MEMORY`, in a subprocess), 2-revolution solves (only those with a solution count),

@@ -28,9 +28,10 @@ from .izzo import lambert_izzo
 
 _BRANCHES = ("left", "right")
 # XLA combines a call's temporary memory into one block (80 MB at 10^6 lanes), which glibc maps afresh at
-# every call and the kernel faults in page by page; blocks of at most 4 MB are served from memory malloc
-# already holds (BENCHMARKS.md, Lambert).
-_SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4_000_000}
+# every call and the kernel faults in page by page; blocks of at most 4 MiB are served from memory malloc
+# already holds (BENCHMARKS.md, Lambert). 4 MiB holds a half batch of 2^20 lanes: a smaller limit leaves
+# those arrays outside the blocks, with a warning from XLA for each.
+_SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4 << 20}
 
 
 def _call(fn, *arrays, core_ndims=None, **static):
