@@ -80,9 +80,9 @@ class BatchResult(NamedTuple):
 
 
 def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: ForceModel | None = None, *,
-                    step_s: float | Float[ArrayLike, "N"] = 60.0, save_every: int = 1, min_radius_km: float | None = None,
-                    params: dict | None = None, scheme: str = "rk8", strict: bool = False,
-                    threads: int | None = None) -> BatchResult:
+                    step_s: float | Float[ArrayLike, "N"] = 60.0, save_every: int = 1,
+                    min_radius_km: float | None = None, params: dict | None = None, scheme: str = "rk8",
+                    strict: bool = False, threads: int | None = None) -> BatchResult:
     """Propagate a population for duration_s with fixed steps, all lanes in one array.
 
     Args:

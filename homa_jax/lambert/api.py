@@ -170,7 +170,7 @@ def _solve_all(r1, r2, tof, mu, prograde, max_revs):
         per_option = lambda r: jnp.broadcast_to(r[..., None, :], lead + (3,))
         m1, m2, m_ok = _solve(per_option(r1), per_option(r2), jnp.broadcast_to(tof[..., None], lead), mu,
                               revs.astype(float), prograde, right, True)
-        v1, v2, ok = (jnp.concatenate(pair, axis=axis) for pair, axis in (((v1, m1), -2), ((v2, m2), -2), ((ok, m_ok), -1)))
+        v1, v2, ok = jnp.concatenate([v1, m1], -2), jnp.concatenate([v2, m2], -2), jnp.concatenate([ok, m_ok], -1)
     return v1, v2, ok
 
 

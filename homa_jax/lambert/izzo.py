@@ -221,8 +221,9 @@ def lambert_izzo(r1, r2, tof, mu, revs=0, prograde=True, right_branch=False,
     against the batch shape, traced or not (the multi-revolution solver, one compiled program for every
     number of revolutions; a lane whose revs is not a whole number >= 1 is not ok). prograde and
     right_branch are bools, or bool arrays that broadcast likewise (one direction and branch per lane:
-    several options of a transfer in one call, which compiles the solver once instead of once per option). `blocking` (static, a `Blocking`) sets how large batches
-    are cut up; it changes speed and memory, not the solutions beyond rounding.
+    several options of a transfer in one call, which compiles the solver once instead of once per option).
+    `blocking` (static, a `Blocking`) sets how large batches are cut up; it changes speed and memory, not
+    the solutions beyond rounding.
 
     ok is False (and v1, v2 are NaN) where no solution exists or the geometry is degenerate: tof <= 0,
     r1 or r2 zero, a transfer angle of exactly 0 or 180 degrees (transfer plane undefined), revs
