@@ -169,13 +169,14 @@ def mixed(n_large, step_ad):
     heyoka; settings again for at most 1 mm against heyoka at tol 1e-15 on 64 mixed orbits."""
     ref_x = mixed_population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
-    step_leo = max(s for s in (step_ad, 0.9 * step_ad, 0.8 * step_ad)
-                   if miss_mm(homa_batch(ref_x, perigee_steps(ref_x, s), scheme="adams10")[0], ref) <= 1.0)
+    misses = {s: miss_mm(homa_batch(ref_x, perigee_steps(ref_x, s), scheme="adams10")[0], ref)
+              for s in (step_ad, 0.9 * step_ad, 0.8 * step_ad)}
+    step_leo = max(s for s, miss in misses.items() if miss <= 1.0)
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     uniform_miss = miss_mm(homa_batch(ref_x, step_ad, scheme="adams10")[0], ref)
     print(f"\nmixed population (60 % LEO, 25 % MEO, 15 % GEO): adams10 with {step_ad:g} s on every lane misses "
           f"by {uniform_miss:.2f} mm; per-lane steps {step_leo:g} s x (r_p / 6578 km)^1.5 (miss "
-          f"{miss_mm(homa_batch(ref_x, perigee_steps(ref_x, step_leo), scheme='adams10')[0], ref):.2f} mm); "
+          f"{misses[step_leo]:.2f} mm); "
           f"heyoka tol {tol_hy:g}; heyoka's lanes sorted by semi-major axis (its SIMD batches then hold alike orbits)")
     rows = []
     for n in (1024, n_large):

@@ -26,7 +26,7 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 Called from Python, the batch is padded with copies of its last lane to one of four sizes an octave, so
 that batch sizes share a few compiled programs, and a batch of more than PART_LANES lanes runs as parts
 of equal size, each a call of the same program, on one thread per core (`threads=`): the parts depend on
-the batch size alone, so the result is the same for any number of threads. Under the caller's jit, grad or
+the batch size (and the step classes) alone, so the result is the same for any number of threads. Under the caller's jit, grad or
 vmap the batch is one program of the caller's shapes.
 """
 from __future__ import annotations
@@ -34,7 +34,7 @@ from __future__ import annotations
 import os
 from concurrent.futures import ThreadPoolExecutor
 from fractions import Fraction
-from functools import lru_cache, partial
+from functools import lru_cache
 from typing import NamedTuple
 
 import jax
@@ -101,8 +101,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
             accuracies; mind its step limit, see the module docstring and BENCHMARKS.md).
         strict: a lane that stops early (impact, non-finite state) is an error instead of a status.
         threads: threads that run the parts of a large batch called from Python (default: one per core
-            this process may use). The parts depend on the batch size alone, so the result is the same,
-            bit for bit, for any number of threads.
+            this process may use). The parts depend on the batch size (and the step classes) alone, so the
+            result is the same, bit for bit, for any number of threads.
 
     Returns:
         A `BatchResult`: output times t_s, states (N, outputs, 6), a `Status` per lane and the time of its
@@ -130,8 +130,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         raise ValueError(f"save_every must be a positive integer, got {save_every}")
     n = y0.shape[0]
     if steps.ndim == 0 or n == 0:
-        longest = float(steps.max()) if steps.size else duration_s
-        n_steps = int(np.ceil(np.ceil(duration_s / longest - 1e-9) / save_every)) * save_every
+        n_steps = _whole_steps(duration_s, float(steps.max()) if steps.size else duration_s, save_every)
         m = np.ones(n, int)
     else:  # each lane's class: m steps of h / m per step of h
         n_steps, m = _step_classes(duration_s, steps, save_every)
@@ -142,7 +141,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     run = _compiled(jax.tree_util.tree_structure(model), n_steps // save_every, r_min, scheme)
     classes = [(np.float64(h / c), np.int32(save_every * c), np.flatnonzero(m == c)) for c in map(int, np.unique(m))]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        out = _run_classes_traced(run, model, classes, y0, params, n) if n else run(y0, params, h, save_every, model)
+        out = _run_classes_traced(run, model, classes or [(h, save_every, m)], y0, params, n)
     else:
         out = _run_parts(run, model, classes, y0, params, n, _threads(threads))
     if strict:
@@ -169,14 +168,14 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int) -> BatchRe
     a few compiled programs and a lane's arithmetic never depends on its place or on the threads); every
     part of every class on `threads` threads, joined on the host and cut to n lanes."""
     y0, params = np.asarray(y0), {k: np.asarray(v) for k, v in params.items()}
-    counts = [len(lanes) for _, _, lanes in classes]
+    counts, substeps = [len(lanes) for _, _, lanes in classes], [int(s) for _, s, _ in classes]
     sizes = [fine_bucket(-(-c // min(MAX_PARTS, max(1, c // PART_LANES)))) for c in counts]
     padded_to = lambda c, size: -(-c // size) * size
-    work = [padded_to(c, size) * int(substeps) for c, size, (_, substeps, _) in zip(counts, sizes, classes)]
+    work = [padded_to(c, size) * s for c, size, s in zip(counts, sizes, substeps)]
     # the part size of the class with the most work also for the classes it pads by little (at most a tenth
     # more work in all): fewer programs to compile
     common, budget = sizes[int(np.argmax(work))], 0.1 * sum(work)
-    extra = [(padded_to(c, common) - padded_to(c, size)) * int(cl[1]) for c, size, cl in zip(counts, sizes, classes)]
+    extra = [(padded_to(c, common) - padded_to(c, size)) * s for c, size, s in zip(counts, sizes, substeps)]
     for k in np.argsort(extra, kind="stable"):
         if extra[k] <= budget:
             sizes[k], budget = common, budget - extra[k]
@@ -216,14 +215,19 @@ def _run_classes_traced(run, model, classes, y0, params, n: int) -> BatchResult:
     return BatchResult(outs[0][1].t_s, *joined)
 
 
+def _whole_steps(duration_s: float, step_s: float, save_every: int) -> int:
+    """The fewest steps of at most step_s over the span, rounded up to a multiple of save_every."""
+    return int(np.ceil(np.ceil(duration_s / step_s - 1e-9) / save_every)) * save_every
+
+
 def _step_classes(duration_s: float, steps: np.ndarray, save_every: int, tries: int = 32):
     """(n_steps, m) for per-lane steps: n_steps steps of h = duration_s / n_steps (a multiple of save_every,
     h at most the longest of `steps`), and for each lane the m steps of h / m it takes per step of h, the
     fewest within its own step from 1, 2, 3, 4, 6, 8, 12, 16, ... (two an octave: few classes, at most a
     third more steps than it needs). Of the first `tries` such n_steps, the one with the least work."""
-    first = int(np.ceil(np.ceil(duration_s / steps.max() - 1e-9) / save_every))
+    first = _whole_steps(duration_s, steps.max(), save_every)
     best = None
-    for n_steps in save_every * np.arange(first, first + tries):
+    for n_steps in first + save_every * np.arange(tries):
         need = np.maximum(np.ceil(duration_s / n_steps / steps - 1e-9), 1).astype(np.int64)
         octave = 1 << (np.frexp(need)[1] - 1)  # the power of two at or below need
         m = np.where(need <= octave, octave, np.where(2 * need <= 3 * octave, 3 * octave // 2, 2 * octave))
