@@ -1,7 +1,7 @@
 """Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
 
 Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert] [--skip-full]
-1. `hj.lambert_perturbed` on 10^3 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
+1. `hj.lambert_perturbed` on 10^4 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
    rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
    compile time, the largest miss of our v1 when scipy flies it.
 2. HOMA Table 1 with seed 0 in two-body and in J2 (`--dynamics j2`): total dv, the two-body plan's miss
@@ -44,31 +44,36 @@ def arcs(n, seed=0):
     return r1, r2, rng.uniform(8640.0, 86400.0, n)
 
 
-def lambert_side(n=1_000, n_scipy=5):
+def lambert_side(n=10_000, n_scipy=10):
     model = hj.ForceModel(gravity="J2")
     r1, r2, tof = arcs(n)
     t = time.perf_counter()
-    hj.lambert_perturbed(r1[:8], r2[:8], tof[:8], model, steps=1024)[0].block_until_ready()
-    compile_s = time.perf_counter() - t
+    hj.lambert_perturbed(r1, r2, tof, model, steps=1024)[0].block_until_ready()  # compiles, then runs
+    first_s = time.perf_counter() - t
     t = time.perf_counter()
     v1, v2, status = hj.lambert_perturbed(r1, r2, tof, model, steps=1024)
     v1.block_until_ready()
     run_s = time.perf_counter() - t
+    compile_s = first_s - run_s
     ok = np.asarray(status) == 0
     v1 = np.asarray(v1)
-    guess, _ = hj.lambert(r1[:n_scipy], r2[:n_scipy], tof[:n_scipy], MU)
+    guess = np.asarray(hj.lambert(r1, r2, tof, MU)[0])
+    # scipy on the first arcs whose two-body orbit clears the Earth by 200 km (many random arcs dive through
+    # it, where no fixed step is accurate and no mission flies)
+    a, e = np.asarray(hj.rv_to_coe(np.concatenate([r1, guess], 1), MU))[:, :2].T
+    sample = np.flatnonzero(a * (1 - e) > hj.EARTH.radius + 200.0)[:n_scipy]
     t = time.perf_counter()
     misses, solved = [], 0
-    for i in range(n_scipy):
-        sol = root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], np.asarray(guess[i]), tol=1e-12)
+    for i in sample:
+        sol = root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], guess[i], tol=1e-12)
         solved += bool(sol.success)
         if ok[i]:
             misses.append(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i])[:3] - r2[i]))
     scipy_s = (time.perf_counter() - t) / n_scipy
     print(f"lambert_perturbed, J2, {n:,} arcs of 0.1-1 day (1024 RK8 steps each): {n / run_s:,.0f} solves/s "
-          f"({ok.sum():,} ok, {run_s:.2f} s; compile {compile_s:.1f} s); scipy shooting {1 / scipy_s:.2f} solves/s "
+          f"({ok.sum():,} ok, {run_s:.2f} s; compilation about {compile_s:.1f} s); scipy shooting {1 / scipy_s:.2f} solves/s "
           f"on one core ({solved}/{n_scipy} converged): {scipy_s * n / run_s:,.0f}x, "
-          f"{scipy_s * n / run_s / 2:,.0f}x per core; our v1 flown by scipy misses r2 by at most "
+          f"{scipy_s * n / run_s / 2:,.0f}x per core; on those arcs our v1 flown by scipy misses r2 by at most "
           f"{max(misses) * 1e6:.2f} mm")
 
 

@@ -8,6 +8,8 @@ padded (`fine_bucket`), so that a new batch size reuses one of a few compiled pr
 """
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache, partial
 
 import jax
@@ -88,3 +90,21 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     leaves, tree = jax.tree_util.tree_flatten(out)
     cut = jax.device_put([np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in leaves])
     return jax.tree_util.tree_unflatten(tree, cut)
+
+
+_POOLS: dict[int, ThreadPoolExecutor] = {}
+
+
+def cores() -> int:
+    """The cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def on_threads(fn, tasks: list, threads: int | None = None) -> list:
+    """[fn(task) for task in tasks], on `threads` threads (default: one per core). XLA runs one compiled
+    CPU program on one core, so independent parts of a batch go side by side this way."""
+    threads = cores() if threads is None else threads
+    if threads == 1 or len(tasks) <= 1:
+        return [fn(task) for task in tasks]
+    pool = _POOLS.setdefault(threads, ThreadPoolExecutor(threads, thread_name_prefix="homa_jax"))
+    return list(pool.map(fn, tasks))

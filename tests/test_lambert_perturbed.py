@@ -65,3 +65,23 @@ def test_status_and_bad_input():
         args = {"r1": r1[1], "r2": r2[1], "tof": 3000.0, "model": MODEL, **kwargs}
         with pytest.raises(ValueError, match=message):
             hj.lambert_perturbed(**args)
+
+
+def test_parts_and_rounds_from_python_give_the_traced_solution():
+    # 300 lanes: three parts of 128, later rounds gathered; under jit the same iteration runs on all lanes
+    r1, r2, tof = transfers(300, seed=3)
+    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
+    traced = jax.jit(lambda a, b, c: hj.lambert_perturbed(a, b, c, MODEL, steps=STEPS))
+    w1, w2, status_jit = (np.asarray(a) for a in traced(r1, r2, tof))
+    np.testing.assert_array_equal(status, status_jit)
+    assert np.sum(status == hj.Status.OK) >= 290
+    ok = status == hj.Status.OK
+    np.testing.assert_allclose(v1[ok], w1[ok], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(v2[ok], w2[ok], rtol=0, atol=1e-12)
+    # and they are solutions: flown by scipy they reach r2 (orbits clear of the Earth: fixed steps through a
+    # perigee deep inside it are not accurate, and such arcs are no transfers)
+    a, e = np.asarray(hj.rv_to_coe(np.concatenate([r1, np.where(ok[:, None], v1, 1.0)], 1), MU))[:, :2].T
+    clear = np.flatnonzero(ok & (a * (1 - e) > hj.EARTH.radius))
+    assert clear.size >= 50
+    for k in clear[::10]:
+        assert np.linalg.norm(scipy_flight(r1[k], v1[k], tof[k])[:3] - r2[k]) < ONE_MM

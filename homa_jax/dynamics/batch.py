@@ -31,8 +31,6 @@ vmap the batch is one program of the caller's shapes.
 """
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from fractions import Fraction
 from functools import lru_cache
 from typing import NamedTuple
@@ -44,9 +42,9 @@ from jax import lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
-from .._compiled import fine_bucket, pad_lanes, under_trace
+from .._compiled import fine_bucket, on_threads, pad_lanes, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
-from .forces import ForceModel, legendre
+from .forces import ForceModel, rows_acceleration
 from .rk8 import rk8_step, rk8_step_unrolled
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
@@ -143,7 +141,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         out = _run_classes_traced(run, model, classes or [(h, save_every, m)], y0, params, n)
     else:
-        out = _run_parts(run, model, classes, y0, params, n, _threads(threads))
+        out = _run_parts(run, model, classes, y0, params, n, threads)
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -152,17 +150,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
 # From Python, a batch of more than PART_LANES lanes runs as up to MAX_PARTS parts of equal (padded) size,
 # each one call of the same compiled program, side by side in threads: XLA runs one such program on one core.
 PART_LANES, MAX_PARTS = 256, 16
-_POOL: dict[int, ThreadPoolExecutor] = {}
-
-
-def _threads(threads: int | None) -> int:
-    """threads, or one per core this process may use."""
-    if threads is not None:
-        return threads
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
-
-
-def _run_parts(run, model, classes, y0, params, n: int, threads: int) -> BatchResult:
+def _run_parts(run, model, classes, y0, params, n: int, threads: int | None) -> BatchResult:
     """run on n lanes from Python: each step class [(h, substeps, lanes)] split into parts by the classes'
     numbers of lanes alone, each part padded with copies of the class's last lane (so that batch sizes share
     a few compiled programs and a lane's arithmetic never depends on its place or on the threads); every
@@ -187,11 +175,7 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int) -> BatchRe
     def part(task):
         h, substeps, lanes, _ = task
         return jax.block_until_ready(run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
-    if threads == 1 or len(parts) == 1:
-        outs = [part(p) for p in parts]
-    else:
-        pool = _POOL.setdefault(threads, ThreadPoolExecutor(threads, thread_name_prefix="homa_jax_batch"))
-        outs = list(pool.map(part, parts))
+    outs = on_threads(part, parts, threads)
     if len(parts) == 1 and parts[0][3] == len(parts[0][2]) == n:  # nothing to join or cut
         return outs[0]
     # joined on the host (slicing a device array would compile a program for every n), back in one transfer
@@ -243,35 +227,13 @@ def _stopped_early(status, bad):
 
 
 def _components_field(model: ForceModel):
-    """For point mass + zonal models: the vector field on the state as 6 rows (6, N), written on separate
-    components. XLA's CPU code is about twice as fast on such contiguous rows as on (N, 6) slices, and
-    these are the models population studies use most. None for other models (the generic path)."""
-    if model.third_bodies or model.drag is not None or model.srp is not None or model.extra or model.relativity \
-            or isinstance(model.gravity, tuple):
+    """The vector field on the state as 6 rows (6, N) for models with `rows_acceleration`, else None."""
+    acceleration = rows_acceleration(model)
+    if acceleration is None:
         return None
-    mu, radius = model.central.mu, model.central.gravity_radius
-    zonal = model.central.zonal[: max(model.zonal_degree - 1, 0)]
-
-    def potential(x, y, z):  # as forces.zonal_potential, on separate components
-        r = jnp.sqrt(x * x + y * y + z * z)
-        p = legendre(len(zonal) + 1, z / r)
-        total = sum(jn * (radius / r) ** n * p[n] for n, jn in enumerate(zonal, start=2))
-        return jnp.sum(mu / r * (1.0 - total))
-
-    grad = jax.grad(potential, argnums=(0, 1, 2))
 
     def field(t, y):
-        x, y_, z = y[0], y[1], y[2]
-        if len(zonal) <= 1:  # point mass or J2 in closed form (the gradient of the same potential)
-            inv_r2 = 1.0 / (x * x + y_ * y_ + z * z)
-            inv_r3 = jnp.sqrt(inv_r2) * inv_r2
-            k = 1.5 * (zonal[0] if zonal else 0.0) * radius * radius * inv_r2
-            z2 = z * z * inv_r2
-            gxy = -mu * inv_r3 * (1.0 + k * (1.0 - 5.0 * z2))
-            ax, ay, az = gxy * x, gxy * y_, -mu * inv_r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z
-        else:
-            ax, ay, az = grad(x, y_, z)
-        return jnp.stack([y[3], y[4], y[5], ax, ay, az])
+        return jnp.stack([y[3], y[4], y[5], *acceleration(y[0], y[1], y[2])])
 
     return field
 

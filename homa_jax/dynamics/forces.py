@@ -8,6 +8,7 @@ function `term(t, state) -> acceleration (km/s^2)` passed in `extra`.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 from typing import Callable
 
 import jax
@@ -254,6 +255,39 @@ class ForceModel:
     def vector_field(self, t, y, args=None):
         """diffrax-style vector field dy/dt = [v, a] for states (..., 6); args: the traced `params`."""
         return jnp.concatenate([y[..., 3:], self.acceleration(t, y, args)], axis=-1)
+
+
+@lru_cache(maxsize=64)
+def rows_acceleration(model: ForceModel):
+    """For point mass + zonal models (time-independent, no tables): the acceleration as a function of the
+    position's components, acc(x, y, z) -> (ax, ay, az), each of any shape (rows of a population). XLA's
+    CPU code is about twice as fast on such contiguous rows as on (N, 3) slices. None for other models."""
+    if model.third_bodies or model.drag is not None or model.srp is not None or model.extra or model.relativity \
+            or isinstance(model.gravity, tuple):
+        return None
+    mu, radius = model.central.mu, model.central.gravity_radius
+    zonal = model.central.zonal[: max(model.zonal_degree - 1, 0)]
+
+    def potential(x, y, z):  # as zonal_potential, on separate components
+        r = jnp.sqrt(x * x + y * y + z * z)
+        p = legendre(len(zonal) + 1, z / r)
+        total = sum(jn * (radius / r) ** n * p[n] for n, jn in enumerate(zonal, start=2))
+        return jnp.sum(mu / r * (1.0 - total))
+
+    grad = jax.grad(potential, argnums=(0, 1, 2))
+
+    def acceleration(x, y, z):
+        if len(zonal) > 1:
+            return grad(x, y, z)
+        # point mass or J2 in closed form (the gradient of the same potential)
+        inv_r2 = 1.0 / (x * x + y * y + z * z)
+        inv_r3 = jnp.sqrt(inv_r2) * inv_r2
+        k = 1.5 * (zonal[0] if zonal else 0.0) * radius * radius * inv_r2
+        z2 = z * z * inv_r2
+        gxy = -mu * inv_r3 * (1.0 + k * (1.0 - 5.0 * z2))
+        return gxy * x, gxy * y, -mu * inv_r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z
+
+    return acceleration
 
 
 _TABLES = ("_field", "_rotation", "_bodies", "_tt0")

@@ -1,11 +1,13 @@
 """Lambert's problem in a force model: `lambert_perturbed(r1, r2, tof, model)`, batched and differentiable.
 
 Shooting on the departure velocity: from Izzo's two-body solution, Newton's method on the miss at r2,
-with the Jacobian d r(t1 + tof) / d v1 by forward-mode differentiation through a fixed-step RK8 flight
-(`dynamics.flight.fly`, steps of at most `step_s`). Every lane iterates on its own and stops when its
-miss is below `tol_km`; a lane that does not converge, or goes non-finite, is flagged and never holds up
-the others. Derivatives with respect to r1, r2, tof and the start time come from the implicit function
-theorem at the solution (no differentiation through the iterations).
+with the Jacobian d r(t1 + tof) / d v1 by forward-mode differentiation through a fixed-step RK8 flight.
+Point mass and zonal models take the batch as rows (`rows_shooting`: the variational equations flown with
+the state, chord steps near the root, parts on every core from Python); other models fly each lane through
+`dynamics.flight.fly` under `vmap` (`shoot`, also the optimiser's). Every lane stops when its miss is below
+`tol_km`; a lane that does not converge, or goes non-finite, is flagged. Derivatives with respect to r1,
+r2, tof and the start time come from the implicit function theorem at the solution (no differentiation
+through the iterations).
 
 Status per lane (`homa_jax.Status`): OK, NO_GUESS (no two-body solution to start from, e.g. a tof below the
 minimum for `revs`), NOT_CONVERGED (the miss is still above tol_km after max_iter steps), NON_FINITE.
@@ -22,10 +24,12 @@ import numpy as np
 from jax import lax
 
 from .._array import check_finite, check_last_axis, f64, is_concrete, norm
+from .._compiled import compiled_call, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from ..dynamics.flight import fly
-from ..dynamics.forces import ForceModel
+from ..dynamics.forces import ForceModel, rows_acceleration
 from .izzo import lambert_izzo
+from .rows_shooting import rows_shoot, shoot_from_python
 
 OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (Status.OK, Status.NO_GUESS, Status.NOT_CONVERGED,
                                                             Status.NON_FINITE))
@@ -89,28 +93,63 @@ def steps_for(tof_max_s: float, step_s: float) -> int:
     return 1 << max(0, math.ceil(math.log2(max(1.0, tof_max_s / step_s))))
 
 
+def _two_body_starts(r1, r2, tof, mu, revs, prograde, right):
+    """(v1 of the two-body solution to start from, whether there is one) for broadcast (..., 3) arrays;
+    lanes without one get a harmless circular-speed start (they are flagged NO_GUESS afterwards)."""
+    lead = tof.shape
+    g1, _, has_guess = lambert_izzo(r1, r2, tof, mu, revs, jnp.broadcast_to(prograde, lead),
+                                    jnp.broadcast_to(right, lead))
+    fallback = jnp.sqrt(mu / norm(r1, keepdims=True)) * jnp.cross(jnp.array([0.0, 0.0, 1.0]), r1) / norm(r1, keepdims=True)
+    return jnp.where(has_guess[..., None], g1, fallback), has_guess
+
+
+def _with_status(xp, has_guess, v1, v2, miss, tol_km):
+    """(v1, v2, status): NaN velocities where the status (NumPy or JAX arrays, `xp`) is not OK."""
+    finite = xp.isfinite(miss) & xp.all(xp.isfinite(v1), -1) & xp.all(xp.isfinite(v2), -1)
+    status = xp.where(~has_guess, NO_GUESS, xp.where(~finite, NON_FINITE, xp.where(miss <= tol_km, OK, NOT_CONVERGED)))
+    good = (status == OK)[..., None]
+    return xp.where(good, v1, np.nan), xp.where(good, v2, np.nan), status.astype(np.int32)
+
+
 def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, revs: int = 0, prograde=True,
                             right=False, tol_km: float = 1e-6, max_iter: int = 12):
     """The jit-ready core of `lambert_perturbed` for (..., 3) arrays: (v1, v2, status, miss_km).
     prograde and right may be arrays (per lane); steps is the static number of RK8 steps of every lane."""
-    mu = model.central.mu
     r1, r2, tof, t0 = f64(r1), f64(r2), f64(tof), f64(t0)
     lead = jnp.broadcast_shapes(r1.shape[:-1], r2.shape[:-1], jnp.shape(tof), jnp.shape(t0))
     r1, r2 = jnp.broadcast_to(r1, lead + (3,)), jnp.broadcast_to(r2, lead + (3,))
     tof, t0 = jnp.broadcast_to(tof, lead), jnp.broadcast_to(t0, lead)
-    g1, _, has_guess = lambert_izzo(r1, r2, tof, mu, revs, jnp.broadcast_to(prograde, lead),
-                                    jnp.broadcast_to(right, lead))
-    # lanes without a guess iterate from a harmless circular-speed start and are flagged afterwards
-    fallback = jnp.sqrt(mu / norm(r1, keepdims=True)) * jnp.cross(jnp.array([0.0, 0.0, 1.0]), r1) / norm(r1, keepdims=True)
-    g1 = jnp.where(has_guess[..., None], g1, fallback)
-    solve = partial(shoot, model, int(steps), float(tol_km), int(max_iter))
+    g1, has_guess = _two_body_starts(r1, r2, tof, model.central.mu, revs, prograde, right)
     flat = lambda a, k: a.reshape((-1,) + a.shape[len(lead):]) if k else a.reshape(-1)
-    v1, v2, miss = jax.vmap(solve)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
+    acceleration = rows_acceleration(model)
+    if acceleration is not None:  # the whole batch as rows in one loop
+        v1, v2, miss = rows_shoot(acceleration, int(steps), float(tol_km), int(max_iter) + 1, flat(r1, 1).T,
+                                   flat(r2, 1).T, flat(tof, 0), flat(g1, 1).T)
+        v1, v2 = v1.T, v2.T
+    else:
+        solve = partial(shoot, model, int(steps), float(tol_km), int(max_iter))
+        v1, v2, miss = jax.vmap(solve)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
     v1, v2, miss = v1.reshape(lead + (3,)), v2.reshape(lead + (3,)), miss.reshape(lead)
-    finite = jnp.isfinite(miss) & jnp.all(jnp.isfinite(v1), -1) & jnp.all(jnp.isfinite(v2), -1)
-    status = jnp.where(~has_guess, NO_GUESS, jnp.where(~finite, NON_FINITE, jnp.where(miss <= tol_km, OK, NOT_CONVERGED)))
-    good = (status == OK)[..., None]
-    return jnp.where(good, v1, jnp.nan), jnp.where(good, v2, jnp.nan), status.astype(jnp.int32), miss
+    return (*_with_status(jnp, has_guess, v1, v2, miss, tol_km), miss)
+
+
+def _solve_rows_from_python(r1, r2, tof, t0, model, steps, revs, prograde, right, tol_km, max_iter):
+    """`lambert_perturbed` for concrete inputs and a model with `rows_acceleration`: the starts compiled
+    once per padded size, then the Newton rounds in parts on the cores."""
+    lead = np.broadcast_shapes(np.shape(r1)[:-1], np.shape(r2)[:-1], np.shape(tof), np.shape(t0))  # t0: no effect
+    r1, r2 = (np.broadcast_to(np.asarray(a, float), lead + (3,)).reshape(-1, 3) for a in (r1, r2))
+    tof = np.broadcast_to(np.asarray(tof, float), lead).reshape(-1)
+    g1, has_guess = (np.asarray(a) for a in compiled_call(
+        _flat_starts, r1, r2, tof, core_ndims=(1, 1, 0), mu=model.central.mu, revs=revs, prograde=prograde,
+        right=right))
+    v1, v2, miss = shoot_from_python(rows_acceleration(model), steps, tol_km, max_iter + 1, r1, r2, tof, g1,
+                                     has_guess)
+    v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km)
+    return jnp.asarray(v1.reshape(lead + (3,))), jnp.asarray(v2.reshape(lead + (3,))), jnp.asarray(status.reshape(lead))
+
+
+def _flat_starts(r1, r2, tof, mu, revs, prograde, right):
+    return _two_body_starts(f64(r1), f64(r2), f64(tof), mu, revs, prograde, right)
 
 
 @partial(jax.jit, static_argnames=("steps", "revs", "prograde", "right", "tol_km", "max_iter"))
@@ -171,5 +210,9 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
         raise ValueError("steps must be given when tof is traced (under jit, grad or vmap)")
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
+    if rows_acceleration(model) is not None and not under_trace(r1, r2, tof, t0_s):
+        return _solve_rows_from_python(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
+                                       float(tol_km), int(max_iter))
     return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
                       float(tol_km), int(max_iter))
+
