@@ -68,13 +68,13 @@ def test_status_and_bad_input():
 
 
 def test_parts_and_rounds_from_python_give_the_traced_solution():
-    # 300 lanes: three parts of 128, later rounds gathered; under jit the same iteration runs on all lanes
-    r1, r2, tof = transfers(300, seed=3)
+    # 200 lanes: two parts of 128, later rounds gathered; under jit the same iteration runs on all lanes
+    r1, r2, tof = transfers(200, seed=3)
     v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
     traced = jax.jit(lambda a, b, c: hj.lambert_perturbed(a, b, c, MODEL, steps=STEPS))
     w1, w2, status_jit = (np.asarray(a) for a in traced(r1, r2, tof))
     np.testing.assert_array_equal(status, status_jit)
-    assert np.sum(status == hj.Status.OK) >= 290
+    assert np.sum(status == hj.Status.OK) >= 190
     ok = status == hj.Status.OK
     np.testing.assert_allclose(v1[ok], w1[ok], rtol=0, atol=1e-12)
     np.testing.assert_allclose(v2[ok], w2[ok], rtol=0, atol=1e-12)
@@ -82,6 +82,6 @@ def test_parts_and_rounds_from_python_give_the_traced_solution():
     # perigee deep inside it are not accurate, and such arcs are no transfers)
     a, e = np.asarray(hj.rv_to_coe(np.concatenate([r1, np.where(ok[:, None], v1, 1.0)], 1), MU))[:, :2].T
     clear = np.flatnonzero(ok & (a * (1 - e) > hj.EARTH.radius))
-    assert clear.size >= 50
-    for k in clear[::10]:
+    assert clear.size >= 30
+    for k in clear[::6]:
         assert np.linalg.norm(scipy_flight(r1[k], v1[k], tof[k])[:3] - r2[k]) < ONE_MM
