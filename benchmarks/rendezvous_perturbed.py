@@ -75,6 +75,17 @@ def lambert_side(n=10_000, n_scipy=10):
           f"on one core ({solved}/{n_scipy} converged): {scipy_s * n / run_s:,.0f}x, "
           f"{scipy_s * n / run_s / 2:,.0f}x per core; on those arcs our v1 flown by scipy misses r2 by at most "
           f"{max(misses) * 1e6:.2f} mm")
+    # the default: each lane the fewest steps of at most a day / 1024 for its own tof (the same programs)
+    t = time.perf_counter()
+    v1, _, status = hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
+    v1.block_until_ready()
+    per_lane_s = time.perf_counter() - t
+    v1 = np.asarray(v1)
+    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i])[:3] - r2[i]) for i in sample
+                if np.isfinite(v1[i, 0]))
+    print(f"  with each lane's own steps of at most 84.4 s: {n / per_lane_s:,.0f} solves/s "
+          f"({int(np.sum(np.asarray(status) == 0)):,} ok, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
+          f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
 
 
 def table1(dynamics):

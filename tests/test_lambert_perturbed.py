@@ -85,3 +85,17 @@ def test_parts_and_rounds_from_python_give_the_traced_solution():
     assert clear.size >= 30
     for k in clear[::6]:
         assert np.linalg.norm(scipy_flight(r1[k], v1[k], tof[k])[:3] - r2[k]) < ONE_MM
+
+
+def test_by_default_each_lane_takes_the_steps_its_own_tof_needs():
+    r1, r2, _ = transfers(3, seed=4)
+    tof = np.array([2500.0, 9000.0, 19000.0])
+    tight = dict(tol_km=1e-9)  # each lane at the root of its own discretisation, not just within 1 mm of it
+    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=80.0, **tight))
+    assert np.all(status == hj.Status.OK)
+    for k, n in enumerate(np.ceil(tof / 80.0).astype(int)):  # 32, 113 and 238 steps
+        alone = np.asarray(hj.lambert_perturbed(r1[k], r2[k], tof[k], MODEL, steps=int(n), **tight)[0])
+        np.testing.assert_allclose(v1[k], alone, rtol=0, atol=1e-12)
+    # the short arc in the long one's steps is another discretisation (a lane's steps are its own)
+    fine = np.asarray(hj.lambert_perturbed(r1[0], r2[0], tof[0], MODEL, steps=238, **tight)[0])
+    assert np.linalg.norm(fine - v1[0]) > 1e-10

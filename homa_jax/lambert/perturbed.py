@@ -133,16 +133,18 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
     return (*_with_status(jnp, has_guess, v1, v2, miss, tol_km), miss)
 
 
-def _solve_rows_from_python(r1, r2, tof, t0, model, steps, revs, prograde, right, tol_km, max_iter):
+def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograde, right, tol_km, max_iter):
     """`lambert_perturbed` for concrete inputs and a model with `rows_acceleration`: the starts compiled
-    once per padded size, then the Newton rounds in parts on the cores."""
+    once per padded size, then the Newton rounds in parts on the cores; steps (every lane) or, if None,
+    the fewest steps of at most step_s for each lane's own tof."""
     lead = np.broadcast_shapes(np.shape(r1)[:-1], np.shape(r2)[:-1], np.shape(tof), np.shape(t0))  # t0: no effect
     r1, r2 = (np.broadcast_to(np.asarray(a, float), lead + (3,)).reshape(-1, 3) for a in (r1, r2))
     tof = np.broadcast_to(np.asarray(tof, float), lead).reshape(-1)
     g1, has_guess = (np.asarray(a) for a in compiled_call(
         _flat_starts, r1, r2, tof, core_ndims=(1, 1, 0), mu=model.central.mu, revs=revs, prograde=prograde,
         right=right))
-    v1, v2, miss = shoot_from_python(rows_acceleration(model), steps, tol_km, max_iter + 1, r1, r2, tof, g1,
+    per_lane = np.broadcast_to(steps, tof.shape) if steps else np.maximum(1, np.ceil(tof / step_s - 1e-9))
+    v1, v2, miss = shoot_from_python(rows_acceleration(model), per_lane, tol_km, max_iter + 1, r1, r2, tof, g1,
                                      has_guess)
     v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km)
     return jnp.asarray(v1.reshape(lead + (3,))), jnp.asarray(v2.reshape(lead + (3,))), jnp.asarray(status.reshape(lead))
@@ -173,8 +175,9 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
         t0_s: departure times (...) (s from the model's epoch).
         revs, prograde, branch: the two-body solution shooting starts from, as in `hj.lambert`.
         step_s: the longest RK8 step (s) when `steps` is not given.
-        steps: equal RK8 steps per lane (default: enough for step_s on the longest tof, rounded up to a
-            power of 2); give it under your own jit, where tof is not known.
+        steps: RK8 steps of every lane. Default: in a point mass or zonal model, the fewest steps of at
+            most step_s for each lane's own tof; in other models enough for step_s on the longest tof,
+            rounded up to a power of 2. Give it under your own jit, where tof is not known.
         tol_km: a lane converges when it misses r2 by at most this (km).
         max_iter: Newton iterations at most.
 
@@ -195,6 +198,7 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
     check_last_axis("r2", r2, 3)
     if not (tol_km > 0 and step_s > 0 and max_iter >= 1):
         raise ValueError(f"tol_km, step_s and max_iter must be positive, got {tol_km}, {step_s}, {max_iter}")
+    given_steps = steps
     if is_concrete(r1, r2, tof, t0_s):
         for name, value in (("r1", r1), ("r2", r2), ("tof", tof), ("t0_s", t0_s)):
             check_finite(name, value)
@@ -211,8 +215,8 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if rows_acceleration(model) is not None and not under_trace(r1, r2, tof, t0_s):
-        return _solve_rows_from_python(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
-                                       float(tol_km), int(max_iter))
+        return _solve_rows_from_python(r1, r2, tof, t0_s, model, given_steps and int(steps), float(step_s), int(revs), bool(prograde),
+                                       branch == "right", float(tol_km), int(max_iter))
     return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
                       float(tol_km), int(max_iter))
 

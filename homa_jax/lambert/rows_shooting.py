@@ -34,10 +34,18 @@ def _field(acceleration):
     return field
 
 
+def _steps(step, steps, y):
+    """y after `steps` calls of step: a static number for every lane (differentiable), or a traced count
+    per lane (N,), each lane left as it is once it has its own."""
+    if isinstance(steps, int):
+        return lax.scan(lambda y_, _: (step(y_), None), y, None, length=steps)[0]
+    return lax.fori_loop(0, jnp.max(steps), lambda k, y_: jnp.where(k < steps, step(y_), y_), y)
+
+
 def flight(acceleration, steps, y, h):
     """The state rows y (6, N) after `steps` RK8 steps of h (N,)."""
     field = _field(acceleration)
-    return lax.scan(lambda y_, _: (rk8_step_unrolled(field, 0.0, y_, h), None), y, None, length=steps)[0]
+    return _steps(lambda y_: rk8_step_unrolled(field, 0.0, y_, h), steps, y)
 
 
 def flight_and_sensitivity(acceleration, steps, y, h):
@@ -51,8 +59,7 @@ def flight_and_sensitivity(acceleration, steps, y, h):
 
     n = y.shape[1]
     d0 = jnp.zeros((3, 6, n), y.dtype).at[jnp.arange(3), jnp.arange(3) + 3].set(1.0)
-    ys = lax.scan(lambda c, _: (rk8_step_unrolled(augmented, 0.0, c, h), None),
-                  jnp.concatenate([y, d0.reshape(18, n)]), None, length=steps)[0]
+    ys = _steps(lambda c: rk8_step_unrolled(augmented, 0.0, c, h), steps, jnp.concatenate([y, d0.reshape(18, n)]))
     return ys[:6], ys[6:].reshape(3, 6, n)
 
 
@@ -67,7 +74,8 @@ def _solve(jac, b):
 
 
 def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, budget):
-    """Newton (jacobian=True) or chord steps on v1 for rows r1, r2 (3, N) and tof (N,).
+    """Newton (jacobian=True) or chord steps on v1 for rows r1, r2 (3, N) and tof (N,), in `steps` RK8
+    steps: a static number, or one traced count per lane (N,).
 
     lanes = (v (3, N), jac (N, 3, 3), v2 (3, N), miss (N,)); budget (N,): flights each lane may take.
     A lane flies until it meets tol_km (v is then the iterate flown, v2 its arrival velocity), goes
@@ -132,9 +140,10 @@ def _rows_shoot_jvp(acceleration, steps, tol_km, max_flights, primals, tangents)
     return (v1, v2, miss), (dv1, dy[3:] + jnp.einsum("jin,jn->in", d[:, 3:], dv1), jnp.zeros_like(miss))
 
 
-@partial(jax.jit, static_argnums=(0, 1, 2, 3))
+@partial(jax.jit, static_argnums=(0, 2, 3))
 def _round(acceleration, steps, tol_km, jacobian, r1, r2, tof, lanes, budget):
-    """`iterate` on a part given as (N, ...) arrays, in and out."""
+    """`iterate` on a part given as (N, ...) arrays, in and out; steps per lane (N,), traced, so that one
+    program serves every number of steps."""
     v, jac, v2, miss = lanes
     (v, jac, v2, miss), taken = iterate(acceleration, steps, tol_km, jacobian, r1.T, r2.T, tof,
                                         (v.T, jac, v2.T, miss), budget)
@@ -142,8 +151,10 @@ def _round(acceleration, steps, tol_km, jacobian, r1, r2, tof, lanes, budget):
 
 
 def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_guess, live):
-    """`rows_shoot` for (N, 3) NumPy arrays, lanes in `live` only, in parts and rounds: (v1, v2, miss)."""
+    """`rows_shoot` for (N, 3) NumPy arrays, lanes in `live` only, steps (N,) RK8 steps per lane, in parts
+    (of lanes with similar numbers of steps) and rounds: (v1, v2, miss)."""
     n = len(tof)
+    steps = np.asarray(steps, np.int32)
     size = min(PART_LANES, fine_bucket(n))
     lanes = [np.array(a, float) for a in (v_guess, np.broadcast_to(np.eye(3), (n, 3, 3)), np.full((n, 3), np.nan),
                                           np.full(n, np.inf))]
@@ -156,6 +167,7 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
         tasks = []
         for jacobian in (True, False):
             todo = np.flatnonzero(going & (chord != jacobian))
+            todo = todo[np.argsort(steps[todo], kind="stable")]
             if todo.size:
                 padded = pad_lanes(todo, -(-todo.size // size) * size)
                 tasks += [(jacobian, padded[i:i + size], min(size, todo.size - i)) for i in range(0, todo.size, size)]
@@ -165,8 +177,8 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
         def run(task):
             jacobian, part, _ = task
             budget = np.minimum(left[part], ROUND_FLIGHTS).astype(np.int32)
-            return jax.device_get(_round(acceleration, steps, tol_km, jacobian, r1[part], r2[part], tof[part],
-                                         [a[part] for a in lanes], budget))
+            return jax.device_get(_round(acceleration, steps[part], tol_km, jacobian, r1[part], r2[part],
+                                         tof[part], [a[part] for a in lanes], budget))
 
         for (_, part, real), (out, taken) in zip(tasks, on_threads(run, tasks)):
             part = part[:real]  # the padding cut
