@@ -170,7 +170,7 @@ def test_sharded_over_two_devices_gives_the_same_answer():
         lam = float(np.nanmax(np.linalg.norm(v - v_sh, axis=-1) / np.linalg.norm(v, axis=-1)))
         print(json.dumps({"x": two.x.tolist(), "dv": two.total_dv, "lambert": lam}))
     """ % (str(Path(__file__).parent), kw))
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
+    env = dict(os.environ, XLA_FLAGS=os.environ.get("XLA_FLAGS", "") + " --xla_force_host_platform_device_count=2")
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout.strip().splitlines()[-1])
