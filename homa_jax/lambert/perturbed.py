@@ -29,11 +29,10 @@ from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from ..dynamics.flight import fly
 from ..dynamics.forces import ForceModel, rows_acceleration
 from .izzo import lambert_izzo
-from .rows_shooting import rows_shoot, shoot_from_python
+from .rows_shooting import MAX_STEP_KM_S, rows_shoot, shoot_from_python
 
 OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (Status.OK, Status.NO_GUESS, Status.NOT_CONVERGED,
                                                             Status.NON_FINITE))
-MAX_NEWTON_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
 
 
 def _arrival(model, steps, r1, v1, t0, tof):
@@ -59,7 +58,7 @@ def _newton(model, steps, tol_km, max_iter, r1, r2, t0, tof, v1):
         res, jac, y = miss_and_jacobian(v)
         miss = norm(res)
         dv = -jnp.linalg.solve(jac, res)
-        dv = dv * jnp.minimum(1.0, MAX_NEWTON_STEP_KM_S / jnp.maximum(norm(dv), 1e-300))
+        dv = dv * jnp.minimum(1.0, MAX_STEP_KM_S / jnp.maximum(norm(dv), 1e-300))
         return jnp.where(miss > tol_km, v + dv, v), v, y, miss, it + 1
 
     _, v, y, miss, _ = lax.while_loop(cond, body, (v1, v1, jnp.zeros(6), jnp.inf, 0))
@@ -215,8 +214,8 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if rows_acceleration(model) is not None and not under_trace(r1, r2, tof, t0_s):
-        return _solve_rows_from_python(r1, r2, tof, t0_s, model, given_steps and int(steps), float(step_s), int(revs), bool(prograde),
-                                       branch == "right", float(tol_km), int(max_iter))
+        return _solve_rows_from_python(r1, r2, tof, t0_s, model, given_steps and int(steps), float(step_s), int(revs),
+                                       bool(prograde), branch == "right", float(tol_km), int(max_iter))
     return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
                       float(tol_km), int(max_iter))
 
