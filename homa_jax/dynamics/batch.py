@@ -44,7 +44,7 @@ from jaxtyping import ArrayLike, Float
 from .._array import f64
 from .._compiled import fine_bucket, on_threads, pad_lanes, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
-from .forces import ForceModel, rows_acceleration
+from .forces import ForceModel, rows_acceleration, rows_vector_field
 from .rk8 import rk8_step, rk8_step_unrolled
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
@@ -229,13 +229,7 @@ def _stopped_early(status, bad):
 def _components_field(model: ForceModel):
     """The vector field on the state as 6 rows (6, N) for models with `rows_acceleration`, else None."""
     acceleration = rows_acceleration(model)
-    if acceleration is None:
-        return None
-
-    def field(t, y):
-        return jnp.stack([y[3], y[4], y[5], *acceleration(y[0], y[1], y[2])])
-
-    return field
+    return None if acceleration is None else rows_vector_field(acceleration)
 
 
 @lru_cache(maxsize=64)

@@ -290,6 +290,13 @@ def rows_acceleration(model: ForceModel):
     return acceleration
 
 
+def rows_vector_field(acceleration):
+    """The vector field f(t, y) on state rows y (6, ...) for an acceleration from `rows_acceleration`."""
+    def field(t, y):
+        return jnp.stack([y[3], y[4], y[5], *acceleration(y[0], y[1], y[2])])
+    return field
+
+
 _TABLES = ("_field", "_rotation", "_bodies", "_tt0")
 _STATIC = tuple(f for f in ForceModel.__dataclass_fields__ if f != "epoch")
 

@@ -214,8 +214,9 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
     if isinstance(steps, bool) or not isinstance(steps, (int, np.integer)) or steps < 1:
         raise ValueError(f"steps must be a positive integer, got {steps!r}")
     if rows_acceleration(model) is not None and not under_trace(r1, r2, tof, t0_s):
-        return _solve_rows_from_python(r1, r2, tof, t0_s, model, given_steps and int(steps), float(step_s), int(revs),
-                                       bool(prograde), branch == "right", float(tol_km), int(max_iter))
+        return _solve_rows_from_python(r1, r2, tof, t0_s, model, None if given_steps is None else int(steps),
+                                       float(step_s), int(revs), bool(prograde), branch == "right", float(tol_km),
+                                       int(max_iter))
     return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
                       float(tol_km), int(max_iter))
 

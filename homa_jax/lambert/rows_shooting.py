@@ -21,17 +21,12 @@ import numpy as np
 from jax import lax
 
 from .._compiled import fine_bucket, on_threads, pad_lanes
+from ..dynamics.forces import rows_vector_field
 from ..dynamics.rk8 import rk8_step_unrolled
 
 MAX_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
 NEAR_KM = 1e-2
 PART_LANES, ROUND_FLIGHTS = 128, 4
-
-
-def _field(acceleration):
-    def field(t, y):
-        return jnp.concatenate([y[3:6], jnp.stack(acceleration(y[0], y[1], y[2]))])
-    return field
 
 
 def _steps(step, steps, y):
@@ -44,7 +39,7 @@ def _steps(step, steps, y):
 
 def flight(acceleration, steps, y, h):
     """The state rows y (6, N) after `steps` RK8 steps of h (N,)."""
-    field = _field(acceleration)
+    field = rows_vector_field(acceleration)
     return _steps(lambda y_: rk8_step_unrolled(field, 0.0, y_, h), steps, y)
 
 
