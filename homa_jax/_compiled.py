@@ -8,9 +8,11 @@ padded (`fine_bucket`), so that a new batch size reuses one of a few compiled pr
 """
 from __future__ import annotations
 
+import hashlib
 import os
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache, partial
+from pathlib import Path
 
 import jax
 import jax.extend.core
@@ -90,6 +92,39 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     leaves, tree = jax.tree_util.tree_flatten(out)
     cut = jax.device_put([np.asarray(y)[:n].reshape(batch + y.shape[1:]) for y in leaves])
     return jax.tree_util.tree_unflatten(tree, cut)
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    """A digest of this package's source and of the JAX that traces it: what a stored program depends on."""
+    h = hashlib.sha256(f"{jax.__version__} {jax.lib.__version__}".encode())
+    for path in sorted(Path(__file__).parent.rglob("*.py")):
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
+def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = None):
+    """jax.jit(fn) for arguments shaped as `specs` (jax.ShapeDtypeStruct), kept on disk when JAX's persistent
+    compilation cache is on: the traced and lowered program is serialized (jax.export) into that folder
+    (or `folder`), so that a later process skips tracing and lowering, and its XLA compilation is a cache
+    hit. `key` must name everything fn closes over; the package's source and JAX's version are added to it."""
+    folder = folder or jax.config.jax_compilation_cache_dir
+    if not folder:
+        return jax.jit(fn)
+    digest = hashlib.sha256(f"{key} {specs} {jax.default_backend()} {_code_digest()}".encode()).hexdigest()[:40]
+    path = Path(folder) / "homa_jax_programs" / f"{name}-{digest}.bin"
+    try:
+        exported = jax.export.deserialize(path.read_bytes())
+    except Exception:  # absent, unreadable or damaged: trace it again
+        exported = jax.export.export(jax.jit(fn))(*specs)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_suffix(f".{os.getpid()}.tmp")
+            tmp.write_bytes(exported.serialize())
+            tmp.replace(path)
+        except OSError:  # a read-only cache: run without storing
+            pass
+    return jax.jit(exported.call)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}

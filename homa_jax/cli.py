@@ -218,7 +218,7 @@ def cmd_orbit(args) -> int:
 
 
 def _enable_compilation_cache():
-    """Keep compiled XLA programs between runs of the command line (the optimiser compiles for ~1 minute)."""
+    """Keep compiled XLA programs, and the optimiser's traced ones, between runs of the command line."""
     import os
 
     import jax
@@ -227,7 +227,8 @@ def _enable_compilation_cache():
     try:
         Path(path).mkdir(parents=True, exist_ok=True)
         jax.config.update("jax_compilation_cache_dir", path)
-        jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+        # every program, the small ones too: loading one from disk is faster than compiling it again
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     except Exception:  # a read-only home: run without the cache
         pass
 

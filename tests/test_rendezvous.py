@@ -44,6 +44,31 @@ def test_small_problem_is_solved_and_verified():
     assert result.verification["position_error_km"] < 1e-3
 
 
+def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
+    # the optimiser's two programs live on disk beside the XLA cache, so that a later run does not trace them
+    from homa_jax._compiled import stored_program
+
+    traced = []
+
+    def program():  # a new function object each time, as in a new process (JAX caches traces per function)
+        def f(x, k):
+            traced.append(k)
+            return jnp.sin(x) * k
+        return f
+
+    specs = (jax.ShapeDtypeStruct((3,), jnp.float64), jax.ShapeDtypeStruct((), jnp.int64))
+    x, k = jnp.array([0.1, 0.2, 0.3]), jnp.asarray(2, jnp.int64)
+    first = stored_program(program(), "sine", "key one", *specs, folder=tmp_path)(x, k)
+    again = stored_program(program(), "sine", "key one", *specs, folder=tmp_path)(x, k)
+    assert len(traced) == 1 and np.array_equal(first, again)
+    np.testing.assert_allclose(first, 2 * np.sin([0.1, 0.2, 0.3]), rtol=1e-15)
+    (stored,) = (tmp_path / "homa_jax_programs").iterdir()
+    stored.write_bytes(stored.read_bytes()[:100])
+    assert np.array_equal(stored_program(program(), "sine", "key one", *specs, folder=tmp_path)(x, k), first)
+    stored_program(program(), "sine", "key two", *specs, folder=tmp_path)
+    assert len(traced) == 3 and len(list((tmp_path / "homa_jax_programs").iterdir())) == 2
+
+
 def test_verify_plan_rejects_a_wrong_plan():
     problem = small_problem()
     lo, hi = problem.bounds()

@@ -227,6 +227,10 @@ class PlanEvaluation(NamedTuple):
     converged: jax.Array | None = None
 
 
+# by name in a program stored with jax.export (the optimiser's refinement returns plans)
+jax.export.register_namedtuple_serialization(PlanEvaluation, serialized_name="homa_jax.PlanEvaluation")
+
+
 def final_arc_groups(max_revs: int) -> list:
     """The options of the final Lambert arc, one group per solver: [(revs, right branch, prograde)] with one
     entry per option in each, zero revolutions first, then every multi-revolution option (a single compiled

@@ -13,6 +13,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
@@ -93,17 +94,40 @@ def _load_checkpoint(path: Path, identity: dict, name: str):
 def _compiled(problem, population, refine_top, devices, memetic_steps):
     """The jitted pieces of a run, built once per (problem, sizes, devices): later runs in the same
     process (a resume, a benchmark's second run, tests) reuse their compiled programs. Two programs hold
-    the problem: the population's fitness (the first population and every generation) and `polish`
-    (gradient refinement of refine_top candidates, then their plans); the rest is bookkeeping."""
+    the problem: the fitness of half the population (the first population and every generation) and the
+    refinement of half the elite (`refine_top` candidates refined by gradients, then their plans); the
+    rest is bookkeeping. On one device both are kept on disk beside the XLA cache (`stored_program`)."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
     def fit_refine(xi):  # the stiffer fitness for the gradients, and the plan on the search's own scale
         stiff, plan = evaluate_plan_weights(problem, xi, (REFINE_PENALTY_WEIGHT, problem.penalty_weight))
         return stiff.fitness, plan
 
+    def polish_program(x, steps):
+        """Refined candidates and their plans, with fitness on the search's own (softer) penalty scale."""
+        xr, _, plans = refine(fit_refine, x, lo, hi, steps, has_aux=True)
+        return xr, plans
+
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
     sh_state = DEState(sh_mat, sh_vec, sh_rep, sh_rep)
-    population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
+    # XLA runs a CPU program on one core: the population (on one device) and the elite go in halves
+    # side by side, the elite so on any number of devices, so that results agree on 1 or N of them
+    halves_of = lambda n: 2 if n % 2 == 0 else 1
+    pop_parts, elite_parts = halves_of(population), halves_of(refine_top)
+    if len(devices) == 1:  # the two programs that hold the problem, kept on disk with the XLA cache
+        key, spec = repr(replace(problem, name="")), partial(jax.ShapeDtypeStruct, dtype=jnp.float64)
+        fitness_part = stored_program(partial(fitness, problem), "fitness", key,
+                                      spec((population // pop_parts, len(lo))))
+        polish_part = stored_program(polish_program, "polish", key, spec((refine_top // elite_parts, len(lo))),
+                                     jax.ShapeDtypeStruct((), jnp.int64))
+
+        def population_fitness(pop):
+            return jnp.concatenate(on_threads(lambda p: fitness_part(p).block_until_ready(),
+                                              jnp.split(pop, pop_parts)))
+    else:
+        population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
+        polish_part = jax.jit(polish_program)
+    join = jax.jit(lambda parts: jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts))
     sample = jax.jit(lambda key: de_sample(key, lo, hi, population), out_shardings=(sh_mat, sh_rep))
     propose = jax.jit(lambda state: de_propose(state, lo, hi), out_shardings=(sh_mat, sh_rep))
     select = jax.jit(de_select, out_shardings=sh_state)
@@ -120,16 +144,13 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
             state = select(state, trial, population_fitness(trial), key)
         return state
 
-    @jax.jit
-    def polish(x, steps):
-        """Refined candidates and their plans, with fitness on the search's own (softer) penalty scale."""
-        xr, _, plans = refine(fit_refine, x, lo, hi, steps, has_aux=True)
-        return xr, plans
-
     def polish_on_one_device(x, steps):
         # the elite is small: refining it on the first device alone runs the same compiled program
         # whatever the number of devices, so that results agree to the last bit on 1 or N devices
-        xr, plans = polish(jax.device_put(x, devices[0]), steps)
+        steps = jnp.asarray(steps, jnp.int64)
+        parts = on_threads(lambda part: jax.block_until_ready(polish_part(part, steps)),
+                           jnp.split(jax.device_put(x, devices[0]), elite_parts))
+        xr, plans = join(parts)
         return jax.device_put(xr, sh_rep), jax.device_put(plans, sh_rep)
 
     @jax.jit
@@ -201,7 +222,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         state = shard(state)
     else:
         if progress:
-            print("compiling the search (about a minute the first time; compiled programs are cached for later "
+            print("compiling the search (about half a minute the first time; compiled programs are cached for later "
                   "runs)...", file=sys.stderr, flush=True)
         state = init(jax.random.key(seed))
         evaluations = population
