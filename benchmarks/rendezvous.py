@@ -1,20 +1,20 @@
 """Benchmark: the HOMA Table 1 rendezvous, homa_jax against pykep + pygmo on the same formulation.
 
-Run: python benchmarks/rendezvous.py [--pygmo-evals N]   or   python benchmarks/rendezvous.py --seeds N
+Run: python benchmarks/rendezvous.py [--vs-pygmo S]   or   python benchmarks/rendezvous.py --seeds N
+--vs-pygmo S (the default, S = 3): for seeds 0..S-1, homa_jax's default run (`homa rendezvous`'s settings;
+the first seed compiles, with no persistent cache), then pygmo's SADE (pop 60) on the same decision vector
+and penalised fitness written with pykep's `propagate_lagrangian` and `lambert_problem` (radius >= r_min
+along every arc, as homa_jax's), in a subprocess (pykep can abort at exit): once for the wall time of
+homa_jax's first run, compilation included, and homa_jax once more at pygmo's evaluation count. Prints
+best / median / worst total delta-v and feasibility, and how much sooner homa_jax reached pygmo's best.
 --seeds N: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed quality).
-Reports homa_jax's total delta-v (feasibility verified independently), the time to reach it after
-compilation (the run is made twice with the persistent compilation cache; the second is timed),
-population evaluation throughput (plans/s), gradient cost over forward cost, and pygmo's SADE on the
-same decision vector and fitness written with pykep's `propagate_lagrangian` and `lambert_problem`,
-run in a subprocess (pykep can abort at exit) on the same evaluation budget, with the time at which it
-first reaches homa_jax's result. Rough estimates for this transfer: 4.8-5.2 km/s.
+Rough estimates for this transfer: 4.8-5.2 km/s.
 """
 import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
 
 import json
 import os
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -22,8 +22,8 @@ import numpy as np
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def pygmo_child(budget: int, target_dv: float):
-    """SADE (pop 60) on the same problem, fitness in NumPy with pykep."""
+def pygmo_child(seconds: float, seed: int):
+    """SADE (pop 60) on the same problem, fitness in NumPy with pykep, for `seconds` of wall time."""
     import pygmo as pg
     import pykep as pk
 
@@ -39,7 +39,8 @@ def pygmo_child(budget: int, target_dv: float):
         r, v = pk.propagate_lagrangian(rv=[x[:3], x[3:]], tof=dt, mu=mu)
         return np.concatenate([r, v])
 
-    def perigee(x, dt):
+    def lowest_radius(x, dt, end):
+        """The lowest radius along the conic arc from state x for dt seconds to position `end`."""
         r, v = x[:3], x[3:]
         rn = np.linalg.norm(r)
         energy = v @ v / 2 - mu / rn
@@ -54,16 +55,17 @@ def pygmo_child(budget: int, target_dv: float):
             passes = (np.mod(-M, 2 * np.pi) / nn <= dt) or dt >= 2 * np.pi / nn
         else:
             passes = r @ v < 0
-        return rp, passes
+        return rp if passes else min(rn, np.linalg.norm(end))
 
-    def fitness(x):
+    def parts(x):
+        """(total dv, impulse-limit excess, km below r_min on the worst arc) of the cheapest final arc."""
         tf = x[0] * problem.horizon_s
         wts = x[1 : n + 1]
         times = np.cumsum(tf * wts / wts.sum())
         u = x[n + 1 :].reshape(n - 2, 3)
         u = u / np.maximum(1.0, np.linalg.norm(u, axis=1, keepdims=True)) * vmax
         s = prop(xc0, times[0])
-        total, pen_r = 0.0, 0.0
+        total, short = 0.0, 0.0
         for k in range(n - 2):
             r, v = s[:3], s[3:]
             ur = r / np.linalg.norm(r)
@@ -74,22 +76,26 @@ def pygmo_child(budget: int, target_dv: float):
             s[3:] += dv
             total += np.linalg.norm(dv)
             dt = times[k + 1] - times[k]
-            rp, passes = perigee(s, dt)
-            if passes:
-                pen_r = max(pen_r, max(0.0, problem.r_min_km - rp))
-            s = prop(s, dt)
+            end = prop(s, dt)
+            short = max(short, problem.r_min_km - lowest_radius(s, dt, end[:3]))
+            s = end
         tgt = prop(xt0, times[-1])
         tof = times[-1] - times[-2]
-        best = 1e3
+        best, best_parts = np.inf, (np.inf, np.inf, np.inf)
         for cw in (False, True):
             lp = pk.lambert_problem(r0=s[:3], r1=tgt[:3], tof=tof, mu=mu, cw=cw, multi_revs=problem.max_revs)
             for v1, v2 in zip(lp.v0, lp.v1):
                 d1, d2 = np.linalg.norm(np.asarray(v1) - s[3:]), np.linalg.norm(tgt[3:] - np.asarray(v2))
-                rp, passes = perigee(np.concatenate([s[:3], v1]), tof)
-                pr = max(0.0, problem.r_min_km - rp) if passes else 0.0
-                cost = d1 + d2 + w * (max(0, d1 - vmax) + max(0, d2 - vmax) + pr / 1000.0)
-                best = min(best, cost)
-        return total + best + w * pen_r / 1000.0
+                arc_short = max(short, problem.r_min_km - lowest_radius(np.concatenate([s[:3], v1]), tof, tgt[:3]))
+                excess = max(0, d1 - vmax) + max(0, d2 - vmax)
+                cost = d1 + d2 + w * (excess + max(0.0, arc_short) / 1000.0)
+                if cost < best:
+                    best, best_parts = cost, (total + d1 + d2, excess, max(0.0, arc_short))
+        return best_parts
+
+    def fitness(x):
+        total, excess, short = parts(x)
+        return min(total + w * (excess + short / 1000.0), 1e3)
 
     class Udp:
         def fitness(self, x):
@@ -99,54 +105,100 @@ def pygmo_child(budget: int, target_dv: float):
             return (lo.tolist(), hi.tolist())
 
     t0 = time.perf_counter()
-    pop = pg.population(pg.problem(Udp()), size=60, seed=0)
-    algo = pg.algorithm(pg.sade(gen=50, seed=0))
-    evals, reached = 60, None
-    t_eval = time.perf_counter()
-    for _ in range(3):
-        fitness(pop.champion_x)
-    t_eval = (time.perf_counter() - t_eval) / 3
-    while evals < budget:
+    pop = pg.population(pg.problem(Udp()), size=60, seed=seed)
+    algo = pg.algorithm(pg.sade(gen=10, seed=seed))
+    evals, history = 60, []
+    while time.perf_counter() - t0 < seconds:
         pop = algo.evolve(pop)
-        evals += 50 * 60
-        if reached is None and pop.champion_f[0] <= target_dv:
-            reached = time.perf_counter() - t0
-    print(json.dumps({"best": float(pop.champion_f[0]), "evals": evals, "seconds": time.perf_counter() - t0,
-                      "reached_s": reached, "eval_us": t_eval * 1e6}))
+        evals += 10 * 60
+        history.append((time.perf_counter() - t0, float(pop.champion_f[0])))
+    total, excess, short = parts(np.asarray(pop.champion_x))
+    print(json.dumps({"best": float(pop.champion_f[0]), "total_dv": total, "feasible": bool(excess == 0 and short == 0),
+                      "evals": evals, "seconds": time.perf_counter() - t0, "history": history}))
 
 
-def homa_side():
+def evaluation_rates(problem, population):
+    """Plans/s of one vmapped, jitted population fitness, and value+gradient time over forward time."""
     import jax
     import jax.numpy as jnp
 
-    jax.config.update("jax_compilation_cache_dir", os.path.join(tempfile.gettempdir(), "homa_bench_cache"))
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
-    import homa_jax as hj
     from homa_jax.optimize import evaluate_plan, fitness
+    from _common import best_of
+
+    lo, hi = (np.asarray(b) for b in problem.bounds())
+    x = jnp.asarray(np.random.default_rng(0).uniform(lo, hi, (population, problem.dimension)))
+    f = jax.jit(lambda x: fitness(problem, x))
+    g = jax.jit(jax.vmap(jax.value_and_grad(lambda xi: evaluate_plan(problem, xi).fitness)))
+    jax.block_until_ready((f(x), g(x)))
+    t_f, t_g = best_of(lambda: jax.block_until_ready(f(x))), best_of(lambda: jax.block_until_ready(g(x)))
+    return population / t_f, t_g / t_f
+
+
+def settings_for(evaluations: int) -> dict:
+    """homa_jax settings (population 1024, 16 refined) whose evaluation count is at most `evaluations`."""
+    kw = dict(population=1024, refine_top=16, memetic_steps=20, refine_steps=200, chunk=20)
+    def count(g):
+        chunks = -(-g // kw["chunk"])
+        return (kw["population"] * (1 + g) + chunks * (kw["memetic_steps"] + 2) * kw["refine_top"]
+                + (kw["refine_steps"] + 2) * kw["refine_top"])
+    g = max(1, max((g for g in range(1, 2000) if count(g) <= evaluations), default=1))
+    return dict(kw, generations=g)
+
+
+def reached_after(history, value):
+    """Seconds until the best of a run's history [(.., best, seconds)] first reached `value`, or None."""
+    return next((t for *_, best, t in history if best <= value + 1e-12), None)
+
+
+def vs_pygmo(n_seeds: int):
+    import homa_jax as hj
+    from _common import child_json
     from homa_jax.optimize.scenario import load_scenario
 
     problem, opt = load_scenario(None)
-    kw = dict(population=opt["population"], generations=opt["generations"], seed=0, refine_top=opt["refine_top"],
-              refine_steps=opt["refine_steps"], progress=False)
-    first = time.perf_counter()
-    hj.optimize.rendezvous(problem, **kw)
-    first = time.perf_counter() - first
-    result = hj.optimize.rendezvous(problem, **kw)  # compiled programs now come from the cache
+    rows = []
+    for seed in range(n_seeds):
+        t = time.perf_counter()
+        result = hj.optimize.rendezvous(problem, **{**opt, "seed": seed}, progress=False)
+        rows.append(dict(seed=seed, homa=result, wall=time.perf_counter() - t))
+        print(f"homa_jax seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, "
+              f"{rows[-1]['wall']:.1f} s", flush=True)
+    budget = rows[0]["wall"]  # the first run's wall time, its compilation included
+    for row in rows:
+        row["pygmo"] = pg = child_json(__file__, "--pygmo-child", budget, row["seed"])
+        if "error" in pg:
+            raise SystemExit(f"pygmo side failed: {pg['error']}")
+        print(f"pygmo seed {row['seed']}: {pg['total_dv']:.4f} km/s, feasible {pg['feasible']}, {pg['evals']:,} "
+              f"evaluations in {pg['seconds']:.1f} s", flush=True)
+        small = hj.optimize.rendezvous(problem, **settings_for(pg["evals"]), seed=row["seed"], progress=False)
+        row["homa_equal_evals"] = small
+        print(f"homa_jax at {small.evaluations:,} evaluations: {small.total_dv:.4f} km/s, feasible {small.feasible}",
+              flush=True)
+        hist = [(b, t) for t, b in pg["history"]]
+        row["pygmo_reached_s"] = reached_after(hist, pg["best"])
+        row["homa_reached_s"] = reached_after(row["homa"].history, pg["total_dv"]) if pg["feasible"] else None
 
-    lo, hi = (np.asarray(b) for b in problem.bounds())
-    x = jnp.asarray(np.random.default_rng(0).uniform(lo, hi, (opt["population"], problem.dimension)))
-    f = jax.jit(lambda x: fitness(problem, x))
-    g = jax.jit(jax.vmap(jax.value_and_grad(lambda xi: evaluate_plan(problem, xi).fitness)))
-    def best(fn, *a, k=5):
-        jax.block_until_ready(fn(*a))
-        ts = []
-        for _ in range(k):
-            t = time.perf_counter()
-            jax.block_until_ready(fn(*a))
-            ts.append(time.perf_counter() - t)
-        return min(ts)
-    t_f, t_g = best(f, x), best(g, x)
-    return result, first, opt["population"] / t_f, t_g / t_f
+    def cell(dv, feasible):
+        return f"{dv:.3f}" + ("" if feasible else " (infeasible)")
+    print(f"\n| seed | homa_jax, defaults | wall (s) | pygmo SADE + pykep, same wall | its evaluations | homa_jax at "
+          f"pygmo's evaluations | homa_jax reached pygmo's best after (s) | pygmo reached it after (s) | sooner |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r in rows:
+        h, pg, small = r["homa"], r["pygmo"], r["homa_equal_evals"]
+        ratio = (f"{r['pygmo_reached_s'] / r['homa_reached_s']:.1f}x"
+                 if r["homa_reached_s"] and r["pygmo_reached_s"] else "-")
+        homa_reached = f"{r['homa_reached_s']:.1f}" if r["homa_reached_s"] is not None else "-"
+        pygmo_reached = f"{r['pygmo_reached_s']:.1f}" if r["pygmo_reached_s"] is not None else "-"
+        print(f"| {r['seed']} | {cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | {cell(pg['total_dv'], pg['feasible'])} | "
+              f"{pg['evals']:,} | {cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | {homa_reached} | "
+              f"{pygmo_reached} | {ratio} |")
+    for name, values in (("homa_jax, defaults", [r["homa"].total_dv for r in rows]),
+                         ("pygmo, same wall", [r["pygmo"]["total_dv"] for r in rows]),
+                         ("homa_jax, pygmo's evaluations", [r["homa_equal_evals"].total_dv for r in rows])):
+        print(f"{name}: best {min(values):.3f}, median {np.median(values):.3f}, worst {max(values):.3f} km/s")
+    rate, grad = evaluation_rates(problem, opt["population"])
+    print(f"homa_jax population fitness: {rate:,.0f} plans/s in one call of {opt['population']} (one core); "
+          f"value and gradient {grad:.2f}x the forward evaluation")
 
 
 def seed_table(n_seeds: int):
@@ -170,34 +222,16 @@ def seed_table(n_seeds: int):
 
 def main():
     if "--pygmo-child" in sys.argv:
-        pygmo_child(int(sys.argv[sys.argv.index("--pygmo-child") + 1]), float(sys.argv[-1]))
+        i = sys.argv.index("--pygmo-child")
+        pygmo_child(float(sys.argv[i + 1]), int(sys.argv[i + 2]))
         return
-    from _common import child_json, machine
+    from _common import machine
 
     print(f"machine: {machine()}")
     if "--seeds" in sys.argv:
         seed_table(int(sys.argv[sys.argv.index("--seeds") + 1]))
-        return
-    result, first, rate, grad_ratio = homa_side()
-    budget = result.evaluations
-    if "--pygmo-evals" in sys.argv:
-        budget = int(sys.argv[sys.argv.index("--pygmo-evals") + 1])
-    pg_out = child_json(__file__, "--pygmo-child", budget, result.total_dv)
-    v = result.verification
-    print(f"\nhoma_jax: total dv {result.total_dv:.4f} km/s, feasible {result.feasible} (miss {v['position_error_km']*1e3:.2g} m, "
-          f"max impulse {v['max_impulse_km_s']:.6f} km/s, min radius {v['min_radius_km']:.1f} km at t = {v['min_radius_t_s']:.0f} s)")
-    print(f"          {result.evaluations:,} evaluations in {result.seconds:.1f} s after compilation "
-          f"(first run with compilation {first:.1f} s); rough estimates 4.8-5.2 km/s")
-    print(f"          population evaluation {rate:,.0f} plans/s; value+gradient over forward {grad_ratio:.2f}x")
-    if "best" in pg_out:
-        reached = pg_out["reached_s"]
-        print(f"pygmo SADE + pykep: best {pg_out['best']:.4f} km/s after {pg_out['evals']:,} evaluations in "
-              f"{pg_out['seconds']:.1f} s ({pg_out['eval_us']:.0f} us per evaluation); "
-              + (f"reached homa_jax's {result.total_dv:.4f} at {reached:.1f} s: homa_jax {reached / result.seconds:.1f}x sooner"
-                 if reached is not None else
-                 f"never reached {result.total_dv:.4f}: homa_jax at least {pg_out['seconds'] / result.seconds:.1f}x sooner"))
     else:
-        print(f"pygmo side failed: {pg_out}")
+        vs_pygmo(int(sys.argv[sys.argv.index("--vs-pygmo") + 1]) if "--vs-pygmo" in sys.argv else 3)
 
 
 if __name__ == "__main__":
