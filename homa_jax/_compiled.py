@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+from importlib import metadata
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache, partial
 from pathlib import Path
@@ -96,8 +97,13 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
 
 @lru_cache(maxsize=1)
 def _code_digest() -> str:
-    """A digest of this package's source and of the JAX that traces it: what a stored program depends on."""
-    h = hashlib.sha256(f"{jax.__version__} {jax.lib.__version__}".encode())
+    """A digest of this package's source and of the libraries traced with it: what a stored program depends on."""
+    h = hashlib.sha256()
+    for name in ("jax", "jaxlib", "optax", "diffrax", "equinox"):
+        try:
+            h.update(f"{name} {metadata.version(name)}".encode())
+        except metadata.PackageNotFoundError:
+            pass
     for path in sorted(Path(__file__).parent.rglob("*.py")):
         h.update(path.read_bytes())
     return h.hexdigest()
@@ -107,7 +113,8 @@ def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = 
     """jax.jit(fn) for arguments shaped as `specs` (jax.ShapeDtypeStruct), kept on disk when JAX's persistent
     compilation cache is on: the traced and lowered program is serialized (jax.export) into that folder
     (or `folder`), so that a later process skips tracing and lowering, and its XLA compilation is a cache
-    hit. `key` must name everything fn closes over; the package's source and JAX's version are added to it."""
+    hit. `key` must name everything fn closes over; the package's source and the versions of JAX, optax,
+    diffrax and equinox are added to it."""
     folder = folder or jax.config.jax_compilation_cache_dir
     if not folder:
         return jax.jit(fn)

@@ -184,10 +184,11 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     """Optimise an N-impulse rendezvous.
 
     Differential evolution over the whole population (vmapped, jitted, `chunk` generations per call,
-    sharded over `devices` along the population axis). After every chunk the `refine_top` best candidates
-    take `memetic_steps` Adam steps on the penalised total delta-v through the implicit Lambert gradients
-    and go back into the population when better (a memetic search: gradients sharpen the elite, evolution
-    keeps exploring). At the end the `refine_top` best distinct candidates are refined for `refine_steps`
+    sharded over `devices` along the population axis; on one device its halves run side by side on two
+    threads, as do the elite's refinements, since XLA runs a CPU program on one core). After every chunk
+    the `refine_top` best candidates take `memetic_steps` Adam steps on the penalised total delta-v
+    through the implicit Lambert gradients and go back into the population when better (a memetic search:
+    gradients sharpen the elite, evolution keeps exploring). At the end the `refine_top` best distinct candidates are refined for `refine_steps`
     and the cheapest plan that passes independent verification is returned. For a problem whose dynamics
     is a `ForceModel`, these two-body plans start the perturbed stage: `model_steps` Adam steps on the
     same decision vector with every arc flown in the model and the final arc shot to the target there
@@ -195,7 +196,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     comes with a RuntimeWarning.
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
-    `chunk` generations and on Ctrl-C; `resume=True` continues from it."""
+    `chunk` generations and on Ctrl-C; `resume=True` continues from it. With JAX's persistent compilation
+    cache on (the CLI turns it on), the traced programs are kept there too, so a later process with the same
+    problem and sizes neither traces nor compiles them."""
     if population < MIN_POPULATION:
         raise ValueError(f"population must be at least {MIN_POPULATION} (each mutation draws from the best 10 %, "
                          f"at least two candidates), got {population}; the Table 1 default is 4096")
