@@ -156,13 +156,7 @@ def vs_pygmo(n_seeds: int):
     from homa_jax.optimize.scenario import load_scenario
 
     problem, opt = load_scenario(None)
-    rows = []
-    for seed in range(n_seeds):
-        t = time.perf_counter()
-        result = hj.optimize.rendezvous(problem, **{**opt, "seed": seed}, progress=False)
-        rows.append(dict(seed=seed, homa=result, wall=time.perf_counter() - t))
-        print(f"homa_jax seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, "
-              f"{rows[-1]['wall']:.1f} s", flush=True)
+    rows = [dict(seed=seed, homa=result, wall=wall) for seed, (result, wall) in enumerate(default_runs(n_seeds))]
     budget = rows[0]["wall"]  # the first run's wall time, its compilation included
     for row in rows:
         row["pygmo"] = pg = child_json(__file__, "--pygmo-child", budget, row["seed"])
@@ -178,8 +172,6 @@ def vs_pygmo(n_seeds: int):
         row["pygmo_reached_s"] = reached_after(hist, pg["best"])
         row["homa_reached_s"] = reached_after(row["homa"].history, pg["total_dv"]) if pg["feasible"] else None
 
-    def cell(dv, feasible):
-        return f"{dv:.3f}" + ("" if feasible else " (infeasible)")
     print(f"\n| seed | homa_jax, defaults | wall (s) | pygmo SADE + pykep, same wall | its evaluations | homa_jax at "
           f"pygmo's evaluations | homa_jax reached pygmo's best after (s) | pygmo reached it after (s) | sooner |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
@@ -189,8 +181,8 @@ def vs_pygmo(n_seeds: int):
                  if r["homa_reached_s"] and r["pygmo_reached_s"] else "-")
         homa_reached = f"{r['homa_reached_s']:.1f}" if r["homa_reached_s"] is not None else "-"
         pygmo_reached = f"{r['pygmo_reached_s']:.1f}" if r["pygmo_reached_s"] is not None else "-"
-        print(f"| {r['seed']} | {cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | {cell(pg['total_dv'], pg['feasible'])} | "
-              f"{pg['evals']:,} | {cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | {homa_reached} | "
+        print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | {dv_cell(pg['total_dv'], pg['feasible'])} | "
+              f"{pg['evals']:,} | {dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | {homa_reached} | "
               f"{pygmo_reached} | {ratio} |")
     for name, values in (("homa_jax, defaults", [r["homa"].total_dv for r in rows]),
                          ("pygmo, same wall", [r["pygmo"]["total_dv"] for r in rows]),
@@ -201,22 +193,34 @@ def vs_pygmo(n_seeds: int):
           f"value and gradient {grad:.2f}x the forward evaluation")
 
 
-def seed_table(n_seeds: int):
-    """The default Table 1 run (`homa rendezvous`'s settings) for seeds 0..n_seeds-1 in one process: total
-    delta-v, feasibility and seconds of each (the first includes compilation), then best / median / worst."""
+def dv_cell(dv, feasible) -> str:
+    return f"{dv:.3f}" + ("" if feasible else " (infeasible)")
+
+
+def default_runs(n_seeds: int) -> list:
+    """The default Table 1 run (`homa rendezvous`'s settings) for seeds 0..n_seeds-1 in one process (the first
+    compiles): [(result, wall seconds)], each printed as it ends."""
     import homa_jax as hj
     from homa_jax.optimize.scenario import load_scenario
 
     problem, opt = load_scenario(None)
-    rows = []
+    runs = []
     for seed in range(n_seeds):
+        t = time.perf_counter()
         result = hj.optimize.rendezvous(problem, **{**opt, "seed": seed}, progress=False)
-        rows.append((seed, result.total_dv, result.feasible, result.seconds))
-        print(f"seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, {result.seconds:.1f} s", flush=True)
-    dv = np.array([r[1] for r in rows])
-    print(f"\n| seed | {' | '.join(str(r[0]) for r in rows)} | best | median | worst |")
-    print(f"|---|{'---:|' * (len(rows) + 3)}")
-    print(f"| total delta-v, km/s | {' | '.join(f'{r[1]:.3f}' + ('' if r[2] else ' (infeasible)') for r in rows)} | "
+        runs.append((result, time.perf_counter() - t))
+        print(f"seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, {result.seconds:.1f} s "
+              f"({runs[-1][1]:.1f} s with verification)", flush=True)
+    return runs
+
+
+def seed_table(n_seeds: int):
+    """`default_runs` as a table: total delta-v and feasibility of each seed, then best / median / worst."""
+    results = [result for result, _ in default_runs(n_seeds)]
+    dv = np.array([r.total_dv for r in results])
+    print(f"\n| seed | {' | '.join(str(k) for k in range(n_seeds))} | best | median | worst |")
+    print(f"|---|{'---:|' * (n_seeds + 3)}")
+    print(f"| total delta-v, km/s | {' | '.join(dv_cell(r.total_dv, r.feasible) for r in results)} | "
           f"{dv.min():.3f} | {np.median(dv):.3f} | {dv.max():.3f} |")
 
 

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import hashlib
 import os
-from importlib import metadata
 from concurrent.futures import ThreadPoolExecutor
 from functools import lru_cache, partial
+from importlib import metadata
 from pathlib import Path
 
 import jax

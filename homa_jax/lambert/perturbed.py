@@ -219,4 +219,3 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
                                        int(max_iter))
     return _solve_jit(r1, r2, tof, t0_s, model, int(steps), int(revs), bool(prograde), branch == "right",
                       float(tol_km), int(max_iter))
-
