@@ -44,6 +44,24 @@ def test_small_problem_is_solved_and_verified():
     assert result.verification["position_error_km"] < 1e-3
 
 
+def test_slsqp_takes_the_refined_plan_to_a_stationary_point_of_the_total_dv():
+    # Adam on the penalised delta-v stops short of the optimum; SLSQP on the delta-v itself (no limit binds in
+    # this easy problem) ends where its gradient, by central differences of the evaluated plan, vanishes
+    problem = small_problem()
+
+    def gradient_norm(x, h=1e-7):
+        steps = h * np.eye(len(x))
+        return np.linalg.norm([(float(evaluate(problem, x + e).total_dv) - float(evaluate(problem, x - e).total_dv))
+                               / (2 * h) for e in steps])
+
+    kw = dict(generations=40, seed=1, refine_steps=300, **SMALL_RUN)
+    adam = rendezvous(problem, slsqp_starts=0, **kw)
+    polished = rendezvous(problem, **kw)
+    assert polished.feasible and polished.total_dv < adam.total_dv - 1e-4
+    assert gradient_norm(np.asarray(adam.x)) > 1e-3
+    assert gradient_norm(np.asarray(polished.x)) < 1e-4
+
+
 def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
     # the optimiser's two programs live on disk beside the XLA cache, so that a later run does not trace them
     from homa_jax._compiled import stored_program

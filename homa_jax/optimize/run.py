@@ -17,6 +17,7 @@ from .._compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
+from .local import GRADIENT_ROWS, gradient_weights, slsqp
 from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
 from .refine import refine
@@ -38,6 +39,7 @@ class SearchSettings:
     memetic_steps: int = 100   # Adam steps on the elite after every chunk
     chunk: int = 20            # generations per compiled call (and per checkpoint)
     model_steps: int = 20      # Adam steps of the stage in the force model
+    slsqp_starts: int = 4      # cheapest refined candidates polished by SLSQP with the limits as constraints
 
 
 SEARCH_DEFAULTS = SearchSettings()
@@ -99,14 +101,19 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     rest is bookkeeping. On one device both are kept on disk beside the XLA cache (`stored_program`)."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
-    def fit_refine(xi):  # the stiffer fitness for the gradients, and the plan on the search's own scale
+    def fit_refine(xi, weights):
+        """weights . (stiffer fitness, its total delta-v, final burns, radius violation): what is differentiated
+        (the fitness alone for Adam, one quantity a lane for SLSQP); the plan on the search's own scale."""
         stiff, plan = evaluate_plan_weights(problem, xi, (REFINE_PENALTY_WEIGHT, problem.penalty_weight))
-        return stiff.fitness, plan
+        values = jnp.stack([stiff.fitness, stiff.total_dv, stiff.dv_norm[-2], stiff.dv_norm[-1],
+                            stiff.radius_violation / 1000.0])
+        return weights @ values, (plan, values)
 
-    def polish_program(x, steps):
-        """Refined candidates and their plans, with fitness on the search's own (softer) penalty scale."""
-        xr, _, plans = refine(fit_refine, x, lo, hi, steps, has_aux=True)
-        return xr, plans
+    def polish_program(x, steps, weights):
+        """Refined candidates, their plans (fitness on the search's own, softer penalty scale), and the
+        values of `local.GRADIENT_ROWS` and the weighted gradient at each."""
+        xr, _, (plans, values), gradient = refine(fit_refine, x, lo, hi, steps, has_aux=True, lane_args=(weights,))
+        return xr, plans, values, gradient
 
     sh_vec, sh_mat, sh_rep = _population_sharding(devices)
     sh_state = DEState(sh_mat, sh_vec, sh_rep, sh_rep)
@@ -114,12 +121,14 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     # side by side, the elite so on any number of devices, so that results agree on 1 or N of them
     halves_of = lambda n: 2 if n % 2 == 0 else 1
     pop_parts, elite_parts = halves_of(population), halves_of(refine_top)
+    part = refine_top // elite_parts
+    fitness_only = jnp.zeros((part, len(GRADIENT_ROWS))).at[:, 0].set(1.0)
     if len(devices) == 1:  # the two programs that hold the problem, kept on disk with the XLA cache
         key, spec = repr(replace(problem, name="")), partial(jax.ShapeDtypeStruct, dtype=jnp.float64)
         fitness_part = stored_program(partial(fitness, problem), "fitness", key,
                                       spec((population // pop_parts, len(lo))))
-        polish_part = stored_program(polish_program, "polish", key, spec((refine_top // elite_parts, len(lo))),
-                                     jax.ShapeDtypeStruct((), jnp.int64))
+        polish_part = stored_program(polish_program, "polish", key, spec((part, len(lo))),
+                                     jax.ShapeDtypeStruct((), jnp.int64), spec((part, len(GRADIENT_ROWS))))
 
         def population_fitness(pop):
             return jnp.concatenate(on_threads(lambda p: fitness_part(p).block_until_ready(),
@@ -148,10 +157,24 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         # the elite is small: refining it on the first device alone runs the same compiled program
         # whatever the number of devices, so that results agree to the last bit on 1 or N devices
         steps = jnp.asarray(steps, jnp.int64)
-        parts = on_threads(lambda part: jax.block_until_ready(polish_part(part, steps)),
+        parts = on_threads(lambda xp: jax.block_until_ready(polish_part(xp, steps, fitness_only)[:2]),
                            jnp.split(jax.device_put(x, devices[0]), elite_parts))
         xr, plans = join(parts)
         return jax.device_put(xr, sh_rep), jax.device_put(plans, sh_rep)
+
+    rows = gradient_weights(max(part, 4))
+    no_steps = jnp.asarray(0, jnp.int64)
+
+    def values_and_gradients(x):
+        """`local.GRADIENT_ROWS` at one candidate x (D,), and the gradients of rows 1-4 (4, D), from the
+        refinement program without steps (its lanes hold copies of x, each asked for one gradient)."""
+        lanes = jax.device_put(np.broadcast_to(x, (part, len(x))), devices[0])  # as the elite's: same program
+        values, gradients = None, []
+        for first in range(0, 4, part):
+            _, _, v, g = polish_part(lanes, no_steps, jnp.asarray(rows[first : first + part]))
+            values = np.asarray(v)[0] if values is None else values
+            gradients.append(np.asarray(g)[: 4 - first])
+        return values, np.concatenate(gradients)[:4]
 
     @jax.jit
     def insert(state, elite, x, f):
@@ -171,14 +194,14 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     def shard(state):
         return jax.device_put(state, sh_state)
 
-    return init, advance, memetic, polish_on_one_device, shard, elite
+    return init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients
 
 
 def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.population,
                generations: int = SEARCH_DEFAULTS.generations, seed: int = SEARCH_DEFAULTS.seed,
                refine_top: int = SEARCH_DEFAULTS.refine_top, refine_steps: int = SEARCH_DEFAULTS.refine_steps,
                memetic_steps: int = SEARCH_DEFAULTS.memetic_steps, chunk: int = SEARCH_DEFAULTS.chunk,
-               model_steps: int = SEARCH_DEFAULTS.model_steps,
+               model_steps: int = SEARCH_DEFAULTS.model_steps, slsqp_starts: int = SEARCH_DEFAULTS.slsqp_starts,
                checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
                devices=None) -> RendezvousResult:
     """Optimise an N-impulse rendezvous.
@@ -189,8 +212,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     the `refine_top` best candidates take `memetic_steps` Adam steps on the penalised total delta-v
     through the implicit Lambert gradients and go back into the population when better (a memetic search:
     gradients sharpen the elite, evolution keeps exploring). At the end the `refine_top` best distinct
-    candidates are refined for `refine_steps` and the cheapest plan that passes independent verification
-    is returned. For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed
+    candidates are refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP
+    with the impulse and radius limits as constraints (`local.slsqp`: the penalty's kinks stop Adam short
+    of the constrained optimum), and the cheapest plan that passes independent verification is returned. For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed
     stage: `model_steps` Adam steps on the same decision vector with every arc flown in the model and the
     final arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the
     model. A result that is not feasible comes with a RuntimeWarning.
@@ -202,19 +226,20 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     if population < MIN_POPULATION:
         raise ValueError(f"population must be at least {MIN_POPULATION} (each mutation draws from the best 10 %, "
                          f"at least two candidates), got {population}; the Table 1 default is 4096")
-    if generations < 0 or refine_steps < 0 or memetic_steps < 0 or model_steps < 0:
-        raise ValueError("generations, refine_steps, memetic_steps and model_steps must be non-negative")
+    if min(generations, refine_steps, memetic_steps, model_steps, slsqp_starts) < 0:
+        raise ValueError("generations, refine_steps, memetic_steps, model_steps and slsqp_starts must be non-negative")
     devices = list(devices) if devices is not None else jax.devices()
     if population % len(devices):
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
     search = replace(problem, dynamics="two-body")  # the same compiled search whatever the force model
-    init, advance, memetic, polish_on_one_device, shard, elite = _compiled(search, population, refine_top,
+    init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(search, population, refine_top,
                                                                            tuple(devices), memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
-                    refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps)
+                    refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps,
+                    slsqp_starts=slsqp_starts)
     identity = _identity(problem, {k: settings[k] for k in _SEARCH_SETTINGS})
     history, evaluations = [], 0
     t_start = time.perf_counter()
@@ -269,6 +294,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     picks = np.concatenate([distinct, np.setdiff1d(order, distinct, assume_unique=True)])[:refine_top]
     xr, plans = polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
+    if slsqp_starts > 0:
+        xr, n_evaluations = _constrained(search, values_and_gradients, np.asarray(xr), plans, slsqp_starts)
+        xr, plans = polish_on_one_device(jnp.asarray(xr), 0)
+        evaluations += n_evaluations + len(picks)
     best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
@@ -316,6 +345,24 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     xr, _ = compiled(jnp.asarray(x), ephemerides(problem), n_steps)
     xr.block_until_ready()
     return xr, compile_s, time.perf_counter() - t0, steps
+
+
+def _constrained(problem, values_and_gradients, xs, plans, starts: int):
+    """The `starts` cheapest of the candidates xs (K, D) (by their plans, those within every limit first),
+    each replaced by its SLSQP optimum where that is cheaper and within every limit (`local.slsqp`), on
+    one thread per core. Returns (xs, evaluations)."""
+    plans = jax.tree_util.tree_map(np.asarray, plans)
+    clean = within_limits(problem, plans.limit_violation, plans.radius_violation)
+    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))[:starts]
+    lo, hi = problem.bounds()
+    runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
+    xs = xs.copy()
+    for i, (x, _) in zip(order, runs):
+        values = values_and_gradients(x)[0]  # (fitness, total, final burns, radius violation / 1000 km)
+        over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
+        if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
+            xs[i] = x
+    return xs, sum(n for _, n in runs) + len(order)
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:

@@ -1,0 +1,48 @@
+"""Constrained local optimisation of finished candidates: SLSQP (scipy) on the total delta-v.
+
+The search and its Adam refinement minimise a penalised delta-v, whose kinks at the limits hold a plan
+short of the nearest constrained optimum: the cheapest plans burn at the impulse limit. SLSQP treats the
+limits as constraints instead: minimise the total delta-v subject to |dv| <= dv_max on the two burns of
+the final Lambert arc (the free burns are inside the limit by construction) and no arc below r_min,
+within the bounds of the decision vector. Values and gradients come from the optimiser's compiled
+refinement program (`GRADIENT_ROWS`), so this stage compiles nothing of its own.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.optimize import minimize
+
+# the quantities whose gradients the refinement program returns, by row of its weights
+GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
+MAX_ITERATIONS = 200
+
+
+def gradient_weights(lanes: int) -> np.ndarray:
+    """Weights (lanes, 5) that ask the refinement program for the gradients of total delta-v, both final
+    burns and the radius violation in lanes 0-3 (lanes holding the same candidate), nothing in the rest."""
+    w = np.zeros((lanes, len(GRADIENT_ROWS)))
+    w[np.arange(4), np.arange(1, 5)] = 1.0
+    return w
+
+
+def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
+    """SLSQP from x0 (D,). values_and_gradients(x) -> (values (5,), gradients (4, D)) of `GRADIENT_ROWS`
+    (gradients of rows 1-4). Returns (x, evaluations)."""
+    cache = {}
+
+    def at(x):
+        key = x.tobytes()
+        if key not in cache:
+            cache.clear()
+            cache[key] = values_and_gradients(x)
+        return cache[key]
+
+    objective = lambda x: at(x)[0][1]
+    objective_gradient = lambda x: at(x)[1][0]
+    # dv_max - d_penultimate, dv_max - d_last, -radius violation (in 1000 km): all >= 0
+    constraints = lambda x: np.array([dv_max - at(x)[0][2], dv_max - at(x)[0][3], -at(x)[0][4]])
+    constraints_jacobian = lambda x: -at(x)[1][1:]
+    out = minimize(objective, np.asarray(x0, float), jac=objective_gradient, method="SLSQP",
+                   bounds=list(zip(lo, hi)), options=dict(maxiter=max_iterations, ftol=1e-12),
+                   constraints=[dict(type="ineq", fun=constraints, jac=constraints_jacobian)])
+    return np.clip(out.x, lo, hi), int(out.nfev + out.njev)
