@@ -9,8 +9,9 @@ lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun +
 orbits, and the compiled memory of homa_jax's batch. Then a mixed LEO/MEO/GEO population, where one
 step sized for LEO wastes work on the high orbits: `propagate_batch` with that step, and with a step per
 lane (classes of steps), against heyoka (whose batch mode steps each lane on its own).
-Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only]   (default 10000;
---table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone)
+Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only]   (default 10000;
+--table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
+--full-only the 20x20 + Sun + Moon model alone, rk8 and adams10 each at its step for 1 mm)
 """
 import os
 import sys
@@ -198,8 +199,31 @@ def mixed(n_large, step_ad):
         print(f"| {n} | {label} | {n / t:,.0f} | {ratio} | {'' if c is None else f'{c:.1f}'} |")
 
 
-def main(n_large=10_000, table_only=False, mixed_only=False):
+def full_model(n=1024):
+    """20x20 + Sun + Moon (DE421), one day: rk8 and adams10 at the largest step that stays within 1 mm of
+    the adaptive propagator (`hj.propagate`, Dopri8 at rtol 1e-13) in the same model on 8 orbits, then
+    their rates on n orbits."""
+    model = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
+                          table_span_days=(-0.1, 1.1))
+    ref_x = population(8, seed=1)
+    t = time.perf_counter()
+    ref = np.asarray(hj.propagate(ref_x, np.array([0.0, DAY]), model, rtol=1e-13, atol=1e-13))[:, -1]
+    print(f"20x20 + Sun + Moon reference (8 orbits, adaptive Dopri8 rtol 1e-13): {time.perf_counter() - t:.1f} s")
+    print("\n| scheme | step (s) | miss after one day, 8 orbits (mm) | orbit-days/s, "
+          f"{n} orbits (both cores) | compile (s) |\n|---|---:|---:|---:|---:|")
+    x0 = population(n)
+    for scheme, steps in (("rk8", (60.0, 90.0, 120.0)), ("adams10", (20.0, 30.0, 45.0))):
+        misses = {h: miss_mm(homa_batch(ref_x, h, model, scheme=scheme, repeat=1)[0], ref) for h in steps}
+        h = max([h for h, m in misses.items() if m <= 1.0] or [min(steps)])
+        _, t_run, _, c = homa_batch(x0, h, model, scheme=scheme, repeat=1)
+        print(f"| {scheme} | {h:g} | {misses[h]:.3f} (at the other steps: "
+              f"{', '.join(f'{k:g} s {v:.3g}' for k, v in misses.items() if k != h)}) | {n / t_run:,.1f} | {c:.1f} |")
+
+
+def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     print(f"# {machine()}")
+    if full_only:
+        return full_model()
     ref_x = population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
     # settings for about 1 mm at one day, chosen against the reference
@@ -287,4 +311,5 @@ def main(n_large=10_000, table_only=False, mixed_only=False):
 
 if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
-    main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv)
+    main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv,
+         full_only="--full-only" in sys.argv)

@@ -9,8 +9,12 @@ refinement program (`GRADIENT_ROWS`), so this stage compiles nothing of its own.
 """
 from __future__ import annotations
 
+import jax
 import numpy as np
 from scipy.optimize import minimize
+
+from .._compiled import on_threads
+from .plan import within_limits
 
 # the quantities whose gradients the refinement program returns, by row of its weights
 GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
@@ -46,3 +50,21 @@ def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int =
                    bounds=list(zip(lo, hi)), options=dict(maxiter=max_iterations, ftol=1e-12),
                    constraints=[dict(type="ineq", fun=constraints, jac=constraints_jacobian)])
     return np.clip(out.x, lo, hi), int(out.nfev + out.njev)
+
+
+def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
+    """The `starts` cheapest of the candidates xs (K, D) (by their plans, those within every limit first),
+    each replaced by its SLSQP optimum (`slsqp`) where that is cheaper and within every limit, on
+    one thread per core. Returns (xs, evaluations)."""
+    plans = jax.tree_util.tree_map(np.asarray, plans)
+    clean = within_limits(problem, plans.limit_violation, plans.radius_violation)
+    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))[:starts]
+    lo, hi = problem.bounds()
+    runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
+    xs = xs.copy()
+    for i, (x, _) in zip(order, runs):
+        values = values_and_gradients(x)[0]  # (fitness, total, final burns, radius violation / 1000 km)
+        over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
+        if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
+            xs[i] = x
+    return xs, sum(n for _, n in runs) + len(order)

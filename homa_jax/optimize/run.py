@@ -16,8 +16,8 @@ import numpy as np
 from .._compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
+from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
-from .local import GRADIENT_ROWS, gradient_weights, slsqp
 from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
 from .refine import refine
@@ -97,8 +97,8 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     """The jitted pieces of a run, built once per (problem, sizes, devices): later runs in the same
     process (a resume, a benchmark's second run, tests) reuse their compiled programs. Two programs hold
     the problem: the fitness of half the population (the first population and every generation) and the
-    refinement of half the elite (`refine_top` candidates refined by gradients, then their plans); the
-    rest is bookkeeping. On one device both are kept on disk beside the XLA cache (`stored_program`)."""
+    refinement of half the elite (`refine_top` candidates refined by gradients, then their plans; without
+    steps, also the values and gradients that SLSQP asks for); the rest is bookkeeping. On one device both are kept on disk beside the XLA cache (`stored_program`)."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
     def fit_refine(xi, weights):
@@ -214,8 +214,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     gradients sharpen the elite, evolution keeps exploring). At the end the `refine_top` best distinct
     candidates are refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP
     with the impulse and radius limits as constraints (`local.slsqp`: the penalty's kinks stop Adam short
-    of the constrained optimum), and the cheapest plan that passes independent verification is returned. For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed
-    stage: `model_steps` Adam steps on the same decision vector with every arc flown in the model and the
+    of the constrained optimum), and the cheapest plan that passes independent verification is returned.
+    For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage: `model_steps` Adam steps on the same decision vector with every arc flown in the model and the
     final arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the
     model. A result that is not feasible comes with a RuntimeWarning.
 
@@ -233,8 +233,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
     search = replace(problem, dynamics="two-body")  # the same compiled search whatever the force model
-    init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(search, population, refine_top,
-                                                                           tuple(devices), memetic_steps)
+    init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
+        search, population, refine_top, tuple(devices), memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
@@ -295,7 +295,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     xr, plans = polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
     if slsqp_starts > 0:
-        xr, n_evaluations = _constrained(search, values_and_gradients, np.asarray(xr), plans, slsqp_starts)
+        xr, n_evaluations = polish_with_slsqp(search, values_and_gradients, np.asarray(xr), plans, slsqp_starts)
         xr, plans = polish_on_one_device(jnp.asarray(xr), 0)
         evaluations += n_evaluations + len(picks)
     best = _pick(problem, np.asarray(xr), plans)
@@ -345,24 +345,6 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     xr, _ = compiled(jnp.asarray(x), ephemerides(problem), n_steps)
     xr.block_until_ready()
     return xr, compile_s, time.perf_counter() - t0, steps
-
-
-def _constrained(problem, values_and_gradients, xs, plans, starts: int):
-    """The `starts` cheapest of the candidates xs (K, D) (by their plans, those within every limit first),
-    each replaced by its SLSQP optimum where that is cheaper and within every limit (`local.slsqp`), on
-    one thread per core. Returns (xs, evaluations)."""
-    plans = jax.tree_util.tree_map(np.asarray, plans)
-    clean = within_limits(problem, plans.limit_violation, plans.radius_violation)
-    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))[:starts]
-    lo, hi = problem.bounds()
-    runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
-    xs = xs.copy()
-    for i, (x, _) in zip(order, runs):
-        values = values_and_gradients(x)[0]  # (fitness, total, final burns, radius violation / 1000 km)
-        over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
-        if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
-            xs[i] = x
-    return xs, sum(n for _, n in runs) + len(order)
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
