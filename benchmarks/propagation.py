@@ -199,6 +199,38 @@ def mixed(n_large, step_ad):
         print(f"| {n} | {label} | {n / t:,.0f} | {ratio} | {'' if c is None else f'{c:.1f}'} |")
 
 
+def heyoka_full_run(x0, tol, epoch_tt_s):
+    """(final states, seconds) of heyoka's batch mode in its own 20x20 + Sun + Moon model: EGM2008 to degree
+    and order 20 in the ITRS (its IAU 2000/2006 rotation with EOP), the Moon from ELP2000, the Sun from
+    VSOP2013 (the Earth-Moon barycentre, less the Moon's share). Clock as in `heyoka_run`."""
+    import heyoka as hy
+
+    mu_sun, mu_moon, au = 1.32712440018e11, 4902.800066, 149597870.7
+    x, y, z, vx, vy, vz = hy.make_vars("x", "y", "z", "vx", "vy", "vz")
+    centuries = (hy.time + epoch_tt_s) / (86400.0 * 36525.0)
+    acc = hy.model.rot_itrs_icrs(hy.model.egm2008_acc(hy.model.rot_icrs_itrs([x, y, z], centuries), 20, 20, MU, RE),
+                                 centuries)
+    moon = hy.model.rot_fk5j2000_icrs(hy.model.elp2000_cartesian_fk5(centuries))
+    emb = hy.model.vsop2013_cartesian_icrf(3, centuries / 10.0, 1e-8)[:3]
+    sun = [-au * e + mu_moon / (MU + mu_moon) * m for e, m in zip(emb, moon)]
+    for mu_b, s in ((mu_sun, sun), (mu_moon, moon)):
+        d = [si - ri for si, ri in zip(s, (x, y, z))]
+        dn3, sn3 = hy.sum([di * di for di in d]) ** 1.5, hy.sum([si * si for si in s]) ** 1.5
+        acc = [ai + mu_b * (di / dn3 - si / sn3) for ai, di, si in zip(acc, d, s)]
+    b = hy.recommended_simd_size()
+    xs = np.concatenate([x0, np.repeat(x0[-1:], (-len(x0)) % b, 0)])
+    ta = hy.taylor_adaptive_batch([(x, vx), (y, vy), (z, vz), (vx, acc[0]), (vy, acc[1]), (vz, acc[2])],
+                                  np.ascontiguousarray(xs[:b].T), tol=tol, compact_mode=True)
+    out = np.empty_like(xs)
+    t0 = time.perf_counter()
+    for i in range(0, len(xs), b):
+        ta.set_time(np.zeros(b))
+        ta.state[:] = xs[i:i + b].T
+        ta.propagate_until(np.full(b, DAY))
+        out[i:i + b] = ta.state.T
+    return out[:len(x0)], time.perf_counter() - t0
+
+
 def full_model(n=1024):
     """20x20 + Sun + Moon (DE421), one day: rk8 and adams10 at the largest step that stays within 1 mm of
     the adaptive propagator (`hj.propagate`, Dopri8 at rtol 1e-13) in the same model on 8 orbits, then
@@ -212,12 +244,30 @@ def full_model(n=1024):
     print("\n| scheme | step (s) | miss after one day, 8 orbits (mm) | orbit-days/s, "
           f"{n} orbits (both cores) | compile (s) |\n|---|---:|---:|---:|---:|")
     x0 = population(n)
+    rates = {}
     for scheme, steps in (("rk8", (60.0, 90.0, 120.0)), ("adams10", (20.0, 30.0, 45.0))):
         misses = {h: miss_mm(homa_batch(ref_x, h, model, scheme=scheme, repeat=1)[0], ref) for h in steps}
         h = max([h for h, m in misses.items() if m <= 1.0] or [min(steps)])
         _, t_run, _, c = homa_batch(x0, h, model, scheme=scheme, repeat=1)
+        _, t_one, _, _ = homa_batch(x0, h, model, scheme=scheme, repeat=1, threads=1)
+        rates[scheme] = (n / t_run, n / t_one)
         print(f"| {scheme} | {h:g} | {misses[h]:.3f} (at the other steps: "
-              f"{', '.join(f'{k:g} s {v:.3g}' for k, v in misses.items() if k != h)}) | {n / t_run:,.1f} | {c:.1f} |")
+              f"{', '.join(f'{k:g} s {v:.3g}' for k, v in misses.items() if k != h)}) | {n / t_run:,.1f} "
+              f"(1 core: {n / t_one:,.1f}) | {c:.1f} |")
+    # heyoka in its own model: the tolerance for 1 mm against itself at 1e-15 on the same 8 orbits
+    import erfa
+
+    tt = erfa.taitt(*erfa.utctai(*erfa.dtf2d("UTC", 2024, 3, 1, 0, 0, 0.0)))  # the model's epoch in TT
+    epoch_tt_s = ((tt[0] - 2451545.0) + tt[1]) * DAY
+    hy_ref, _ = heyoka_full_run(ref_x, 1e-15, epoch_tt_s)
+    hy_miss = {tol: miss_mm(heyoka_full_run(ref_x, tol, epoch_tt_s)[0], hy_ref) for tol in (1e-12, 1e-13)}
+    tol = max([t for t, m in hy_miss.items() if m <= 1.0] or [1e-13])
+    m = 32
+    _, t_hy = heyoka_full_run(population(m), tol, epoch_tt_s)
+    print(f"| heyoka taylor_adaptive_batch, compact mode, 1 process ({m} orbits timed) | tol {tol:g} | "
+          f"{hy_miss[tol]:.3f} against its tol 1e-15 (1e-12: {hy_miss[1e-12]:.3g}) | {m / t_hy:,.1f} | |")
+    for scheme, (both, one) in rates.items():
+        print(f"homa_jax {scheme}: 1 core / heyoka 1 process {one / (m / t_hy):.1f}x; both cores {both / (m / t_hy):.1f}x")
 
 
 def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
