@@ -99,3 +99,20 @@ def test_by_default_each_lane_takes_the_steps_its_own_tof_needs():
     # the short arc in the long one's steps is another discretisation (a lane's steps are its own)
     fine = np.asarray(hj.lambert_perturbed(r1[0], r2[0], tof[0], MODEL, steps=238, **tight)[0])
     assert np.linalg.norm(fine - v1[0]) > 1e-10
+
+
+def test_reverse_mode_through_a_flight_in_a_full_field_stores_steps_not_stages():
+    # the optimiser's flights beyond zonal gravity recompute each step's stages in reverse mode: the
+    # compiled gradient's temporaries stay small (storing the stages of 100 steps here takes 5.6 MB), and the
+    # gradient is still that of the flight (central differences)
+    from homa_jax.dynamics.flight import fly
+
+    model = hj.ForceModel(gravity=(8, 8), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
+                          table_span_days=(-0.1, 1.1))
+    x0 = np.asarray(hj.coe_to_rv(np.array([7000.0, 0.01, 0.9, 0.3, 0.2, 0.1]), MU))
+    end = jax.jit(lambda x: jnp.sum(fly(model, x, 0.0, 3000.0, 100)[0][:3]))
+    gradient = jax.jit(jax.grad(lambda x: jnp.sum(fly(model, x, 0.0, 3000.0, 100)[0][:3])))
+    assert gradient.lower(x0).compile().memory_analysis().temp_size_in_bytes < 1_000_000
+    h = np.array([1e-3] * 3 + [1e-6] * 3)  # km, km/s
+    fd = [(float(end(x0 + e)) - float(end(x0 - e))) / (2 * e[k]) for k, e in enumerate(np.diag(h))]
+    np.testing.assert_allclose(np.asarray(gradient(x0)), fd, rtol=1e-6)

@@ -1,7 +1,8 @@
 """Fixed-step flights through a force model: the differentiable propagator of the optimiser.
 
 `fly` advances one state over a given span in a static number of equal RK8 steps, so that the result is
-a smooth function of the start state, the start time and the span (reverse and forward mode alike), and
+a smooth function of the start state, the start time and the span (reverse and forward mode alike; for
+models beyond zonal gravity, reverse mode recomputes each step instead of storing its stages), and
 reports the smallest radius along the way (the osculating perigee where a step passes it). `Ephemeris`
 holds the flight of a spacecraft that does not manoeuvre (a target, a coast before the first burn) on a
 grid, and `ephemeris_at` reads it at any time with one RK8 step from the grid point before it.
@@ -17,7 +18,7 @@ import jax.numpy as jnp
 from jax import lax
 
 from .._array import f64, norm
-from .forces import ForceModel
+from .forces import ForceModel, rows_acceleration
 from .kepler import arc_min_radius
 from .rk8 import rk8_step
 
@@ -35,6 +36,10 @@ def fly(model: ForceModel, state, t0, duration, steps: int, lowest: bool = True)
             r_low = jnp.minimum(r_low, arc_min_radius(y, h, mu, y_new))
         return (t + h, y_new, r_low), None
 
+    if rows_acceleration(model) is None:
+        # such fields keep many intermediates per stage: reverse mode then stores only each step's carry
+        # and recomputes its stages, so that memory grows with the steps, not with the field's work
+        step = jax.checkpoint(step)
     y0 = f64(state)
     (_, y, r_low), _ = lax.scan(step, (f64(t0), y0, norm(y0[:3])), None, length=steps)
     return y, r_low
