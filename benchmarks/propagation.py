@@ -5,10 +5,11 @@ order 10), on both cores and on one, heyoka's batch mode
 (`taylor_adaptive_batch`, SIMD lanes) in one process and in two at once, scipy's DOP853 in a Python loop, and a naive
 `jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
-lanes (near-radial, falling into the Earth) against a clean one, a 20x20 + Sun + Moon model on 1,024
-orbits, and the compiled memory of homa_jax's batch. Then a mixed LEO/MEO/GEO population, where one
-step sized for LEO wastes work on the high orbits: `propagate_batch` with that step, and with a step per
-lane (classes of steps), against heyoka (whose batch mode steps each lane on its own).
+lanes (near-radial, falling into the Earth) against a clean one, the compiled memory of homa_jax's batch,
+a 20x20 + Sun + Moon model on 1,024 orbits against heyoka's own model of those terms (`full_model`), and
+a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the high orbits:
+`propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
+batch mode steps each lane on its own).
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only]   (default 10000;
 --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --full-only the 20x20 + Sun + Moon model alone, rk8 and adams10 each at its step for 1 mm)
@@ -235,8 +236,8 @@ def full_model(n=1024):
     """20x20 + Sun + Moon (DE421), one day: rk8 and adams10 at the largest step that stays within 1 mm of
     the adaptive propagator (`hj.propagate`, Dopri8 at rtol 1e-13) in the same model on 8 orbits, then
     their rates on n orbits."""
-    model = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
-                          table_span_days=(-0.1, 1.1))
+    epoch = "2024-03-01T00:00:00Z"
+    model = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch=epoch, table_span_days=(-0.1, 1.1))
     ref_x = population(8, seed=1)
     t = time.perf_counter()
     ref = np.asarray(hj.propagate(ref_x, np.array([0.0, DAY]), model, rtol=1e-13, atol=1e-13))[:, -1]
@@ -255,9 +256,9 @@ def full_model(n=1024):
               f"{', '.join(f'{k:g} s {v:.3g}' for k, v in misses.items() if k != h)}) | {n / t_run:,.1f} "
               f"(1 core: {n / t_one:,.1f}) | {c:.1f} |")
     # heyoka in its own model: the tolerance for 1 mm against itself at 1e-15 on the same 8 orbits
-    import erfa
+    from homa_jax.time import parse_epoch, utc_to_tt
 
-    tt = erfa.taitt(*erfa.utctai(*erfa.dtf2d("UTC", 2024, 3, 1, 0, 0, 0.0)))  # the model's epoch in TT
+    tt = utc_to_tt(*parse_epoch(epoch))
     epoch_tt_s = ((tt[0] - 2451545.0) + tt[1]) * DAY
     hy_ref, _ = heyoka_full_run(ref_x, 1e-15, epoch_tt_s)
     hy_miss = {tol: miss_mm(heyoka_full_run(ref_x, tol, epoch_tt_s)[0], hy_ref) for tol in (1e-12, 1e-13)}
@@ -345,17 +346,13 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     print(f"diffrax vmap, 64 lanes with 10 near-radial: {outcome} after {t_dbad:.2f} s; clean batch {t_dclean:.2f} s "
           "(compilation included in both)")
 
-    full = hj.ForceModel(gravity=(20, 20), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
-                         table_span_days=(-0.1, 1.1))
-    x0 = population(1024)
-    _, t_full, _, c_full = homa_batch(x0, 60.0, full, repeat=1)
-    print(f"20x20 + Sun + Moon, 1024 orbits, 60 s steps: {1024 / t_full:,.1f} orbit-days/s (compilation {c_full:.1f} s)")
     f = jax.jit(lambda x: hj.propagate_batch(x, DAY, hj.ForceModel(gravity="J2"), step_s=step,
                                              save_every=int(DAY / step)).states)
     for n in (1024, n_large):
         m = f.lower(population(n)).compile().memory_analysis()
         total = m.temp_size_in_bytes + m.output_size_in_bytes + m.argument_size_in_bytes
         print(f"compiled memory, {n} orbits: {total / 1e6:.1f} MB ({total / n:.0f} bytes per orbit)")
+    full_model()
     mixed(n_large, step_ad)
 
 
