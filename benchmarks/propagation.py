@@ -86,11 +86,17 @@ def heyoka_run(x0, tol, barrier=None):
     r3 = r2 * hy.sqrt(r2)
     g = -MU / r3 * (1.0 + k * (1.0 - 5.0 * z2))
     sys_ = [(x, vx), (y, vy), (z, vz), (vx, g * x), (vy, g * y), (vz, -MU / r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z)]
+    return heyoka_batches(sys_, x0, tol, barrier)
+
+
+def heyoka_batches(sys_, x0, tol, barrier=None, **options):
+    """(final states after a day, seconds) of heyoka's `taylor_adaptive_batch` for the system sys_, the
+    population in SIMD batches; the clock starts once the integrator is built (and the barrier passed)."""
+    import heyoka as hy
+
     b = hy.recommended_simd_size()
-    n = len(x0)
-    pad = (-n) % b
-    xs = np.concatenate([x0, np.repeat(x0[-1:], pad, 0)])
-    ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol)
+    xs = np.concatenate([x0, np.repeat(x0[-1:], (-len(x0)) % b, 0)])
+    ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol, **options)
     out = np.empty_like(xs)
     if barrier is not None:
         barrier.wait()
@@ -100,7 +106,7 @@ def heyoka_run(x0, tol, barrier=None):
         ta.state[:] = xs[i:i + b].T
         ta.propagate_until(np.full(b, DAY))
         out[i:i + b] = ta.state.T
-    return out[:n], time.perf_counter() - t0
+    return out[:len(x0)], time.perf_counter() - t0
 
 
 def _heyoka_part(x0, tol, barrier, queue, i):
@@ -203,7 +209,7 @@ def mixed(n_large, step_ad):
 def heyoka_full_run(x0, tol, epoch_tt_s):
     """(final states, seconds) of heyoka's batch mode in its own 20x20 + Sun + Moon model: EGM2008 to degree
     and order 20 in the ITRS (its IAU 2000/2006 rotation with EOP), the Moon from ELP2000, the Sun from
-    VSOP2013 (the Earth-Moon barycentre, less the Moon's share). Clock as in `heyoka_run`."""
+    VSOP2013 (the Earth-Moon barycentre, less the Moon's share), in compact mode."""
     import heyoka as hy
 
     mu_sun, mu_moon, au = 1.32712440018e11, 4902.800066, 149597870.7
@@ -218,18 +224,8 @@ def heyoka_full_run(x0, tol, epoch_tt_s):
         d = [si - ri for si, ri in zip(s, (x, y, z))]
         dn3, sn3 = hy.sum([di * di for di in d]) ** 1.5, hy.sum([si * si for si in s]) ** 1.5
         acc = [ai + mu_b * (di / dn3 - si / sn3) for ai, di, si in zip(acc, d, s)]
-    b = hy.recommended_simd_size()
-    xs = np.concatenate([x0, np.repeat(x0[-1:], (-len(x0)) % b, 0)])
-    ta = hy.taylor_adaptive_batch([(x, vx), (y, vy), (z, vz), (vx, acc[0]), (vy, acc[1]), (vz, acc[2])],
-                                  np.ascontiguousarray(xs[:b].T), tol=tol, compact_mode=True)
-    out = np.empty_like(xs)
-    t0 = time.perf_counter()
-    for i in range(0, len(xs), b):
-        ta.set_time(np.zeros(b))
-        ta.state[:] = xs[i:i + b].T
-        ta.propagate_until(np.full(b, DAY))
-        out[i:i + b] = ta.state.T
-    return out[:len(x0)], time.perf_counter() - t0
+    sys_ = [(x, vx), (y, vy), (z, vz), (vx, acc[0]), (vy, acc[1]), (vz, acc[2])]
+    return heyoka_batches(sys_, x0, tol, compact_mode=True)
 
 
 def full_model(n=1024):

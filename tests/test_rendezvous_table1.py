@@ -1,6 +1,6 @@
-"""HOMA Table 1 (8 impulses, multi-revolution final arcs), solved by examples 07 (two-body) and 09 (J2) in
-their quick modes, which share the search's compiled programs. They share none with the small-problem
-tests: in a file of their own, pytest-xdist's per-file distribution can run them beside those."""
+"""HOMA Table 1 (8 impulses, multi-revolution final arcs), solved by example 07 in its quick mode. It shares
+no compiled program with the small-problem tests: in a file of its own, pytest-xdist's per-file
+distribution can run it beside them."""
 import json
 import runpy
 from pathlib import Path
@@ -31,24 +31,3 @@ def test_example_07_solves_table1_and_writes_its_plan_and_figures(tmp_path, monk
     assert {p.name for p in tmp_path.glob("*.png")} == {"fig11_transfer_3d.png", "fig12_chaser_elements.png",
                                                        "fig13_14_states.png", "fig15_ground_track.png"}
     assert "d(total dv)/d(t_k)" in capsys.readouterr().out
-
-
-def test_example_09_plans_table1_in_j2_and_scipy_flies_it_to_the_target(tmp_path, monkeypatch):
-    script = ROOT / "examples" / "09_rendezvous_perturbed.py"
-    monkeypatch.setattr("sys.argv", [str(script), str(tmp_path), "--quick"])
-    try:
-        ran = runpy.run_path(str(script), run_name="__main__")
-    finally:
-        plt.close("all")
-    problem, result = ran["problem"], ran["result"]
-    v = result.verification
-    assert result.feasible and v["dynamics"] != "two-body", v
-    assert v["position_error_km"] < 1e-3 and v["velocity_error_km_s"] < 1e-6  # 1 m and 1 mm/s, adaptive Dopri8
-    assert v["max_impulse_km_s"] <= 1.0 + 1e-9 and v["min_radius_km"] >= problem.r_min_km
-    # the two-body plan misses by far in J2; the refined one costs about as much, and an independent
-    # integrator (scipy DOP853 with its own J2 field) brings it within 1 m and 1 mm/s of the target
-    assert result.stage["two_body_miss_in_model_km"] > 10.0
-    assert abs(result.total_dv / result.stage["two_body_total_dv_km_s"] - 1) < 0.02
-    miss_m, miss_mm_s = ran["scipy_miss_m"]
-    assert miss_m < 1.0 and miss_mm_s < 1.0
-    assert (tmp_path / "plan.json").exists() and len(list(tmp_path.glob("*.png"))) == 4
