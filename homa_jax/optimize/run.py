@@ -98,7 +98,8 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     process (a resume, a benchmark's second run, tests) reuse their compiled programs. Two programs hold
     the problem: the fitness of half the population (the first population and every generation) and the
     refinement of half the elite (`refine_top` candidates refined by gradients, then their plans; without
-    steps, also the values and gradients that SLSQP asks for); the rest is bookkeeping. On one device both are kept on disk beside the XLA cache (`stored_program`)."""
+    steps, also the values and gradients that SLSQP asks for); the rest is bookkeeping. On one device
+    both are kept on disk beside the XLA cache (`stored_program`)."""
     devices = list(devices)
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
     def fit_refine(xi, weights):
@@ -215,9 +216,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     candidates are refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP
     with the impulse and radius limits as constraints (`local.slsqp`: the penalty's kinks stop Adam short
     of the constrained optimum), and the cheapest plan that passes independent verification is returned.
-    For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage: `model_steps` Adam steps on the same decision vector with every arc flown in the model and the
-    final arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the
-    model. A result that is not feasible comes with a RuntimeWarning.
+    For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage:
+    `model_steps` Adam steps on the same decision vector with every arc flown in the model and the final
+    arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the model. A result that is not feasible comes with a RuntimeWarning.
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
     `chunk` generations and on Ctrl-C; `resume=True` continues from it. With JAX's persistent compilation
