@@ -57,7 +57,8 @@ def _parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("rendezvous", help="optimise a multi-impulse rendezvous (default: the HOMA paper's Table 1)",
                        description="Evolutionary search over impulse plans, gradient refinement, SLSQP with the "
-                                   "limits as constraints, verification. With no scenario file it runs the HOMA paper's Table 1 case: 8 impulses, "
+                                   "limits as constraints, verification. With no scenario file it runs the HOMA "
+                                   "paper's Table 1 case: 8 impulses, "
                                    "impulse limit 1 km/s, final time <= 131,700 s. Writes plan.json, plan.csv, "
                                    "report.html, Figs. 11-15, CCSDS chaser.oem, target.oem, maneuvers.opm and a "
                                    "checkpoint to --out.")

@@ -31,7 +31,7 @@ def gradient_weights(lanes: int) -> np.ndarray:
 
 def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
     """SLSQP from x0 (D,). values_and_gradients(x) -> (values (5,), gradients (4, D)) of `GRADIENT_ROWS`
-    (gradients of rows 1-4). Returns (x, evaluations)."""
+    (gradients of rows 1-4). Returns (x, its values, evaluations)."""
     cache = {}
 
     def at(x):
@@ -49,7 +49,8 @@ def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int =
     out = minimize(objective, np.asarray(x0, float), jac=objective_gradient, method="SLSQP",
                    bounds=list(zip(lo, hi)), options=dict(maxiter=max_iterations, ftol=1e-12),
                    constraints=[dict(type="ineq", fun=constraints, jac=constraints_jacobian)])
-    return np.clip(out.x, lo, hi), int(out.nfev + out.njev)
+    x = np.clip(out.x, lo, hi)
+    return x, at(x)[0], int(out.nfev + out.njev)
 
 
 def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
@@ -62,9 +63,8 @@ def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
     lo, hi = problem.bounds()
     runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
     xs = xs.copy()
-    for i, (x, _) in zip(order, runs):
-        values = values_and_gradients(x)[0]  # (fitness, total, final burns, radius violation / 1000 km)
+    for i, (x, values, _) in zip(order, runs):  # values: fitness, total, final burns, radius violation / 1000 km
         over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
         if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
             xs[i] = x
-    return xs, sum(n for _, n in runs) + len(order)
+    return xs, sum(n for *_, n in runs)

@@ -218,7 +218,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     of the constrained optimum), and the cheapest plan that passes independent verification is returned.
     For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage:
     `model_steps` Adam steps on the same decision vector with every arc flown in the model and the final
-    arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the model. A result that is not feasible comes with a RuntimeWarning.
+    arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the model.
+    A result that is not feasible comes with a RuntimeWarning.
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
     `chunk` generations and on Ctrl-C; `resume=True` continues from it. With JAX's persistent compilation
