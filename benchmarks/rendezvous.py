@@ -135,7 +135,8 @@ def evaluation_rates(problem, population):
 
 
 def settings_for(evaluations: int) -> dict:
-    """homa_jax settings (population 1024, 16 refined) whose evaluation count is at most `evaluations`."""
+    """homa_jax settings (population 1024, 16 refined) whose evaluation count before the SLSQP stage is at
+    most `evaluations`."""
     kw = dict(population=1024, refine_top=16, memetic_steps=20, refine_steps=200, chunk=20)
     def count(g):
         chunks = -(-g // kw["chunk"])
@@ -145,13 +146,25 @@ def settings_for(evaluations: int) -> dict:
     return dict(kw, generations=g)
 
 
+def run_within(problem, evaluations: int, seed: int):
+    """homa_jax at `settings_for(evaluations)`, run again with fewer generations until its whole count, the
+    SLSQP stage's evaluations included, is at most `evaluations`."""
+    import homa_jax as hj
+
+    kw = settings_for(evaluations)
+    while True:
+        result = hj.optimize.rendezvous(problem, **kw, seed=seed, progress=False)
+        if result.evaluations <= evaluations or kw["generations"] == 1:
+            return result
+        kw["generations"] = max(1, kw["generations"] - -(-(result.evaluations - evaluations) // kw["population"]))
+
+
 def reached_after(history, value):
     """Seconds until the best of a run's history [(.., best, seconds)] first reached `value`, or None."""
     return next((t for *_, best, t in history if best <= value + 1e-12), None)
 
 
 def vs_pygmo(n_seeds: int):
-    import homa_jax as hj
     from _common import child_json
     from homa_jax.optimize.scenario import load_scenario
 
@@ -164,7 +177,7 @@ def vs_pygmo(n_seeds: int):
             raise SystemExit(f"pygmo side failed: {pg['error']}")
         print(f"pygmo seed {row['seed']}: {pg['total_dv']:.4f} km/s, feasible {pg['feasible']}, {pg['evals']:,} "
               f"evaluations in {pg['seconds']:.1f} s", flush=True)
-        small = hj.optimize.rendezvous(problem, **settings_for(pg["evals"]), seed=row["seed"], progress=False)
+        small = run_within(problem, pg["evals"], row["seed"])
         row["homa_equal_evals"] = small
         print(f"homa_jax at {small.evaluations:,} evaluations: {small.total_dv:.4f} km/s, feasible {small.feasible}",
               flush=True)
