@@ -35,6 +35,9 @@ def _program(fn, static: tuple, options: tuple | None):
     return jax.jit(partial(fn, **dict(static)), compiler_options=dict(options) if options else None)
 
 
+CHEAP_CHUNK = 4096  # lanes per call of a cheap elementwise program (`compiled_call(chunk=...)`)
+
+
 def bucket(n: int) -> int:
     """The padded batch size of n lanes: the next power of two."""
     return 1 << max(n - 1, 0).bit_length()
@@ -56,14 +59,17 @@ def fine_bucket(n: int) -> int:
     return next(p * k // 4 for k in (4, 5, 6, 7, 8) if p * k // 4 >= n)
 
 
-def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options: dict | None = None, **static):
+def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options: dict | None = None,
+                  chunk: int | None = None, **static):
     """fn(*arrays, **static), compiled once per static arguments (and per padded shape) from Python.
 
     core_ndims, one per array (e.g. (1, 0) for a state (..., 6) and a time (...)), turns on padding: the
     arrays are broadcast over their leading (batch) axes, flattened to n lanes and padded to `fine_bucket(n)`
     with copies of the last lane; arrays without batch axes pass as they are. Outputs must have the
-    padded lanes as their leading axis; they come back cut and reshaped to the batch. compiler_options
-    apply to the top-level program only (JAX refuses them on a nested jit)."""
+    padded lanes as their leading axis; they come back cut and reshaped to the batch. With `chunk`, the
+    lanes are padded to a multiple of it instead and go through one program of `chunk` lanes, chunk by
+    chunk: a single compilation for any batch, for functions cheap enough that padding costs nothing.
+    compiler_options apply to the top-level program only (JAX refuses them on a nested jit)."""
     if under_trace(*arrays):
         return fn(*arrays, **static)
     options = tuple(sorted(compiler_options.items())) if compiler_options else None
@@ -78,16 +84,22 @@ def compiled_call(fn, *arrays, core_ndims: tuple | None = None, compiler_options
     n = int(np.prod(batch))
     if not batch or n == 0:
         return program(*arrays)
-    lanes = fine_bucket(n)
-    padded = []
+    lanes = fine_bucket(n) if chunk is None else -(-n // chunk) * chunk
+    padded, batched = [], []
     for a, c in zip(arrays, core_ndims):
+        batched.append(a.ndim > c)
         if a.ndim == c:
             padded.append(a)
             continue
         flat = np.broadcast_to(a, batch + a.shape[a.ndim - c:]).reshape((n,) + a.shape[a.ndim - c:])
         padded.append(pad_lanes(flat, lanes))
-    out = program(*padded)
-    if lanes == n and batch == (n,):
+    if chunk is not None:
+        parts = [program(*(a[i : i + chunk] if b else a for a, b in zip(padded, batched)))
+                 for i in range(0, lanes, chunk)]
+        out = jax.tree_util.tree_map(lambda *ys: np.concatenate([np.asarray(y) for y in ys]), *parts)
+    else:
+        out = program(*padded)
+    if lanes == n and batch == (n,) and chunk is None:
         return out
     # cut on the host (slicing a device array would compile a program for every n), back in one transfer
     leaves, tree = jax.tree_util.tree_flatten(out)
@@ -109,15 +121,29 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
+class _CompilingProgram:
+    """A program compiled on a background thread (XLA releases the GIL), so that the caller goes on tracing
+    or running other programs meanwhile; the first call waits for it."""
+
+    def __init__(self, lowered):
+        self._future = _COMPILER.submit(lowered.compile)
+
+    def __call__(self, *args):
+        return self._future.result()(*args)
+
+
+_COMPILER = ThreadPoolExecutor(2, thread_name_prefix="homa_jax_compile")
+
+
 def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = None):
-    """jax.jit(fn) for arguments shaped as `specs` (jax.ShapeDtypeStruct), kept on disk when JAX's persistent
-    compilation cache is on: the traced and lowered program is serialized (jax.export) into that folder
-    (or `folder`), so that a later process skips tracing and lowering, and its XLA compilation is a cache
-    hit. `key` must name everything fn closes over; the package's source and the versions of JAX, optax,
-    diffrax and equinox are added to it."""
+    """jax.jit(fn) compiled for arguments shaped as `specs` (jax.ShapeDtypeStruct) on a background thread,
+    and kept on disk when JAX's persistent compilation cache is on: the traced and lowered program is
+    serialized (jax.export) into that folder (or `folder`), so that a later process skips tracing and
+    lowering, and its XLA compilation is a cache hit. `key` must name everything fn closes over; the
+    package's source and the versions of JAX, optax, diffrax and equinox are added to it."""
     folder = folder or jax.config.jax_compilation_cache_dir
     if not folder:
-        return jax.jit(fn)
+        return _CompilingProgram(jax.jit(fn).lower(*specs))
     digest = hashlib.sha256(f"{key} {specs} {jax.default_backend()} {_code_digest()}".encode()).hexdigest()[:40]
     path = Path(folder) / "homa_jax_programs" / f"{name}-{digest}.bin"
     try:
@@ -131,7 +157,7 @@ def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = 
             tmp.replace(path)
         except OSError:  # a read-only cache: run without storing
             pass
-    return jax.jit(exported.call)
+    return _CompilingProgram(jax.jit(exported.call).lower(*specs))
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}

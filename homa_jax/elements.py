@@ -121,10 +121,10 @@ def rv_to_coe(state, mu):
 
     Raises:
         ValueError: a last axis other than 6."""
-    from ._compiled import compiled_call
+    from ._compiled import CHEAP_CHUNK, compiled_call
 
     check_last_axis("state", state, 6)
-    return compiled_call(_rv_to_coe, f64(state), f64(mu), core_ndims=(1, 0))
+    return compiled_call(_rv_to_coe, f64(state), f64(mu), core_ndims=(1, 0), chunk=CHEAP_CHUNK)
 
 
 def _rv_to_coe(state, mu):

@@ -9,8 +9,9 @@ belongs with the high-precision force models and will sit behind the same functi
 from __future__ import annotations
 
 import jax.numpy as jnp
+import numpy as np
 
-from ._array import f64
+from ._array import f64, is_concrete
 from .constants import ARCSEC_RAD, EARTH, Body
 from .time import epoch_times, gmst, julian_centuries, parse_epoch
 
@@ -111,10 +112,12 @@ def geodetic(states_gcrf, epoch, ts):
 
     Raises:
         ValueError: an epoch that cannot be read."""
-    from ._compiled import compiled_call
+    from ._compiled import CHEAP_CHUNK, compiled_call
 
     epoch = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
-    return compiled_call(_geodetic, f64(states_gcrf), f64(ts), core_ndims=(1, 0), epoch=epoch)
+    # positions only (cut on the host), in chunks of one shape: a report's many calls share one program
+    r = np.asarray(states_gcrf, float)[..., :3] if is_concrete(states_gcrf) else states_gcrf
+    return compiled_call(_geodetic, f64(r), f64(ts), core_ndims=(1, 0), chunk=CHEAP_CHUNK, epoch=epoch)
 
 
 def _geodetic(states_gcrf, ts, epoch):

@@ -76,6 +76,32 @@ def test_ground_track_shape_and_earth_rotation_rate():
     assert abs(float((lon2[0] - lon2[1]) % 360) - 15.041) < 1e-3
 
 
+def test_ground_tracks_and_elements_of_any_length_share_one_compiled_program():
+    # a report asks for a few burns and for tens of thousands of samples: fixed chunks serve them all
+    import jax
+
+    compiled, counting = [], [True]
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, _s, **_: compiled.append(event) if counting[0] and event.endswith("backend_compile_duration") else None)
+    epoch = "2029-02-03T04:05:06Z"  # an epoch no other test uses: its program is compiled here
+    rng = np.random.default_rng(3)
+    states = np.concatenate([rng.uniform(-8000, 8000, (9000, 3)), rng.uniform(-7, 7, (9000, 3))], axis=1)
+    ts = np.linspace(0.0, 86400.0, 9000)
+    first = hj.geodetic(states[:5], epoch, ts[:5])
+    elements = hj.rv_to_coe(states[:5], hj.EARTH.mu)
+    after_first = len(compiled)
+    whole = hj.geodetic(states, epoch, ts)  # three chunks
+    middle = hj.geodetic(states[:700, :3], epoch, ts[:700])  # positions alone
+    all_elements = hj.rv_to_coe(states, hj.EARTH.mu)
+    counting[0] = False
+    assert after_first >= 1 and len(compiled) == after_first  # the new epoch compiled, nothing after it
+    for a, b, c in zip(first, whole, middle):
+        np.testing.assert_array_equal(a, b[:5])
+        np.testing.assert_array_equal(c, b[:700])
+    np.testing.assert_array_equal(elements, all_elements[:5])
+    assert whole[0].shape == (9000,) and all_elements.shape == (9000, 6)
+
+
 @pytest.mark.parametrize("bad, match", [("2024-13-01T00:00:00Z", "month"), ("yesterday", "ISO"),
                                         ("1960-01-01T00:00:00Z", "1972"), ("2024-01-01T25:00:00Z", "range")])
 def test_bad_epochs_are_refused(bad, match):

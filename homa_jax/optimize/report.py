@@ -12,7 +12,8 @@ from .. import __version__, ccsds
 
 from ..elements import period, rv_to_coe
 from ..frames import geodetic
-from .plan import RendezvousResult, dynamics_dict, dynamics_name, fly_plan, kepler_samples, verify_plan
+from .plan import (SAMPLES_PER_ARC, RendezvousResult, dynamics_dict, dynamics_name, fly_plan, kepler_samples,
+                   verify_plan)
 from .problem import RendezvousProblem, rtn_basis
 
 
@@ -248,8 +249,11 @@ def write_animations(result: RendezvousResult, out: str | Path) -> list[Path]:
 
 def _one_orbit(state, mu):
     state = np.asarray(state, float)
-    T = float(period(rv_to_coe(state, mu)[0], mu))
-    return np.asarray(kepler_samples(state, 0.0, np.linspace(0, T if np.isfinite(T) else 86400.0, 400), mu))
+    a = 1.0 / (2.0 / np.linalg.norm(state[:3]) - state[3:] @ state[3:] / mu)  # vis-viva
+    T = float(period(a, mu))
+    ts = np.linspace(0, T if np.isfinite(T) else 86400.0, SAMPLES_PER_ARC)
+    # the arguments typed as fly_plan's, so that the same compiled program serves
+    return np.asarray(kepler_samples(state, np.float64(0.0), ts, mu))
 
 
 def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
