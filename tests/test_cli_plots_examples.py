@@ -34,24 +34,46 @@ def test_homa_orbit_default_is_homa_sec5_1(tmp_path, capsys):
     np.testing.assert_array_equal(hj.ccsds.read_oem(xml).states, oem.states)
 
 
-def test_homa_orbit_writes_figures(tmp_path):
+def _movie_frames(path: Path) -> np.ndarray:
+    """Every frame (F, H, W, 3) of a GIF (pillow) or of an MP4 (decoded by ffmpeg)."""
+    if path.suffix == ".gif":
+        from PIL import Image, ImageSequence
+
+        return np.stack([np.asarray(f.convert("RGB"), int) for f in ImageSequence.Iterator(Image.open(path))])
+    size = subprocess.run(["ffprobe", "-v", "error", "-select_streams", "v:0", "-show_entries", "stream=width,height",
+                           "-of", "csv=p=0", str(path)], capture_output=True, text=True, check=True).stdout
+    w, h = (int(n) for n in size.strip().split(","))
+    raw = subprocess.run(["ffmpeg", "-v", "error", "-i", str(path), "-f", "rawvideo", "-pix_fmt", "rgb24", "-"],
+                         capture_output=True, check=True).stdout
+    return np.frombuffer(raw, np.uint8).reshape(-1, h, w, 3).astype(int)
+
+
+def _assert_moves(frames: np.ndarray, name: str):
+    # 120 frames, and the satellite (with its trail and the turning Earth) has moved by the middle one
+    assert len(frames) == 120, name
+    assert np.sum(np.any(np.abs(frames[60] - frames[0]) > 40, axis=-1)) > 50, name
+
+
+def test_homa_orbit_writes_figures_and_animations_as_mp4_with_ffmpeg_and_gif_without(tmp_path, monkeypatch):
+    from homa_jax.plot.animation import write_animations
+    from homa_jax.plot.viewer import Track
+
     assert cli.main(["orbit", "--case", "molniya", "--out", str(tmp_path), "--points", "200", "--animate"]) == 0
     for name in ("orbit_3d", "ground_track", "state_history", "element_history", "anomalies"):
         f = tmp_path / f"{name}.png"
         assert f.exists() and f.stat().st_size > 10_000, name
     report = (tmp_path / "report.html").read_text()
     assert 'id="fig-scene"' in report and 'id="fig-ground"' in report and "molniya" in report
-    from PIL import Image
-
+    suffix = ".mp4" if shutil.which("ffmpeg") else ".gif"
     for name in ("animation_3d", "animation_ground_track"):
-        if shutil.which("ffmpeg"):
-            assert (tmp_path / f"{name}.mp4").stat().st_size > 10_000, name
-            continue
-        movie = Image.open(tmp_path / f"{name}.gif")
-        assert movie.n_frames == 120, name
-        first = np.asarray(movie.convert("RGB"), int)
-        movie.seek(60)
-        assert np.sum(np.any(np.abs(np.asarray(movie.convert("RGB"), int) - first) > 40, axis=-1)) > 50, name
+        _assert_moves(_movie_frames(tmp_path / f"{name}{suffix}"), name)
+    if suffix == ".mp4":  # and the same orbit on a machine without ffmpeg
+        oem = hj.ccsds.read_oem(tmp_path / "orbit.oem")
+        monkeypatch.setenv("PATH", "")
+        gifs = write_animations(tmp_path / "gif", [Track("molniya", oem.t_s, oem.states)], hj.EARTH, oem.epoch)
+        assert [g.suffix for g in gifs] == [".gif", ".gif"]
+        for g in gifs:
+            _assert_moves(_movie_frames(g), g.name)
 
 
 def test_homa_orbit_from_state_and_elements(tmp_path, capsys):

@@ -96,8 +96,8 @@ def animate_ground_track(path, tracks: Sequence[Track], epoch: str, burns: Seque
     burn_t = np.asarray([b for b in burns], float)
     if burn_t.size:
         blat, blon, _ = (np.asarray(a) for a in geodetic(positions_at(tracks[0], burn_t), epoch, burn_t))
-    marks = ax.scatter(np.zeros(0), np.zeros(0), s=80, facecolors="none", edgecolors="red", lw=1.5, label="impulses",
-                       animated=True)
+    marks = ax.scatter(np.zeros(0), np.zeros(0), s=80, facecolors="none", edgecolors="red", lw=1.5, animated=True,
+                       label="impulses" if burn_t.size else None)  # no legend entry for an orbit without burns
     ax.set_xlim(-180, 180)
     ax.set_ylim(-90, 90)
     ax.set_xticks(np.arange(-180, 181, 30))
