@@ -19,7 +19,8 @@ def refine(fitness_one, x0, lo, hi, steps, learning_rate: float = 2e-3, has_aux:
     returned too, (x, fitness, aux, gradient), from the same evaluations as the steps. lane_args: arrays
     (K, ...) passed to fitness_one(x, *args) lane by lane."""
     opt = optax.adam(learning_rate)
-    value_and_grad = jax.vmap(jax.value_and_grad(fitness_one, has_aux=has_aux))
+    # jitted, so that the shapes of the aux below and the loop body share one trace
+    value_and_grad = jax.jit(jax.vmap(jax.value_and_grad(fitness_one, has_aux=has_aux)))
 
     def step(_, carry):
         x, opt_state, best_x, best_f, best_aux, best_g = carry
@@ -39,7 +40,7 @@ def refine(fitness_one, x0, lo, hi, steps, learning_rate: float = 2e-3, has_aux:
     inf = jnp.full(x0.shape[:1], jnp.inf)
     aux0 = None
     if has_aux:
-        shapes = jax.eval_shape(lambda x: jax.vmap(fitness_one)(x, *lane_args)[1], x0)
+        shapes = jax.eval_shape(value_and_grad, x0, *lane_args)[0][1]
         aux0 = jax.tree_util.tree_map(lambda a: jnp.zeros(a.shape, a.dtype), shapes)
     carry0 = (x0, opt.init(x0), x0, inf, aux0, jnp.zeros_like(x0))
     _, _, best_x, best_f, best_aux, best_g = jax.lax.fori_loop(0, steps + 1, step, carry0)
