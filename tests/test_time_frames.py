@@ -81,8 +81,11 @@ def test_ground_tracks_and_elements_of_any_length_share_one_compiled_program():
     import jax
 
     compiled, counting = [], [True]
-    jax.monitoring.register_event_duration_secs_listener(
-        lambda event, _s, **_: compiled.append(event) if counting[0] and event.endswith("backend_compile_duration") else None)
+
+    def listen(event, _seconds, **_):
+        if counting[0] and event.endswith("backend_compile_duration"):
+            compiled.append(event)
+    jax.monitoring.register_event_duration_secs_listener(listen)
     epoch = "2029-02-03T04:05:06Z"  # an epoch no other test uses: its program is compiled here
     rng = np.random.default_rng(3)
     states = np.concatenate([rng.uniform(-8000, 8000, (9000, 3)), rng.uniform(-7, 7, (9000, 3))], axis=1)
