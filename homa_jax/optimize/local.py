@@ -14,7 +14,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .._compiled import on_threads
-from .plan import within_limits
+from .plan import cheapest_first, within_limits
 
 # the quantities whose gradients the refinement program returns, by row of its weights
 GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
@@ -58,8 +58,7 @@ def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
     each replaced by its SLSQP optimum (`slsqp`) where that is cheaper and within every limit, on
     one thread per core. Returns (xs, evaluations)."""
     plans = jax.tree_util.tree_map(np.asarray, plans)
-    clean = within_limits(problem, plans.limit_violation, plans.radius_violation)
-    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))[:starts]
+    order = cheapest_first(problem, plans)[:starts]
     lo, hi = problem.bounds()
     runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
     xs = xs.copy()

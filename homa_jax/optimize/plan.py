@@ -142,6 +142,15 @@ def within_limits(problem, limit_violation, radius_violation):
         (np.asarray(radius_violation) <= problem.r_min_km * RADIUS_RTOL)
 
 
+def cheapest_first(problem, plans) -> list[int]:
+    """Indices of evaluated plans (a batched `PlanEvaluation` of NumPy arrays) by total delta-v, those within
+    every limit (finite, and converged where the plan says) first."""
+    clean = within_limits(problem, plans.limit_violation, plans.radius_violation) & np.isfinite(plans.total_dv)
+    if plans.converged is not None:
+        clean &= plans.converged
+    return sorted(range(len(clean)), key=lambda i: (not clean[i], plans.total_dv[i]))
+
+
 def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:
     """Fly the plan (see `fly_plan`) and check it against the problem: miss at t_N within 1 m and 1 mm/s,
     every impulse within the limit, radius >= r_min along every arc after the first burn, final time

@@ -18,7 +18,7 @@ from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
-from .plan import RendezvousResult, fly_plan, verify_plan, within_limits
+from .plan import RendezvousResult, cheapest_first, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
 from .refine import refine
 
@@ -354,12 +354,8 @@ def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
     them by evaluated cost (those within every limit first); if none of the first few passes, the
     cheapest, marked infeasible."""
     plans = jax.tree_util.tree_map(np.asarray, plans)
-    clean = within_limits(problem, plans.limit_violation, plans.radius_violation) & np.isfinite(plans.total_dv)
-    if plans.converged is not None:
-        clean &= plans.converged
-    order = sorted(range(len(xs)), key=lambda i: (not clean[i], plans.total_dv[i]))
     tried = []
-    for i in order[:verify_at_most]:
+    for i in cheapest_first(problem, plans)[:verify_at_most]:
         times, dv = plans.times[i], plans.dv[i]
         flight = fly_plan(problem, times, dv)
         check = verify_plan(problem, times, dv, flight)
