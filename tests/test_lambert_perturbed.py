@@ -110,8 +110,8 @@ def test_reverse_mode_through_a_flight_in_a_full_field_stores_steps_not_stages()
     model = hj.ForceModel(gravity=(8, 8), third_bodies=("sun", "moon"), epoch="2024-03-01T00:00:00Z",
                           table_span_days=(-0.1, 1.1))
     x0 = np.asarray(hj.coe_to_rv(np.array([7000.0, 0.01, 0.9, 0.3, 0.2, 0.1]), MU))
-    end = jax.jit(lambda x: jnp.sum(fly(model, x, 0.0, 3000.0, 100)[0][:3]))
-    gradient = jax.jit(jax.grad(lambda x: jnp.sum(fly(model, x, 0.0, 3000.0, 100)[0][:3])))
+    position_sum = lambda x: jnp.sum(fly(model, x, 0.0, 3000.0, 100)[0][:3])
+    end, gradient = jax.jit(position_sum), jax.jit(jax.grad(position_sum))
     assert gradient.lower(x0).compile().memory_analysis().temp_size_in_bytes < 1_000_000
     h = np.array([1e-3] * 3 + [1e-6] * 3)  # km, km/s
     fd = [(float(end(x0 + e)) - float(end(x0 - e))) / (2 * e[k]) for k, e in enumerate(np.diag(h))]
