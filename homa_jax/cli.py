@@ -263,8 +263,9 @@ def cmd_rendezvous(args) -> int:
     if result.stage:
         st = result.stage
         print(f"perturbed stage: the two-body plan ({st['two_body_total_dv_km_s']:.4f} km/s) misses by "
-              f"{st['two_body_miss_in_model_km']:.1f} km in this model; refined in {st['seconds']:.1f} s "
-              f"after {st['compile_s']:.1f} s of compilation, {st['rk8_steps_per_plan']} RK8 steps per plan")
+              f"{st['two_body_miss_in_model_km']:.1f} km in this model; refined by gradients in "
+              f"{st['gradient_dynamics']} and shot to the target in this model, {st['seconds']:.1f} s after "
+              f"{st['compile_s']:.1f} s of compilation, {st['rk8_steps_per_plan']} RK8 steps per plan")
     flown = "kepler" if v["dynamics"] == "two-body" else f"{v['dynamics']}, adaptive Dopri8 at rtol 1e-12"
     print(f"verification (impulses applied, flown with {flown}): miss {v['position_error_km'] * 1e3:.3g} m, "
           f"{v['velocity_error_km_s'] * 1e6:.3g} mm/s; max impulse {v['max_impulse_km_s']:.6f} km/s; "

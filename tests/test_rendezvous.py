@@ -367,6 +367,29 @@ def test_j2_plan_of_the_small_problem_meets_the_target_when_flown_by_scipy():
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
 
 
+def test_a_model_with_tabulated_terms_takes_its_gradient_steps_in_its_zonal_part_and_holds_in_itself():
+    from homa_jax.optimize.perturbed import gradient_model
+
+    model = hj.ForceModel(gravity="J2", third_bodies=("sun", "moon"), table_span_days=(0.0, 1.0))
+    problem = dataclasses.replace(small_problem(), dynamics=model)
+    result = rendezvous(problem, generations=40, seed=1, refine_steps=300, model_steps=40, **SMALL_RUN)
+    assert result.stage["gradient_dynamics"] == "J2"
+    assert result.feasible and result.verification["dynamics"] == "J2 + sun + moon", result.verification
+    assert result.verification["position_error_km"] < 1e-3 and result.verification["miss_tolerance_km"] == 1e-3
+    # flown in J2 alone the same plan misses: the Sun and the Moon were in the final shooting
+    in_j2 = verify_plan(dataclasses.replace(problem, dynamics=gradient_model(model)), result.times, result.dv)
+    assert in_j2["position_error_km"] > 1e-3 and not in_j2["ok"], in_j2
+
+    full = hj.ForceModel(gravity=(4, 4), srp=hj.dynamics.SolarRadiationPressure(0.015), table_span_days=(0.0, 1.0))
+    assert gradient_model(full).gravity == "J2" and gradient_model(full).srp is None
+    assert gradient_model(hj.ForceModel(third_bodies=("moon",))).gravity is None
+    assert gradient_model(hj.ForceModel(gravity="J4")) == hj.ForceModel(gravity="J4")
+    sunless = dataclasses.replace(full, srp=hj.dynamics.SolarRadiationPressure(0.015, shadow=False))
+    tolerance = lambda m: verify_plan(dataclasses.replace(problem, dynamics=m), result.times, result.dv,
+                                      result.flight)["miss_tolerance_km"]
+    assert (tolerance(full), tolerance(sunless)) == (1e-2, 1e-3)  # 10 m where the shadow is on
+
+
 def test_dynamics_shortcuts_and_the_epoch_of_the_model():
     problem, _ = load_scenario(None, dynamics="j2")
     assert problem.dynamics.gravity == "J2" and problem.dynamics.epoch == problem.epoch

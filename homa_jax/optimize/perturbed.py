@@ -6,6 +6,9 @@ The chaser coasts before burn 1 and the target flies to t_N on ephemerides gridd
 (`ModelSteps`), and the lowest radius along it is constrained; burn N-1 is found by shooting from the
 cheapest two-body option, so that the plan meets the target in the model itself. Gradients flow
 through the flights and the shooting's implicit derivatives, for the memetic and final refinements.
+The refinement's gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal
+fields, and its zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose
+gradients cost tens of times more; the refined plans are then shot again, and verified, in the model.
 """
 from __future__ import annotations
 
@@ -18,6 +21,7 @@ import numpy as np
 
 from .._array import f64, norm
 from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
+from ..dynamics.forces import ForceModel, rows_acceleration
 from ..lambert import lambert_izzo
 from ..lambert.perturbed import shoot, steps_for
 from .problem import PlanEvaluation, final_arc_groups, rtn_to_inertial
@@ -59,6 +63,16 @@ def steps_for_candidates(problem, plans) -> ModelSteps:
     spans = np.minimum(np.diff(times, axis=-1) * _MARGIN, problem.horizon_s)
     counts = [steps_for(float(np.max(spans[:, k] / step[:, k])), 1.0) for k in range(spans.shape[1])]
     return ModelSteps(tuple(counts[:-1]), counts[-1])
+
+
+def gradient_model(model: ForceModel) -> ForceModel:
+    """The model the refinement's gradient steps fly for a problem in `model`: the model itself for point
+    mass and zonal terms, else the same central body and epoch with its zonal terms (J2 for a (degree,
+    order) field) and nothing else."""
+    if rows_acceleration(model) is not None:
+        return model
+    gravity = model.gravity if isinstance(model.gravity, str) else ("J2" if model.gravity is not None else None)
+    return ForceModel(central=model.central, epoch=model.epoch, gravity=gravity)
 
 
 @lru_cache(maxsize=8)

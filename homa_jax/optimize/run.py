@@ -17,8 +17,8 @@ from .._compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp
-from .perturbed import ephemerides, evaluate_plan_in_model, steps_for_candidates
-from .plan import RendezvousResult, cheapest_first, fly_plan, verify_plan, within_limits
+from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
+from .plan import RendezvousResult, cheapest_first, dynamics_name, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
 from .refine import refine
 
@@ -218,7 +218,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     of the constrained optimum), and the cheapest plan that passes independent verification is returned.
     For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage:
     `model_steps` Adam steps on the same decision vector with every arc flown in the model and the final
-    arc shot to the target there (`perturbed.evaluate_plan_in_model`), then verification in the model.
+    arc shot to the target there (`perturbed.evaluate_plan_in_model`); for a model with tabulated terms
+    (a full field, Sun, Moon, drag, SRP) the steps fly its zonal part (`perturbed.gradient_model`) and
+    the refined plans are shot again in the model itself. Then verification in the model.
     A result that is not feasible comes with a RuntimeWarning.
 
     Deterministic from `seed` (also across 1 or several devices). A checkpoint (npz) is written every
@@ -303,11 +305,12 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
-        xr, compile_s, run_s, steps = _model_stage(problem, xr, plans, model_steps)
-        evaluations += (model_steps + 1) * len(picks)
-        best = _pick(problem, np.asarray(xr), _model_evaluator(problem, steps)(jnp.asarray(xr)))
+        xr, model_plans, compile_s, run_s, steps = _model_stage(problem, xr, plans, model_steps)
+        evaluations += (model_steps + 2) * len(picks)
+        best = _pick(problem, np.asarray(xr), model_plans)
         best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
+                      "gradient_dynamics": dynamics_name(gradient_model(problem.dynamics)),
                       "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
     best.settings = settings
@@ -318,10 +321,18 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     return best
 
 
+def _lowered(fn, *args):
+    """fn jitted and compiled for args (arrays or shapes), and its compile time (s)."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    return compiled, time.perf_counter() - t0
+
+
 @lru_cache(maxsize=8)
-def _model_evaluator(problem, steps):
-    eph = ephemerides(problem)
-    return jax.jit(jax.vmap(lambda x: evaluate_plan_in_model(problem, x, steps, eph)))
+def _model_evaluator(problem, steps, shape):
+    """The candidates' plans in the force model, compiled for candidates of `shape`, and its compile time."""
+    run = lambda x, eph: jax.vmap(lambda xi: evaluate_plan_in_model(problem, xi, steps, eph))(x)
+    return _lowered(run, jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem))
 
 
 @lru_cache(maxsize=8)
@@ -333,20 +344,22 @@ def _model_refiner(problem, steps, shape):
         one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
-    t0 = time.perf_counter()
-    compiled = jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0).compile()
-    return compiled, time.perf_counter() - t0
+    return _lowered(run, jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0)
 
 
 def _model_stage(problem, x, two_body_plans, n_steps):
     """The perturbed stage: the candidates x (K, D), whose two-body plans are given, refined by gradients
-    through the force model. Returns (refined x, seconds of compilation, seconds of refinement, steps)."""
+    through `gradient_model(problem.dynamics)`, then evaluated in problem.dynamics. Returns (refined x,
+    their plans in the model, seconds of compilation, seconds of refinement and evaluation, steps)."""
     steps = steps_for_candidates(problem, two_body_plans)
-    compiled, compile_s = _model_refiner(problem, steps, tuple(np.shape(x)))
+    stage = replace(problem, dynamics=gradient_model(problem.dynamics))
+    shape = tuple(np.shape(x))
+    (refiner, refine_s), (evaluator, evaluate_s) = _model_refiner(stage, steps, shape), \
+        _model_evaluator(problem, steps, shape)
     t0 = time.perf_counter()
-    xr, _ = compiled(jnp.asarray(x), ephemerides(problem), n_steps)
-    xr.block_until_ready()
-    return xr, compile_s, time.perf_counter() - t0, steps
+    xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
+    plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem)))
+    return np.asarray(xr), plans, refine_s + evaluate_s, time.perf_counter() - t0, steps
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
