@@ -3,12 +3,11 @@ flown through the differentiable fixed-step propagator, with the final arc from 
 
 The chaser coasts before burn 1 and the target flies to t_N on ephemerides gridded once per problem
 (`dynamics.flight.Ephemeris`); every arc between burns is an RK8 flight of a static number of steps
-(`ModelSteps`), and the lowest radius along it is constrained; burn N-1 is found by shooting from the
-cheapest two-body option, so that the plan meets the target in the model itself. Gradients flow
-through the flights and the shooting's implicit derivatives, for the memetic and final refinements.
-The refinement's gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal
-fields, and its zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose
-gradients cost tens of times more; the refined plans are then shot again, and verified, in the model.
+(`ModelSteps`; all arcs in one scan, `fly_arcs`), and the lowest radius along it is constrained; burn
+N-1 is found by shooting from the cheapest two-body option, so that the plan meets the target in the
+model itself. Gradients flow through the flights and the shooting's implicit derivatives. gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal fields, and its
+zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose gradients cost
+tens of times more; the refined plans are then shot again, and verified, in the model.
 """
 from __future__ import annotations
 
@@ -20,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._array import f64, norm
-from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly
+from ..dynamics.flight import Ephemeris, ephemeris, ephemeris_at, fly, fly_arcs
 from ..dynamics.forces import ForceModel, rows_acceleration
 from ..lambert import lambert_izzo
 from ..lambert.perturbed import shoot, steps_for
@@ -94,14 +93,10 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
     times = problem.decode_times(x)
     dv_free = problem.free_impulses_rtn(x)
     state = ephemeris_at(model, eph[0], times[0])
-    before, dvs, radius_short = [], [], []
-    for k in range(n - 2):
-        before.append(state)
-        dv = rtn_to_inertial(state, dv_free[k])
-        dvs.append(dv)
-        state, r_low = fly(model, state.at[3:].add(dv), times[k], times[k + 1] - times[k], steps.arcs[k])
-        radius_short.append(jnp.maximum(0.0, problem.r_min_km - r_low))
-    before.append(state)
+    before, dvs, lows = jnp.zeros((0, 6)), jnp.zeros((0, 3)), jnp.zeros(0)
+    if steps.arcs:
+        before, dvs, lows, state = fly_arcs(model, state, times[:-1], steps.arcs,
+                                            lambda k, y: rtn_to_inertial(y, dv_free[k]))
     target = ephemeris_at(model, eph[1], times[-1])
     r1, r2, t0, tof = state[:3], target[:3], times[-2], times[-1] - times[-2]
     guess = _cheapest_two_body_start(problem, state, target, tof)
@@ -109,17 +104,15 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
     converged = (miss <= NEWTON_TOL_KM) & jnp.all(jnp.isfinite(v1))
     v1, v2 = jnp.where(converged, v1, guess), jnp.where(converged, v2, target[3:])
     _, r_low = fly(model, jnp.concatenate([r1, v1]), t0, tof, steps.final)
-    radius_short.append(jnp.maximum(0.0, problem.r_min_km - r_low))
-    dvs += [v1 - state[3:], target[3:] - v2]
-    before.append(jnp.concatenate([r2, v2]))
-    dv = jnp.stack(dvs)
+    dv = jnp.concatenate([dvs, jnp.stack([v1 - state[3:], target[3:] - v2])])
+    before = jnp.concatenate([before, jnp.stack([state, jnp.concatenate([r2, v2])])])
     dv_norm = norm(dv)
     total = jnp.sum(dv_norm)
     limit_violation = jnp.sum(jnp.maximum(0.0, dv_norm - problem.dv_max_km_s))
-    radius_violation = jnp.max(jnp.stack(radius_short))
+    radius_violation = jnp.maximum(0.0, problem.r_min_km - jnp.min(jnp.append(lows, r_low)))
     fitness = total + weight * (limit_violation + radius_violation / 1000.0)
     fitness = jnp.where(converged & jnp.isfinite(fitness), jnp.minimum(fitness, _INVALID_DV), _INVALID_DV)
-    return PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation, jnp.stack(before),
+    return PlanEvaluation(times, dv, dv_norm, total, fitness, limit_violation, radius_violation, before,
                           final_miss_km=miss, converged=converged)
 
 
