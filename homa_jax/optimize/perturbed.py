@@ -5,9 +5,11 @@ The chaser coasts before burn 1 and the target flies to t_N on ephemerides gridd
 (`dynamics.flight.Ephemeris`); every arc between burns is an RK8 flight of a static number of steps
 (`ModelSteps`; all arcs in one scan, `fly_arcs`), and the lowest radius along it is constrained; burn
 N-1 is found by shooting from the cheapest two-body option, so that the plan meets the target in the
-model itself. Gradients flow through the flights and the shooting's implicit derivatives. gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal fields, and its
-zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose gradients cost
-tens of times more; the refined plans are then shot again, and verified, in the model.
+model itself. Gradients flow through the flights and the shooting's implicit derivatives.
+
+The refinement's gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal
+fields, and its zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose
+gradients cost tens of times more; the refined plans are then shot again, and verified, in the model.
 """
 from __future__ import annotations
 
