@@ -116,3 +116,31 @@ def test_reverse_mode_through_a_flight_in_a_full_field_stores_steps_not_stages()
     h = np.array([1e-3] * 3 + [1e-6] * 3)  # km, km/s
     fd = [(float(end(x0 + e)) - float(end(x0 - e))) / (2 * e[k]) for k, e in enumerate(np.diag(h))]
     np.testing.assert_allclose(np.asarray(gradient(x0)), fd, rtol=1e-6)
+
+
+def test_arcs_flown_in_one_scan_are_the_arcs_flown_one_by_one():
+    # the optimiser's flights between burns share one scan; each arc must still be the flight `fly` makes
+    # from the state after its burn, and so must the gradients with respect to the burns
+    from homa_jax.dynamics.flight import fly, fly_arcs
+
+    model = hj.ForceModel(gravity="J2")
+    x0 = jnp.asarray(hj.coe_to_rv(np.array([7000.0, 0.01, 0.9, 0.3, 0.2, 0.1]), MU))
+    times, steps = jnp.array([100.0, 1900.0, 2500.0, 6100.0]), (40, 20, 30)
+    burn = lambda k, y, scale: scale * jnp.array([0.1, -0.05, 0.02])[k] * y[3:] / jnp.linalg.norm(y[3:])
+
+    def one_by_one(scale):
+        y, before, lows = x0, [], []
+        for k, n in enumerate(steps):
+            before.append(y)
+            y, low = fly(model, y.at[3:].add(burn(k, y, scale)), times[k], times[k + 1] - times[k], n)
+            lows.append(low)
+        return jnp.stack(before), jnp.stack(lows), y
+
+    def in_one_scan(scale):
+        before, _, lows, y = fly_arcs(model, x0, times, steps, lambda k, y: burn(k, y, scale))
+        return before, lows, y
+
+    for a, b in zip(jax.jit(one_by_one)(1.0), jax.jit(in_one_scan)(1.0)):
+        np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13, atol=1e-10)
+    end = lambda f: jax.jit(jax.grad(lambda s: jnp.sum(f(s)[2])))
+    np.testing.assert_allclose(float(end(in_one_scan)(1.0)), float(end(one_by_one)(1.0)), rtol=1e-11)
