@@ -140,7 +140,13 @@ def test_arcs_flown_in_one_scan_are_the_arcs_flown_one_by_one():
         before, _, lows, y = fly_arcs(model, x0, times, steps, lambda k, y: burn(k, y, scale))
         return before, lows, y
 
-    for a, b in zip(jax.jit(one_by_one)(1.0), jax.jit(in_one_scan)(1.0)):
+    def flown(f):  # the flights' outputs, and the gradient of the final position's sum by the burns' scale
+        def final(scale):
+            out = f(scale)
+            return jnp.sum(out[2][:3]), out
+        return jax.jit(jax.value_and_grad(final, has_aux=True))(1.0)
+
+    ((_, expected), expected_grad), ((_, got), got_grad) = flown(one_by_one), flown(in_one_scan)
+    for a, b in zip(expected, got):
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13, atol=1e-10)
-    end = lambda f: jax.jit(jax.grad(lambda s: jnp.sum(f(s)[2])))
-    np.testing.assert_allclose(float(end(in_one_scan)(1.0)), float(end(one_by_one)(1.0)), rtol=1e-11)
+    np.testing.assert_allclose(float(got_grad), float(expected_grad), rtol=1e-11)

@@ -6,9 +6,8 @@ dynamics with an integrator other than the optimiser's: `kepler` for two-body pr
 at rtol = atol = 1e-12 (`propagate`) for a force model, where the optimiser uses fixed RK8 steps.
 `verify_plan` checks the result: the miss at the final time (1 m and 1 mm/s; 10 m in a model with SRP and
 its shadow, whose seconds-long penumbra the optimiser's fixed steps do not resolve), the impulse limit,
-the final time, and the
-smallest radius along every arc after the first burn (sampled densely, refined by a parabola through
-the three samples around the lowest).
+the final time, and the smallest radius along every arc after the first burn (sampled densely, refined
+by a parabola through the three samples around the lowest).
 """
 from __future__ import annotations
 
@@ -158,8 +157,9 @@ def cheapest_first(problem, plans) -> list[int]:
 
 def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:
     """Fly the plan (see `fly_plan`) and check it against the problem: miss at t_N within 1 m and 1 mm/s
-    (`miss_tolerance_km`: 10 m in a model with SRP and its shadow), every impulse within the limit, radius >= r_min along every arc after the first burn, final time
-    within the horizon, times increasing. Returns the numbers and "ok"."""
+    (`miss_tolerance_km`: 10 m in a model with SRP and its shadow), every impulse within the limit, radius
+    >= r_min along every arc after the first burn, final time within the horizon, times increasing.
+    Returns the numbers and "ok"."""
     times, dv = np.asarray(times, float), np.asarray(dv, float)
     flight = fly_plan(problem, times, dv) if flight is None else flight
     lows = [lowest_point(ts, np.linalg.norm(xs[:, :3], axis=1)) for ts, xs in flight.arcs[1:]]
@@ -176,7 +176,7 @@ def verify_plan(problem, times, dv, flight: Flight | None = None) -> dict:
         "times_increasing": bool(np.all(np.diff(times) > 0) and times[0] >= 0),
         "miss_tolerance_km": miss_tolerance_km(problem.dynamics),
     }
-    out["ok"] = bool(out["position_error_km"] <= miss_tolerance_km(problem.dynamics) and out["velocity_error_km_s"] <= ONE_MM_S
+    out["ok"] = bool(out["position_error_km"] <= out["miss_tolerance_km"] and out["velocity_error_km_s"] <= ONE_MM_S
                      and out["max_impulse_km_s"] <= problem.dv_max_km_s * (1 + LIMIT_RTOL)
                      and out["min_radius_km"] >= problem.r_min_km * (1 - RADIUS_RTOL)
                      and out["final_time_s"] <= problem.horizon_s * (1 + 1e-12) and out["times_increasing"])

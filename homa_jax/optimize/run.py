@@ -354,8 +354,8 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     steps = steps_for_candidates(problem, two_body_plans)
     stage = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
-    (refiner, refine_s), (evaluator, evaluate_s) = _model_refiner(stage, steps, shape), \
-        _model_evaluator(problem, steps, shape)
+    refiner, refine_s = _model_refiner(stage, steps, shape)
+    evaluator, evaluate_s = _model_evaluator(problem, steps, shape)
     t0 = time.perf_counter()
     xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
     plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem)))
