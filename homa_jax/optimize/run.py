@@ -5,6 +5,7 @@ import json
 import sys
 import time
 import warnings
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import lru_cache, partial
 from pathlib import Path
@@ -354,11 +355,13 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     steps = steps_for_candidates(problem, two_body_plans)
     stage = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
-    refiner, refine_s = _model_refiner(stage, steps, shape)
-    evaluator, evaluate_s = _model_evaluator(problem, steps, shape)
-    t0 = time.perf_counter()
-    xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
-    plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem)))
+    with ThreadPoolExecutor(1) as pool:  # XLA runs the refinement on one core: the evaluator compiles beside it
+        evaluating = pool.submit(_model_evaluator, problem, steps, shape)
+        refiner, refine_s = _model_refiner(stage, steps, shape)
+        t0 = time.perf_counter()
+        xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
+        evaluator, evaluate_s = evaluating.result()
+        plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem)))
     return np.asarray(xr), plans, refine_s + evaluate_s, time.perf_counter() - t0, steps
 
 
