@@ -1,17 +1,18 @@
 """Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
 
-Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert] [--skip-full]
+Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert] [--skip-full | --full-only]
 1. `hj.lambert_perturbed` on 10^4 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
    rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
    compile time, the largest miss of our v1 when scipy flies it.
 2. HOMA Table 1 with seed 0 in two-body and in J2 (`--dynamics j2`): total dv, the two-body plan's miss
    in J2, the J2 plan flown by scipy DOP853 (its own J2 field: mu 398600.4418, J2 1.08262668355e-3,
    Re 6378.1363 km, pole along z), the perturbed stage's compile time and run time.
-3. The same in the full model (20x20, Sun, Moon, Harris-Priester drag, SRP): miss when verify_plan
-   reflies it with adaptive Dopri8.
+3. The same in the full model (20x20, Sun, Moon, Harris-Priester drag, SRP), in a fresh process (nothing
+   compiled before it): miss when verify_plan reflies it with adaptive Dopri8.
 """
 import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
 
+import subprocess
 import sys
 import time
 
@@ -124,14 +125,18 @@ def table1(dynamics):
 def main():
     from _common import machine
 
+    if "--full-only" in sys.argv:
+        table1("full")
+        return
     print(f"machine: {machine()}")
     if "--skip-lambert" not in sys.argv:
         lambert_side()
     two_body = table1("two-body")
     j2 = table1("j2")
     print(f"J2 plan against the two-body optimum of the same seed: {j2.total_dv / two_body.total_dv - 1:+.2%}")
-    if "--skip-full" not in sys.argv:
-        table1("full")
+    if "--skip-full" not in sys.argv:  # in a process of its own: it compiles everything, the search included
+        print("(full model in a fresh process)", flush=True)
+        subprocess.run([sys.executable, __file__, "--full-only"], check=True)
 
 
 if __name__ == "__main__":

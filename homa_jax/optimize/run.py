@@ -322,30 +322,29 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     return best
 
 
-def _lowered(fn, *args):
-    """fn jitted and compiled for args (arrays or shapes), and its compile time (s)."""
-    t0 = time.perf_counter()
-    compiled = jax.jit(fn).lower(*args).compile()
-    return compiled, time.perf_counter() - t0
-
-
 @lru_cache(maxsize=8)
 def _model_evaluator(problem, steps, shape):
-    """The candidates' plans in the force model, compiled for candidates of `shape`, and its compile time."""
+    """The candidates' plans in the force model, compiled for candidates of `shape`."""
     run = lambda x, eph: jax.vmap(lambda xi: evaluate_plan_in_model(problem, xi, steps, eph))(x)
-    return _lowered(run, jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem))
+    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem)).compile()
 
 
 @lru_cache(maxsize=8)
 def _model_refiner(problem, steps, shape):
-    """The perturbed stage's refinement compiled for candidates of `shape`, and its compile time (s)."""
+    """The perturbed stage's refinement compiled for candidates of `shape`."""
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
 
     def run(x, eph, n):
         one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
-    return _lowered(run, jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0)
+    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0).compile()
+
+
+def _timed(build, *args):
+    """build(*args) and the seconds it took: its compilation, or nothing where its cache held the program."""
+    t0 = time.perf_counter()
+    return build(*args), time.perf_counter() - t0
 
 
 def _model_stage(problem, x, two_body_plans, n_steps):
@@ -356,8 +355,8 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     stage = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
     with ThreadPoolExecutor(1) as pool:  # XLA runs the refinement on one core: the evaluator compiles beside it
-        evaluating = pool.submit(_model_evaluator, problem, steps, shape)
-        refiner, refine_s = _model_refiner(stage, steps, shape)
+        evaluating = pool.submit(_timed, _model_evaluator, problem, steps, shape)
+        refiner, refine_s = _timed(_model_refiner, stage, steps, shape)
         t0 = time.perf_counter()
         xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
         evaluator, evaluate_s = evaluating.result()
