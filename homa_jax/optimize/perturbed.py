@@ -89,7 +89,7 @@ def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, 
 
     The `PlanEvaluation` has `final_miss_km` (the shooting's miss at the target) and `converged`; a
     candidate whose final arc does not converge gets the fitness of a missing Lambert solution."""
-    model, n = problem.dynamics, problem.impulses
+    model = problem.dynamics
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
     x = f64(x)
     times = problem.decode_times(x)
