@@ -58,3 +58,4 @@ nav:
       - Rendezvous: api/rendezvous.md
       - SGP4 and TLE: api/sgp4.md
       - Files and figures: api/files_figures.md
+      - Compiled calls: api/compiled.md

@@ -58,3 +58,4 @@ from .lambert import lambert_perturbed as lambert_perturbed  # noqa: E402
 from . import optimize as optimize  # noqa: E402
 from . import sgp4 as sgp4  # noqa: E402
 from . import ccsds as ccsds  # noqa: E402
+from . import compiled as compiled  # noqa: E402

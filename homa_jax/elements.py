@@ -49,7 +49,7 @@ def coe_to_rv(coe, mu):
         ValueError: a last axis other than 6, a non-finite value or mu not positive, or an impossible
             set (e < 0, e >= 1 with a > 0, e = 1, a point beyond a hyperbola's asymptote, i outside
             [0, pi]; `validate_coe`), from Python. Inside jit an impossible set gives NaN."""
-    from ._compiled import compiled_call, under_trace
+    from .compiled import compiled_call, under_trace
 
     check_last_axis("coe", coe, 6)
     if not under_trace(coe, mu):
@@ -121,7 +121,7 @@ def rv_to_coe(state, mu):
 
     Raises:
         ValueError: a last axis other than 6."""
-    from ._compiled import CHEAP_CHUNK, compiled_call
+    from .compiled import CHEAP_CHUNK, compiled_call
 
     check_last_axis("state", state, 6)
     return compiled_call(_rv_to_coe, f64(state), f64(mu), core_ndims=(1, 0), chunk=CHEAP_CHUNK)

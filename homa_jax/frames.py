@@ -112,7 +112,7 @@ def geodetic(states_gcrf, epoch, ts):
 
     Raises:
         ValueError: an epoch that cannot be read."""
-    from ._compiled import CHEAP_CHUNK, compiled_call
+    from .compiled import CHEAP_CHUNK, compiled_call
 
     epoch = parse_epoch(epoch) if not isinstance(epoch, tuple) else epoch
     # positions only (cut on the host), in chunks of one shape: a report's many calls share one program

@@ -97,13 +97,14 @@ def test_kepler_vmap_shapes():
     assert jax.vmap(hj.kepler, in_axes=(0, 0, None))(xs[:, 0], jnp.arange(7.0), MU).shape == (7, 6)
 
 
-def test_kepler_jit_does_not_recompile():
+def test_kepler_jit_does_not_recompile(caplog):
     f = jax.jit(hj.kepler)
     x0 = hj.coe_to_rv(np.array(CASES["leo_circular"]), MU)
     f(x0, 10.0, MU)
-    before = f._cache_size()
-    f(x0 * 1.01, 20.0, MU)
-    assert f._cache_size() == before
+    x1 = x0 * 1.01
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        f(x1, 20.0, MU)
+    assert not [r for r in caplog.records if "Compiling" in r.getMessage()]
 
 
 def test_kepler_zero_position_gives_nan():

@@ -495,12 +495,12 @@ def test_float32_inputs_are_promoted():
     assert v1.dtype == jnp.float64
 
 
-def test_jitted_lambert_does_not_recompile():
+def test_jitted_lambert_does_not_recompile(caplog):
     f = jax.jit(lambda a, b, t: hj.lambert(a, b, t, MU))
     f(np.array([7000.0, 0, 0]), np.array([0, 9000.0, 0]), 3000.0)
-    n = f._cache_size()
-    f(np.array([7100.0, 0, 0]), np.array([0, 9100.0, 10.0]), 3100.0)
-    assert f._cache_size() == n
+    with jax.log_compiles(True), caplog.at_level("WARNING"):
+        f(np.array([7100.0, 0, 0]), np.array([0, 9100.0, 10.0]), 3100.0)
+    assert not [r for r in caplog.records if "Compiling" in r.getMessage()]
 
 
 def test_calls_from_python_compile_one_program_per_padded_batch_size(caplog):
@@ -559,11 +559,10 @@ def test_the_core_solver_takes_one_number_of_revolutions_per_lane():
 
 
 def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace_join_the_callers_program(monkeypatch):
+    from homa_jax import compiled
     from homa_jax.lambert import api
 
-    from homa_jax import _compiled
-
-    _compiled._program.cache_clear()
+    compiled.clear()
     jit, compilations = jax.jit, []
     monkeypatch.setattr(jax, "jit", lambda *a, **k: compilations.append(k.get("compiler_options")) or jit(*a, **k))
     r1, r2, tof = np.array(DER_R1), np.array(DER_R2), 36000.0
@@ -572,7 +571,7 @@ def test_calls_from_python_are_compiled_with_split_heaps_and_calls_under_a_trace
     # no tracer among the arguments, but under the caller's jit: a jit with compiler options would raise there
     constants = jit(lambda: hj.lambert(r1, r2, tof, MU, revs=1))()
     # only the call from Python compiles a program of its own
-    assert compilations == [api._SPLIT_HEAPS if jax.default_backend() == "cpu" else None]
+    assert compilations == [api.COMPILER_OPTIONS if jax.default_backend() == "cpu" else None]
     for a, b, c in zip(direct, traced, constants):
         np.testing.assert_array_equal(a, b)  # the option changes where temporaries live, not the arithmetic
         np.testing.assert_allclose(c, a, rtol=1e-14)  # XLA folds the constants, rounding differently

@@ -1,9 +1,11 @@
 import dataclasses
 import json
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import threading
 import warnings
 from pathlib import Path
 
@@ -64,7 +66,7 @@ def test_slsqp_takes_the_refined_plan_to_a_stationary_point_of_the_total_dv():
 
 def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
     # the optimiser's two programs live on disk beside the XLA cache, so that a later run does not trace them
-    from homa_jax._compiled import stored_program
+    from homa_jax.compiled import stored_program
 
     traced = []
 
@@ -155,35 +157,39 @@ def test_same_seed_same_result_and_resume_continues_exactly(tmp_path, capsys):
         rendezvous(problem, generations=20, **{**kw, "population": 10})
 
 
-def test_an_interrupt_inside_the_memetic_step_resumes_to_the_uninterrupted_plan(tmp_path, monkeypatch):
-    # Ctrl-C arrives while the second chunk's memetic step runs: the checkpoint holds the first chunk's end,
-    # and the resumed run ends bit for bit where the uninterrupted one does
-    from homa_jax.optimize import run
-
+def test_ctrl_c_at_any_moment_leaves_a_chunk_boundary_that_resumes_to_the_uninterrupted_plan(tmp_path):
+    # real SIGINTs at staggered moments after the first checkpoint, so that they land in a chunk's
+    # generations, in its memetic step (most of a chunk's time here) or in the final stage: each checkpoint
+    # holds the end of a whole chunk, and each resumed run ends bit for bit where the uninterrupted one does
     problem = small_problem()
     kw = dict(seed=5, refine_steps=0, **SMALL_RUN)
-    full = rendezvous(problem, generations=20, **kw)
-    compiled = run._compiled
+    full = rendezvous(problem, generations=40, **kw)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)  # whatever the test runner set
+    try:
+        for k, delay_s in enumerate(np.linspace(0.0, 0.012, 7)):
+            ckpt, done = tmp_path / f"ckpt{k}.npz", threading.Event()
 
-    def interrupted(*args):
-        init, advance, memetic, *rest = compiled(*args)
-        calls = []
+            def interrupt_once_checkpointed():
+                while not ckpt.exists():
+                    if done.wait(1e-4):
+                        return
+                if not done.wait(delay_s):
+                    os.kill(os.getpid(), signal.SIGINT)
 
-        def memetic_then_interrupt(state):
-            calls.append(memetic(state))
-            if len(calls) == 2:
-                raise KeyboardInterrupt
-            return calls[-1]
-        return init, advance, memetic_then_interrupt, *rest
-
-    monkeypatch.setattr(run, "_compiled", interrupted)
-    ckpt = tmp_path / "ckpt.npz"
-    with pytest.raises(KeyboardInterrupt):
-        rendezvous(problem, generations=20, checkpoint=ckpt, **kw)
-    assert int(np.load(ckpt)["generation"]) == SMALL_RUN["chunk"]
-    monkeypatch.setattr(run, "_compiled", compiled)
-    resumed = rendezvous(problem, generations=20, checkpoint=ckpt, resume=True, **kw)
-    np.testing.assert_array_equal(resumed.x, full.x)
+            watcher = threading.Thread(target=interrupt_once_checkpointed)
+            watcher.start()
+            try:
+                with pytest.raises(KeyboardInterrupt):
+                    rendezvous(problem, generations=40, checkpoint=ckpt, **kw)
+            finally:
+                done.set()
+                watcher.join()
+            generation = int(np.load(ckpt)["generation"])
+            assert generation >= SMALL_RUN["chunk"] and generation % SMALL_RUN["chunk"] == 0
+            resumed = rendezvous(problem, generations=40, checkpoint=ckpt, resume=True, **kw)
+            np.testing.assert_array_equal(resumed.x, full.x)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_sharded_over_two_devices_gives_the_same_answer():

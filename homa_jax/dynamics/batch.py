@@ -42,7 +42,7 @@ from jax import lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
-from .._compiled import fine_bucket, on_threads, pad_lanes, under_trace
+from ..compiled import fine_bucket, on_threads, pad_lanes, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, rows_acceleration, rows_vector_field
 from .rk8 import rk8_step, rk8_step_unrolled

@@ -13,7 +13,7 @@ from jax import Array, lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import check_last_axis, f64, implicit_root, norm
-from .._compiled import compiled_call
+from ..compiled import compiled_call
 
 _SERIES_LIMIT = 0.1  # |z| below which the Stumpff functions use their series (no cancellation)
 _MAX_LAGUERRE = 60
@@ -88,7 +88,7 @@ def kepler(state: Float[ArrayLike, "*batch 6"], dt: Float[ArrayLike, "*batch"], 
     """Two-body state after `dt` seconds from `state`, for any conic and either sign of dt.
 
     Jit, vmap and grad compose; derivatives are those of the exact solution. Called from Python, it runs
-    as one compiled program per padded batch size (`homa_jax._compiled`).
+    as one compiled program per padded batch size (`homa_jax.compiled`).
 
     Args:
         state: [r, v] (km, km/s); its leading shape broadcasts with dt's.

@@ -22,7 +22,7 @@ from jax import Array
 from jaxtyping import ArrayLike, Bool, Float
 
 from .._array import check_finite, check_last_axis, check_mu, f64, is_concrete
-from .._compiled import compiled_call
+from ..compiled import compiled_call
 from ..status import lanes_text, strict_check
 from .izzo import lambert_izzo
 
@@ -31,13 +31,13 @@ _BRANCHES = ("left", "right")
 # every call and the kernel faults in page by page; blocks of at most 4 MiB are served from memory malloc
 # already holds (BENCHMARKS.md, Lambert). 4 MiB holds a half batch of 2^20 lanes: a smaller limit leaves
 # those arrays outside the blocks, with a warning from XLA for each.
-_SPLIT_HEAPS = {"xla_multiheap_size_constraint_per_heap": 4 << 20}
+COMPILER_OPTIONS = {"xla_multiheap_size_constraint_per_heap": 4 << 20}  # of calls from Python, on the CPU
 
 
 def _call(fn, *arrays, core_ndims=None, **static):
     """fn(*arrays, **static) as one compiled program from Python (split heaps on the CPU), inline under a trace."""
     return compiled_call(fn, *arrays, core_ndims=core_ndims,
-                         compiler_options=_SPLIT_HEAPS if jax.default_backend() == "cpu" else None, **static)
+                         compiler_options=COMPILER_OPTIONS if jax.default_backend() == "cpu" else None, **static)
 
 
 def _check_static(revs, branch):

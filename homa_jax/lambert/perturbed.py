@@ -24,7 +24,7 @@ import numpy as np
 from jax import lax
 
 from .._array import check_finite, check_last_axis, f64, is_concrete, norm
-from .._compiled import compiled_call, under_trace
+from ..compiled import compiled_call, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from ..dynamics.flight import fly
 from ..dynamics.forces import ForceModel, rows_acceleration

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .._compiled import fine_bucket, on_threads, pad_lanes
+from ..compiled import fine_bucket, on_threads, pad_lanes
 from ..dynamics.forces import rows_vector_field
 from ..dynamics.rk8 import rk8_step_unrolled
 

@@ -13,7 +13,7 @@ import jax
 import numpy as np
 from scipy.optimize import minimize
 
-from .._compiled import on_threads
+from ..compiled import on_threads
 from .plan import cheapest_first, within_limits
 
 # the quantities whose gradients the refinement program returns, by row of its weights

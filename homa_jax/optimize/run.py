@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compiled import on_threads, stored_program
+from ..compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
 from .de import DEState, de_propose, de_sample, de_select
 from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp

@@ -60,7 +60,7 @@ def positions_at(track: Track, ts) -> np.ndarray:
 
 def itrf_to_gcrf_matrices(epoch: str, ts) -> np.ndarray:
     """(len(ts), 3, 3) rotations ITRF -> GCRF at ts: the ground tracks' frame model, turned around."""
-    from .._compiled import compiled_call
+    from ..compiled import compiled_call
     from ..frames import gcrf_to_itrf_matrix
     from ..time import parse_epoch
 

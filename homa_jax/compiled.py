@@ -1,10 +1,12 @@
-"""Calls from Python as compiled programs.
+"""How homa_jax compiles the calls made from Python, and keeps what it compiled.
 
 Run eagerly, a core function goes operation by operation (a Kepler step or one Lambert transfer takes a
 quarter to half a second that way, against well under a millisecond compiled). `compiled_call` runs it
 as one jitted program when called from Python, and inline when called under a trace (the caller's jit,
 grad or vmap), where the caller's compilation decides. With `core_ndims`, the batch is flattened and
-padded (`fine_bucket`), so that a new batch size reuses one of a few compiled programs.
+padded (`fine_bucket`), so that a new batch size reuses one of a few compiled programs; `clear` forgets
+those programs. `stored_program` keeps a traced program on disk beside JAX's persistent compilation
+cache, and `on_threads` runs independent parts of a batch side by side on the cores.
 """
 from __future__ import annotations
 
@@ -33,6 +35,12 @@ def under_trace(*arrays) -> bool:
 @lru_cache(maxsize=None)
 def _program(fn, static: tuple, options: tuple | None):
     return jax.jit(partial(fn, **dict(static)), compiler_options=dict(options) if options else None)
+
+
+def clear() -> None:
+    """Forget the programs compiled for calls from Python (`compiled_call`), releasing their memory: the
+    next call of each compiles it again, from JAX's persistent compilation cache where that is on."""
+    _program.cache_clear()
 
 
 CHEAP_CHUNK = 4096  # lanes per call of a cheap elementwise program (`compiled_call(chunk=...)`)
