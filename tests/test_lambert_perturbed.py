@@ -3,10 +3,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 import homa_jax as hj
-from conftest import ONE_MM, scipy_flight
+from conftest import ONE_MM, j2_field, scipy_flight
 
 MU = hj.EARTH.mu
 MODEL = hj.ForceModel(gravity="J2")
@@ -35,6 +36,21 @@ def test_against_scipy_shooting_in_j2():
         ref = root(lambda v: scipy_flight(r1[i], v, tof[i])[:3] - r2[i], v1[i], tol=1e-13).x
         assert np.linalg.norm(ref - v1[i]) < 1e-10
         assert np.linalg.norm(two_body[i] - v1[i]) > 1e-4  # J2 matters here: not the two-body answer
+
+
+def test_a_newton_step_that_overshoots_is_cut_back():
+    # day-long transfers on e = 0.7-0.8 orbits whose perigee clears the Earth by 200-300 km: from the
+    # two-body start a full Newton step puts the arc thousands of km further off (J2 at the perigee pass),
+    # and without the line search these lanes were NOT_CONVERGED after 12 steps
+    r1 = np.array([[5376.215, 5050.082, 1876.82], [-2566.346, -7420.003, 7.109], [5603.363, 5643.202, -572.237]])
+    r2 = np.array([[5506.253, -1496.433, -6172.829], [-11627.797, -4048.745, -229.799], [5294.703, 4703.32, -3151.939]])
+    tof = np.array([85938.3, 79602.3, 49650.2])
+    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=60.0))
+    assert np.all(status == hj.Status.OK)
+    for i in range(len(tof)):  # scipy's own error on these arcs is about 3 mm at rtol 1e-12
+        y = solve_ivp(j2_field, (0.0, tof[i]), np.concatenate([r1[i], v1[i]]), method="DOP853", rtol=1e-13,
+                      atol=1e-13).y[:3, -1]
+        assert np.linalg.norm(y - r2[i]) < ONE_MM  # measured 0.13-0.38 mm
 
 
 def test_derivatives_against_central_differences():

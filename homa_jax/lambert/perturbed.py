@@ -3,7 +3,8 @@
 Shooting on the departure velocity: from Izzo's two-body solution, Newton's method on the miss at r2,
 with the Jacobian d r(t1 + tof) / d v1 by forward-mode differentiation through a fixed-step RK8 flight.
 Point mass and zonal models take the batch as rows (`rows_shooting`: the variational equations flown with
-the state, chord steps near the root, parts on every core from Python); other models fly each lane through
+the state, a backtracking line search where a Newton step overshoots, chord steps near the root, parts on
+every core from Python); other models fly each lane through
 `dynamics.flight.fly` under `vmap` (`shoot`, also the optimiser's). Every lane stops when its miss is below
 `tol_km`; a lane that does not converge, or goes non-finite, is flagged. Derivatives with respect to r1,
 r2, tof and the start time come from the implicit function theorem at the solution (no differentiation
@@ -178,7 +179,7 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
             most step_s for each lane's own tof; in other models enough for step_s on the longest tof,
             rounded up to a power of 2. Give it under your own jit, where tof is not known.
         tol_km: a lane converges when it misses r2 by at most this (km).
-        max_iter: Newton iterations at most.
+        max_iter: steps on v1 at most (Newton, chord and line-search steps alike).
 
     Returns:
         v1, v2 (..., 3) (km/s), NaN where status is not OK, and status (...): a `Status` per lane (the

@@ -4,6 +4,9 @@ The batch is held as rows (6, N), the layout in which XLA's CPU code runs fastes
 steps per lane (h = tof / steps). A Newton flight carries the variational equations, so that the Jacobian
 d r(tof) / d v1 comes with the state; once a lane misses by less than NEAR_KM its Jacobian is as good as
 the exact one, and its last steps reuse it (chord steps, flights of the state alone, a quarter of the cost).
+Far from the root a full Newton step can throw the arc further off (a perigee pass in J2 turns a 24-hour,
+e = 0.8 transfer by thousands of km): a flight that neither lowers the miss nor lands within NEAR_KM is
+not kept, and the step from the last point kept is halved (a backtracking line search).
 
 From Python the lanes go in parts of PART_LANES (a part's stages and sensitivities stay in a core's
 caches), side by side on the cores, and after each round of at most ROUND_FLIGHTS flights the lanes still
@@ -70,30 +73,39 @@ def _solve(jac, b):
 
 def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, budget):
     """Newton (jacobian=True) or chord steps on v1 for rows r1, r2 (3, N) and tof (N,), in `steps` RK8
-    steps: a static number, or one traced count per lane (N,).
+    steps: a static number, or one traced count per lane (N,), with a backtracking line search: a flight
+    that neither lowers the miss nor lands within NEAR_KM is not kept, and the step from the best point so
+    far is halved.
 
-    lanes = (v (3, N), jac (N, 3, 3), v2 (3, N), miss (N,)); budget (N,): flights each lane may take.
-    A lane flies until it meets tol_km (v is then the iterate flown, v2 its arrival velocity), goes
-    non-finite, runs out of budget, or, in Newton steps, comes within NEAR_KM; v then holds its next
-    iterate. Returns the lanes and the flights each took."""
+    lanes = (v (3, N) to fly next, jac (N, 3, 3), v2 (3, N), miss (N,), best (3, N), step (3, N)): best is
+    the last point kept, v2 its arrival velocity, miss its miss, jac the Jacobian there,
+    and v = best + step. budget (N,): flights each lane may take. A lane flies until its best meets tol_km,
+    it has no finite flight, it runs out of budget, or, in Newton steps, its best comes within NEAR_KM.
+    Returns the lanes and the flights each took."""
     h = tof / steps
     stop_km = NEAR_KM if jacobian else tol_km
 
     def body(c):
-        (v, jac, v2, miss), flying, taken = c
+        (v, jac, v2, miss, best, step), flying, taken = c
         if jacobian:
             y, d = flight_and_sensitivity(acceleration, steps, jnp.concatenate([r1, v]), h)
-            jac = jnp.where(flying[:, None, None], _position_jacobian(d), jac)
         else:
             y = flight(acceleration, steps, jnp.concatenate([r1, v]), h)
         res = y[:3] - r2
         m = jnp.sqrt(jnp.sum(res * res, 0))
+        # kept if it lowers the miss, or lands within NEAR_KM (where steps converge and rounding would decide);
+        # never a non-finite flight
+        better = flying & ((m < miss) | (m <= NEAR_KM))
+        if jacobian:
+            jac = jnp.where(better[:, None, None], _position_jacobian(d), jac)
         dv = -_solve(jac, res)
         dv = dv * jnp.minimum(1.0, MAX_STEP_KM_S / jnp.maximum(jnp.sqrt(jnp.sum(dv * dv, 0)), 1e-300))
-        step = flying & (m > tol_km) & jnp.isfinite(m)
-        lanes = (jnp.where(step, v + dv, v), jac, jnp.where(flying, y[3:], v2), jnp.where(flying, m, miss))
+        best, step = jnp.where(better, v, best), jnp.where(better, dv, 0.5 * step)
+        v2, miss = jnp.where(better, y[3:], v2), jnp.where(better, m, miss)
+        going = flying & (miss > tol_km) & jnp.isfinite(miss)
         taken = taken + flying
-        return lanes, step & (m > stop_km) & (taken < budget), taken
+        lanes = (jnp.where(going, best + step, best), jac, v2, miss, best, step)
+        return lanes, going & ~(better & (m <= stop_km)) & (taken < budget), taken
 
     lanes, _, taken = lax.while_loop(lambda c: jnp.any(c[1]), body, (lanes, budget > 0, jnp.zeros_like(budget)))
     return lanes, taken
@@ -102,7 +114,8 @@ def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, bud
 def start(v):
     """The lanes of `iterate` at the start v (3, N)."""
     n = v.shape[1]
-    return v, jnp.broadcast_to(jnp.eye(3), (n, 3, 3)), jnp.full_like(v, jnp.nan), jnp.full((n,), jnp.inf)
+    return (v, jnp.broadcast_to(jnp.eye(3), (n, 3, 3)), jnp.full_like(v, jnp.nan), jnp.full((n,), jnp.inf), v,
+            jnp.zeros_like(v))
 
 
 def _near(miss, tol_km):
@@ -117,7 +130,7 @@ def rows_shoot(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_guess):
     lanes, taken = iterate(acceleration, steps, tol_km, True, r1, r2, tof, start(v_guess), budget)
     lanes, _ = iterate(acceleration, steps, tol_km, False, r1, r2, tof, lanes,
                        jnp.where(_near(lanes[3], tol_km), budget - taken, 0))
-    v, _, v2, miss = lanes
+    _, _, v2, miss, v, _ = lanes
     return v, v2, miss
 
 
@@ -139,10 +152,10 @@ def _rows_shoot_jvp(acceleration, steps, tol_km, max_flights, primals, tangents)
 def _round(acceleration, steps, tol_km, jacobian, r1, r2, tof, lanes, budget):
     """`iterate` on a part given as (N, ...) arrays, in and out; steps per lane (N,), traced, so that one
     program serves every number of steps."""
-    v, jac, v2, miss = lanes
-    (v, jac, v2, miss), taken = iterate(acceleration, steps, tol_km, jacobian, r1.T, r2.T, tof,
-                                        (v.T, jac, v2.T, miss), budget)
-    return (v.T, jac, v2.T, miss), taken
+    v, jac, v2, miss, best, step = lanes
+    (v, jac, v2, miss, best, step), taken = iterate(acceleration, steps, tol_km, jacobian, r1.T, r2.T, tof,
+                                                    (v.T, jac, v2.T, miss, best.T, step.T), budget)
+    return (v.T, jac, v2.T, miss, best.T, step.T), taken
 
 
 def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_guess, live):
@@ -152,7 +165,7 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
     steps = np.asarray(steps, np.int32)
     size = min(PART_LANES, fine_bucket(n))
     lanes = [np.array(a, float) for a in (v_guess, np.broadcast_to(np.eye(3), (n, 3, 3)), np.full((n, 3), np.nan),
-                                          np.full(n, np.inf))]
+                                          np.full(n, np.inf), v_guess, np.zeros((n, 3)))]
     left = np.where(live, max_flights, 0)
     chord = np.zeros(n, bool)  # lanes that came near: chord steps from then on, as in `rows_shoot`
     while True:
@@ -167,7 +180,7 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
                 padded = pad_lanes(todo, -(-todo.size // size) * size)
                 tasks += [(jacobian, padded[i:i + size], min(size, todo.size - i)) for i in range(0, todo.size, size)]
         if not tasks:
-            return lanes[0], lanes[2], lanes[3]
+            return lanes[4], lanes[2], lanes[3]
 
         def run(task):
             jacobian, part, _ = task
