@@ -39,12 +39,15 @@ def test_against_scipy_shooting_in_j2():
 
 
 def test_a_newton_step_that_overshoots_is_cut_back():
-    # day-long transfers on e = 0.7-0.8 orbits whose perigee clears the Earth by 200-300 km: from the
+    # day-long transfers on e = 0.7-0.85 orbits whose perigee clears the Earth by 200-300 km: from the
     # two-body start a full Newton step puts the arc thousands of km further off (J2 at the perigee pass),
     # and without the line search these lanes were NOT_CONVERGED after 12 steps
-    r1 = np.array([[5376.215, 5050.082, 1876.82], [-2566.346, -7420.003, 7.109], [5603.363, 5643.202, -572.237]])
-    r2 = np.array([[5506.253, -1496.433, -6172.829], [-11627.797, -4048.745, -229.799], [5294.703, 4703.32, -3151.939]])
-    tof = np.array([85938.3, 79602.3, 49650.2])
+    # (five lanes: the padded size of the scipy test's five, whose compiled programs this reuses)
+    r1 = np.array([[5376.215, 5050.082, 1876.82], [-2566.346, -7420.003, 7.109], [5603.363, 5643.202, -572.237],
+                   [4007.2, 6875.033, 31.4], [-5950.094, 3897.565, -293.222]])
+    r2 = np.array([[5506.253, -1496.433, -6172.829], [-11627.797, -4048.745, -229.799], [5294.703, 4703.32, -3151.939],
+                   [9230.826, -5336.114, -689.75], [1593.383, 8954.289, 2749.09]])
+    tof = np.array([85938.3, 79602.3, 49650.2, 82358.1, 81021.9])
     v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=60.0))
     assert np.all(status == hj.Status.OK)
     for i in range(len(tof)):  # scipy's own error on these arcs is about 3 mm at rtol 1e-12

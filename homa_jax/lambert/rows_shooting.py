@@ -74,14 +74,14 @@ def _solve(jac, b):
 def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, budget):
     """Newton (jacobian=True) or chord steps on v1 for rows r1, r2 (3, N) and tof (N,), in `steps` RK8
     steps: a static number, or one traced count per lane (N,), with a backtracking line search: a flight
-    that neither lowers the miss nor lands within NEAR_KM is not kept, and the step from the best point so
-    far is halved.
+    that neither lowers the miss nor lands within NEAR_KM is not kept, and the step from the last point
+    kept is halved.
 
     lanes = (v (3, N) to fly next, jac (N, 3, 3), v2 (3, N), miss (N,), best (3, N), step (3, N)): best is
-    the last point kept, v2 its arrival velocity, miss its miss, jac the Jacobian there,
-    and v = best + step. budget (N,): flights each lane may take. A lane flies until its best meets tol_km,
-    it has no finite flight, it runs out of budget, or, in Newton steps, its best comes within NEAR_KM.
-    Returns the lanes and the flights each took."""
+    the last point kept, v2 its arrival velocity, miss its miss, jac the Jacobian there, and v = best +
+    step. budget (N,): flights each lane may take. A lane flies until its best meets tol_km, it has no
+    finite flight, it runs out of budget, or, in Newton steps, its best comes within NEAR_KM. Returns the
+    lanes and the flights each took."""
     h = tof / steps
     stop_km = NEAR_KM if jacobian else tol_km
 
