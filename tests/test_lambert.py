@@ -116,41 +116,61 @@ def test_kepler_round_trip_lands_on_r2(pykep_reference):
     assert not missed.any(), f"options {np.unique(option[missed])} miss r2"
 
 
-@pytest.mark.parametrize("revs, branch, prograde", [(0, "left", True), (0, "left", False), (1, "left", True),
-                                                    (1, "right", True), (2, "right", False)])
-def test_gradients_against_central_differences(revs, branch, prograde):
-    r1, r2 = np.array([7000.0, 1000.0, -500.0]), np.array([-20000.0, 30000.0, 4000.0])
-    tof = 86400.0 * (0.6 + revs)  # solvable for each revs
+# (revs, branch, prograde) of each lane: the zero-revolution solver, and the multi-revolution one
+GRADIENT_GROUPS = {"zero": [(0, "left", True), (0, "left", False)],
+                   "multi": [(1, "left", True), (1, "right", True), (2, "right", False)]}
 
-    def v(r1_, r2_, t_):
-        return jnp.concatenate(hj.lambert(r1_, r2_, t_, MU, revs=revs, branch=branch, prograde=prograde))
+
+@pytest.mark.parametrize("group", GRADIENT_GROUPS)
+def test_gradients_against_central_differences(group):
+    # every option of a group in one program (options per lane, as the rendezvous solves its final arcs)
+    cases = GRADIENT_GROUPS[group]
+    r1, r2 = np.array([7000.0, 1000.0, -500.0]), np.array([-20000.0, 30000.0, 4000.0])
+    revs = np.array([c[0] for c in cases], float)
+    right, prograde = np.array([c[1] == "right" for c in cases]), np.array([c[2] for c in cases])
+    tofs = 86400.0 * (0.6 + revs)  # solvable for each revs
+
+    def v(r1_, r2_, t_, m, rb, pro):
+        v1, v2, _ = lambert_izzo(r1_, r2_, t_, MU, m if group == "multi" else 0, pro, rb)
+        return jnp.concatenate([v1, v2])
 
     # central differences: every component of r1 and r2 moved by 10 m and tof by 0.1 s, both signs
     steps = [(0, j, 1e-2) for j in range(3)] + [(1, j, 1e-2) for j in range(3)] + [(2, None, 1e-1)]
-    shifted = []
-    for sign in (1.0, -1.0):
-        for k, j, h in steps:
-            a = [np.copy(r1), np.copy(r2), np.array(tof)]
-            if j is None:
-                a[k] = a[k] + sign * h
-            else:
-                a[k][j] += sign * h
-            shifted.append(a)
-    stacks = [np.stack([a[k] for a in shifted]) for k in range(3)]
 
-    @jax.jit  # one program for the values, both modes and the differences
-    def derivatives(r1_, r2_, t_, stacks_):
-        return (v(r1_, r2_, t_), jax.jacfwd(v, argnums=(0, 1, 2))(r1_, r2_, t_),
-                jax.jacrev(v, argnums=(0, 1, 2))(r1_, r2_, t_), jax.vmap(v)(*stacks_))
+    def shifted(tof):
+        out = []
+        for sign in (1.0, -1.0):
+            for k, j, h in steps:
+                a = [np.copy(r1), np.copy(r2), np.array(tof)]
+                if j is None:
+                    a[k] = a[k] + sign * h
+                else:
+                    a[k][j] += sign * h
+                out.append(a)
+        return [np.stack([a[k] for a in out]) for k in range(3)]
+    stacks = [np.stack(s) for s in zip(*(shifted(t) for t in tofs))]  # (cases, 14, ...)
 
-    value, fwd, rev, f = (jax.tree_util.tree_map(np.asarray, a) for a in derivatives(r1, r2, tof, stacks))
-    assert np.all(np.isfinite(value))
-    for J, R in zip(fwd, rev):
-        np.testing.assert_allclose(J, R, rtol=1e-10, atol=1e-14)
-    f = f.reshape(2, len(steps), -1)
-    fd = np.stack([(f[0, m] - f[1, m]) / (2 * h) for m, (_, _, h) in enumerate(steps)], -1)
-    for ad, cols in zip(fwd, (fd[:, 0:3], fd[:, 3:6], fd[:, 6])):
-        np.testing.assert_allclose(ad, cols, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
+    @jax.jit  # one program for the values, both modes and the differences of every case
+    def derivatives(t, m, rb, pro, stacks_):
+        def case(t_, m_, rb_, pro_, stack):
+            f = lambda a, b, c: v(a, b, c, m_, rb_, pro_)
+            return (f(r1, r2, t_), jax.jacfwd(f, argnums=(0, 1, 2))(r1, r2, t_),
+                    jax.jacrev(f, argnums=(0, 1, 2))(r1, r2, t_), jax.vmap(f)(*stack))
+        return jax.vmap(case)(t, m, rb, pro, stacks_)
+
+    out = jax.tree_util.tree_map(np.asarray, derivatives(tofs, revs, right, prograde, stacks))
+    for c in range(len(cases)):
+        value, fwd, rev, f = jax.tree_util.tree_map(lambda a: a[c], out)
+        assert np.all(np.isfinite(value)), cases[c]
+        for J, R in zip(fwd, rev):
+            np.testing.assert_allclose(J, R, rtol=1e-10, atol=1e-14)
+        f = f.reshape(2, len(steps), -1)
+        fd = np.stack([(f[0, m] - f[1, m]) / (2 * h) for m, (_, _, h) in enumerate(steps)], -1)
+        for ad, cols in zip(fwd, (fd[:, 0:3], fd[:, 3:6], fd[:, 6])):
+            np.testing.assert_allclose(ad, cols, rtol=1e-6, atol=1e-6 * np.abs(ad).max())
+        # the same lane alone through the public solver: the same velocities
+        alone = hj.lambert(r1, r2, tofs[c], MU, revs=int(revs[c]), branch=cases[c][1], prograde=bool(prograde[c]))
+        np.testing.assert_allclose(value, np.concatenate(alone), rtol=1e-13)
 
 
 def test_psi_is_arccos_and_arccosh_to_the_last_bits():
