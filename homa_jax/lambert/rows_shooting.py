@@ -77,16 +77,17 @@ def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, bud
     that neither lowers the miss nor lands within NEAR_KM is not kept, and the step from the last point
     kept is halved.
 
-    lanes = (v (3, N) to fly next, jac (N, 3, 3), v2 (3, N), miss (N,), best (3, N), step (3, N)): best is
-    the last point kept, v2 its arrival velocity, miss its miss, jac the Jacobian there, and v = best +
-    step. budget (N,): flights each lane may take. A lane flies until its best meets tol_km, it has no
-    finite flight, it runs out of budget, or, in Newton steps, its best comes within NEAR_KM. Returns the
-    lanes and the flights each took."""
+    lanes = (best (3, N), step (3, N), jac (N, 3, 3), v2 (3, N), miss (N,)): best is the last point kept,
+    best + step the next to fly, v2 its arrival velocity, miss its miss, jac the Jacobian there; a lane
+    that is not flying keeps them as they are. budget (N,): flights each lane may take. A lane flies until its best
+    meets tol_km, it has no finite flight, it runs out of budget, or, in Newton steps, its best comes
+    within NEAR_KM. Returns the lanes and the flights each took."""
     h = tof / steps
     stop_km = NEAR_KM if jacobian else tol_km
 
     def body(c):
-        (v, jac, v2, miss, best, step), flying, taken = c
+        (best, step, jac, v2, miss), flying, taken = c
+        v = best + step
         if jacobian:
             y, d = flight_and_sensitivity(acceleration, steps, jnp.concatenate([r1, v]), h)
         else:
@@ -100,11 +101,11 @@ def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, bud
             jac = jnp.where(better[:, None, None], _position_jacobian(d), jac)
         dv = -_solve(jac, res)
         dv = dv * jnp.minimum(1.0, MAX_STEP_KM_S / jnp.maximum(jnp.sqrt(jnp.sum(dv * dv, 0)), 1e-300))
-        best, step = jnp.where(better, v, best), jnp.where(better, dv, 0.5 * step)
+        best, step = jnp.where(better, v, best), jnp.where(better, dv, jnp.where(flying, 0.5 * step, step))
         v2, miss = jnp.where(better, y[3:], v2), jnp.where(better, m, miss)
         going = flying & (miss > tol_km) & jnp.isfinite(miss)
         taken = taken + flying
-        lanes = (jnp.where(going, best + step, best), jac, v2, miss, best, step)
+        lanes = (best, step, jac, v2, miss)
         return lanes, going & ~(better & (m <= stop_km)) & (taken < budget), taken
 
     lanes, _, taken = lax.while_loop(lambda c: jnp.any(c[1]), body, (lanes, budget > 0, jnp.zeros_like(budget)))
@@ -114,8 +115,8 @@ def iterate(acceleration, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, bud
 def start(v):
     """The lanes of `iterate` at the start v (3, N)."""
     n = v.shape[1]
-    return (v, jnp.broadcast_to(jnp.eye(3), (n, 3, 3)), jnp.full_like(v, jnp.nan), jnp.full((n,), jnp.inf), v,
-            jnp.zeros_like(v))
+    eye = jnp.broadcast_to(jnp.eye(3), (n, 3, 3))
+    return v, jnp.zeros_like(v), eye, jnp.full_like(v, jnp.nan), jnp.full((n,), jnp.inf)
 
 
 def _near(miss, tol_km):
@@ -129,8 +130,8 @@ def rows_shoot(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_guess):
     budget = jnp.full(tof.shape, max_flights, jnp.int32)
     lanes, taken = iterate(acceleration, steps, tol_km, True, r1, r2, tof, start(v_guess), budget)
     lanes, _ = iterate(acceleration, steps, tol_km, False, r1, r2, tof, lanes,
-                       jnp.where(_near(lanes[3], tol_km), budget - taken, 0))
-    _, _, v2, miss, v, _ = lanes
+                       jnp.where(_near(lanes[4], tol_km), budget - taken, 0))
+    v, _, _, v2, miss = lanes
     return v, v2, miss
 
 
@@ -152,10 +153,10 @@ def _rows_shoot_jvp(acceleration, steps, tol_km, max_flights, primals, tangents)
 def _round(acceleration, steps, tol_km, jacobian, r1, r2, tof, lanes, budget):
     """`iterate` on a part given as (N, ...) arrays, in and out; steps per lane (N,), traced, so that one
     program serves every number of steps."""
-    v, jac, v2, miss, best, step = lanes
-    (v, jac, v2, miss, best, step), taken = iterate(acceleration, steps, tol_km, jacobian, r1.T, r2.T, tof,
-                                                    (v.T, jac, v2.T, miss, best.T, step.T), budget)
-    return (v.T, jac, v2.T, miss, best.T, step.T), taken
+    best, step, jac, v2, miss = lanes
+    (best, step, jac, v2, miss), taken = iterate(acceleration, steps, tol_km, jacobian, r1.T, r2.T, tof,
+                                                 (best.T, step.T, jac, v2.T, miss), budget)
+    return (best.T, step.T, jac, v2.T, miss), taken
 
 
 def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_guess, live):
@@ -164,14 +165,14 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
     n = len(tof)
     steps = np.asarray(steps, np.int32)
     size = min(PART_LANES, fine_bucket(n))
-    lanes = [np.array(a, float) for a in (v_guess, np.broadcast_to(np.eye(3), (n, 3, 3)), np.full((n, 3), np.nan),
-                                          np.full(n, np.inf), v_guess, np.zeros((n, 3)))]
+    lanes = [np.array(a, float) for a in (v_guess, np.zeros((n, 3)), np.broadcast_to(np.eye(3), (n, 3, 3)),
+                                          np.full((n, 3), np.nan), np.full(n, np.inf))]
     left = np.where(live, max_flights, 0)
     chord = np.zeros(n, bool)  # lanes that came near: chord steps from then on, as in `rows_shoot`
     while True:
         flown = left < max_flights
-        going = live & (left > 0) & (~flown | (np.isfinite(lanes[3]) & (lanes[3] > tol_km)))
-        chord |= going & _near(lanes[3], tol_km)
+        going = live & (left > 0) & (~flown | (np.isfinite(lanes[4]) & (lanes[4] > tol_km)))
+        chord |= going & _near(lanes[4], tol_km)
         tasks = []
         for jacobian in (True, False):
             todo = np.flatnonzero(going & (chord != jacobian))
@@ -180,7 +181,7 @@ def shoot_from_python(acceleration, steps, tol_km, max_flights, r1, r2, tof, v_g
                 padded = pad_lanes(todo, -(-todo.size // size) * size)
                 tasks += [(jacobian, padded[i:i + size], min(size, todo.size - i)) for i in range(0, todo.size, size)]
         if not tasks:
-            return lanes[4], lanes[2], lanes[3]
+            return lanes[0], lanes[3], lanes[4]
 
         def run(task):
             jacobian, part, _ = task
