@@ -41,10 +41,10 @@ def j2_field(t, y):  # Vallado eq. 8-30, written independently of homa_jax
     return np.concatenate([y[3:], -MU_EGM96 * r / rn**3 * factors])
 
 
-def scipy_flight(r1, v1, tof):
-    """The state (6,) after tof seconds in J2 from [r1, v1], by scipy's DOP853 at rtol = atol = 1e-12."""
+def scipy_flight(r1, v1, tof, rtol=1e-12):
+    """The state (6,) after tof seconds in J2 from [r1, v1], by scipy's DOP853 at rtol = atol = `rtol`."""
     y0 = np.concatenate([r1, v1])
-    return solve_ivp(j2_field, (0.0, tof), y0, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] if tof > 0 else y0
+    return solve_ivp(j2_field, (0.0, tof), y0, method="DOP853", rtol=rtol, atol=rtol).y[:, -1] if tof > 0 else y0
 
 
 # heaviest files first: with per-file distribution (pyproject) the two workers start on them and the

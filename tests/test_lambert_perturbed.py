@@ -3,11 +3,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 import homa_jax as hj
-from conftest import ONE_MM, j2_field, scipy_flight
+from conftest import ONE_MM, scipy_flight
 
 MU = hj.EARTH.mu
 MODEL = hj.ForceModel(gravity="J2")
@@ -51,9 +50,8 @@ def test_a_newton_step_that_overshoots_is_cut_back():
     v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=60.0))
     assert np.all(status == hj.Status.OK)
     for i in range(len(tof)):  # scipy's own error on these arcs is about 3 mm at rtol 1e-12
-        y = solve_ivp(j2_field, (0.0, tof[i]), np.concatenate([r1[i], v1[i]]), method="DOP853", rtol=1e-13,
-                      atol=1e-13).y[:3, -1]
-        assert np.linalg.norm(y - r2[i]) < ONE_MM  # measured 0.13-0.38 mm
+        y = scipy_flight(r1[i], v1[i], tof[i], rtol=1e-13)
+        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM  # measured 0.13-0.38 mm
 
 
 def test_derivatives_against_central_differences():
