@@ -1,5 +1,6 @@
 import os
 import tempfile
+from importlib import metadata
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 # One XLA compilation cache per test process, in a new folder (never an earlier run's): tests, and the
@@ -13,10 +14,11 @@ if _inherited is None or (os.environ.get("PYTEST_XDIST_WORKER") and os.path.base
     if _inherited is not None and os.environ.get("HOMA_JAX_CACHE") == _inherited:
         os.environ.pop("HOMA_JAX_CACHE")
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.5")
-# The suite's time is mostly XLA compilation of programs that then run briefly: without LLVM's machine-code
-# optimisation (the same operations and IEEE arithmetic, slower code) it runs a fifth faster. Benchmarks and
-# users keep XLA's default.
-os.environ.setdefault("XLA_FLAGS", "--xla_backend_optimization_level=0")
+# The suite's time is mostly XLA compilation of programs that then run briefly: XLA's older code generator
+# for fused loops compiles them in half the time (the same HLO and elementary functions, slower code). It is
+# a flag of jaxlib 0.10 (an unknown flag would stop XLA); benchmarks and users keep XLA's default.
+if metadata.version("jaxlib").startswith("0.10."):
+    os.environ.setdefault("XLA_FLAGS", "--xla_cpu_use_fusion_emitters=false")
 os.environ.setdefault("HOMA_JAX_CACHE", os.environ["JAX_COMPILATION_CACHE_DIR"])  # the CLI's own setting
 
 import homa_jax  # noqa: E402,F401  (enables float64 before any test builds arrays)

@@ -5,8 +5,8 @@ import matplotlib.pyplot as plt
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# the rendezvous examples run the optimiser for minutes: 07 runs in its quick mode in test_rendezvous_table1,
-# 09 (Table 1 in J2) is not run: its stage in the model is covered on the small problem by test_rendezvous
+# the rendezvous examples run the optimiser for minutes: 07 and 09 run in their quick modes in
+# test_rendezvous_table1, where they share the compiled search
 SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("0[1-68]_*.py"))
 
 

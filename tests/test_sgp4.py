@@ -284,14 +284,22 @@ def test_vallados_own_file_loads_notes_after_column_69_ignored():
     cases (satellites 33333-33335, lines 100-106) have checksums that do not match."""
     path = files("sgp4") / "SGP4-VER.TLE"
     cases, _ = _verification_set()
-    sats = hs.load(str(path), verify_checksum=False)
+    with pytest.warns(UserWarning, match="ignored notes after column 69 in 33 element set"):
+        sats = hs.load(str(path), verify_checksum=False)
     assert [t.satnum for t in sats.tles] == [Satrec.twoline2rv(l1, l2).satnum for l1, l2, _ in cases]
     assert all(len(t.lines[1]) == 69 for t in sats.tles)
+    # the notes themselves are kept: Vallado's start, stop and step times of each case
+    assert [[float(x) for x in t.trailing[1].split()] for t in sats.tles] == [times for _, _, times in cases]
+    assert all(t.trailing[0] == "" for t in sats.tles)
     with pytest.warns(UserWarning, match="skipped 3 bad entries"):
         checked = hs.load(str(path), on_error="skip")
     assert len(checked.tles) == 30
     assert [e.lineno for e in checked.rejected] == [100, 103, 106]
     assert all("checksum" in e.reason for e in checked.rejected)
+    # strict=True refuses the notes, naming the line in the file
+    with pytest.raises(hs.TLEError, match=r"line 2 carries '0\.00 +4320\.0 +360\.00' after column 69") as err:
+        hs.load(str(path), verify_checksum=False, strict=True)
+    assert err.value.lineno == 4
 
 
 def test_the_shipped_sample_tle_file_is_read_and_holds_the_papers_iridium_162():

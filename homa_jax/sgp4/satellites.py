@@ -107,22 +107,25 @@ class Satellites:
 
 
 def load(source, line2: str | None = None, *, name: str = "", verify_checksum: bool = True,
-         on_error: str = "raise", gravity: str = "wgs72") -> Satellites:
+         on_error: str = "raise", gravity: str = "wgs72", strict: bool = False) -> Satellites:
     """Satellites from a TLE file (two- or three-line), an OMM file (.xml, .json, .csv), TLE text, one TLE
     given as two strings (`load(line1, line2)`), or TLE records.
 
     on_error="skip" keeps reading past bad entries and lists them in `.rejected` (with a warning);
-    the default raises the first error, which names the file, line and field."""
+    the default raises the first error, which names the file, line and field. Notes after a TLE line's
+    column 69 are ignored with a warning (each TLE keeps its own in `.trailing`); strict=True refuses them."""
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error must be 'raise' or 'skip', not {on_error!r}")
     if line2 is not None:
-        return Satellites([parse_tle(source, line2, name, verify_checksum=verify_checksum)], gravity=gravity)
+        records = [parse_tle(source, line2, name, verify_checksum=verify_checksum, strict=strict)]
+        _warn_of_trailing(records)
+        return Satellites(records, gravity=gravity)
     if isinstance(source, TLE):
         return Satellites([source], gravity=gravity)
     if isinstance(source, (list, tuple)) and all(isinstance(t, TLE) for t in source):
         return Satellites(source, gravity=gravity)
     if isinstance(source, str) and ("\n" in source or source.startswith("1 ")):
-        records, errors = read_tle_text(source, verify_checksum=verify_checksum, on_error=on_error)
+        records, errors = read_tle_text(source, verify_checksum=verify_checksum, on_error=on_error, strict=strict)
     else:
         path = Path(source)
         if not path.is_file():
@@ -133,12 +136,20 @@ def load(source, line2: str | None = None, *, name: str = "", verify_checksum: b
             records, errors = read_omm(path, on_error=on_error)
         else:
             records, errors = read_tle_text(path.read_text(errors="replace"), source=str(path),
-                                            verify_checksum=verify_checksum, on_error=on_error)
+                                            verify_checksum=verify_checksum, on_error=on_error, strict=strict)
     if errors:
         warnings.warn(f"skipped {len(errors)} bad entries (see .rejected); first: {errors[0]}", stacklevel=2)
+    _warn_of_trailing(records)
     if not records and not errors:
         raise TLEError("no element sets found", source=str(source)[:80])
     return Satellites(records, rejected=errors, gravity=gravity)
+
+
+def _warn_of_trailing(records) -> None:
+    noted = [t for t in records if any(t.trailing)]
+    if noted:
+        warnings.warn(f"ignored notes after column 69 in {len(noted)} element set(s) (see each TLE's "
+                      f".trailing; strict=True refuses them); first: {next(n for n in noted[0].trailing if n)!r}", stacklevel=3)
 
 
 def _as_satellites(sats) -> Satellites:

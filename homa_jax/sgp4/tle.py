@@ -9,7 +9,9 @@ added or removed minus sign, and the patterns catch what the checksum cannot see
 space or a letter inside a number). Accepted spellings beyond the usual one: Alpha-5 catalogue numbers
 (A0000 = 100000 ... Z9999 = 339999), explicit '+' signs on the drag terms (as printed in the HOMA
 paper's Table 3), zero-padded angles ("086.4507"), and blank optional fields (international designator,
-ephemeris type, element number) as in the old test sets.
+ephemeris type, element number) as in the old test sets. Notes after column 69, after a blank (Vallado's
+SGP4-VER.TLE puts each case's start, stop and step times there), are ignored with a warning from
+`hj.sgp4.load` and kept in `TLE.trailing`; `strict=True` refuses them.
 """
 from __future__ import annotations
 
@@ -60,6 +62,7 @@ class TLE:
     element_number: int = 999
     rev_number: int = 0
     lines: tuple[str, str] | None = field(default=None, compare=False)
+    trailing: tuple[str, str] = field(default=("", ""), compare=False)  # text after column 69, ignored
 
     def epoch_jd(self) -> tuple[float, float]:
         """Epoch as a two-part UTC Julian date (midnight, fraction of day)."""
@@ -136,11 +139,13 @@ _BLANK_COLUMNS = {1: (2, 9, 18, 33, 44, 53, 62, 64), 2: (2, 8, 17, 26, 34, 43, 5
 _COMPILED = {n: [(f, a, b, re.compile(p)) for f, a, b, p in spec] for n, spec in ((1, _LINE1), (2, _LINE2))}
 
 
-def _record(line: str) -> str:
-    """The line without trailing whitespace and without notes after column 69 (Vallado's SGP4-VER.TLE puts
-    start, stop and step times there), which python-sgp4 ignores too."""
+def _record(line: str) -> tuple[str, str]:
+    """(the line without trailing whitespace and without notes after column 69, those notes): Vallado's
+    SGP4-VER.TLE puts start, stop and step times there, which python-sgp4 ignores too."""
     line = line.rstrip()
-    return line[:TLE_LINE_LENGTH] if len(line) > TLE_LINE_LENGTH and line[TLE_LINE_LENGTH] == " " else line
+    if len(line) > TLE_LINE_LENGTH and line[TLE_LINE_LENGTH] == " ":
+        return line[:TLE_LINE_LENGTH], line[TLE_LINE_LENGTH:].strip()
+    return line, ""
 
 
 def _fields(line: str, number: int, source: str, lineno: int | None, verify_checksum: bool) -> dict:
@@ -172,12 +177,16 @@ def _exponent_field(text: str) -> float:
 
 
 def parse_tle(line1: str, line2: str, name: str = "", *, source: str = "<string>", lineno: int | None = None,
-              verify_checksum: bool = True) -> TLE:
-    """Read one element set from its two lines (trailing whitespace and notes after column 69 ignored);
-    raises TLEError.
+              verify_checksum: bool = True, strict: bool = False) -> TLE:
+    """Read one element set from its two lines; raises TLEError.
 
-    `lineno` is the file line number of line 1, used in messages."""
-    line1, line2 = _record(line1), _record(line2)
+    Trailing whitespace is ignored, and so are notes after column 69 (kept in `TLE.trailing`), unless
+    `strict`, which refuses them. `lineno` is the file line number of line 1, used in messages."""
+    (line1, note1), (line2, note2) = _record(line1), _record(line2)
+    for number, note in ((1, note1), (2, note2)):
+        if strict and note:
+            raise TLEError(f"line {number} carries {note!r} after column {TLE_LINE_LENGTH} (strict=True)",
+                           source=source, lineno=None if lineno is None else lineno + number - 1)
     f1 = _fields(line1, 1, source, lineno, verify_checksum)
     f2 = _fields(line2, 2, source, None if lineno is None else lineno + 1, verify_checksum)
     satnum = from_alpha5(f1["catalogue number"].strip())
@@ -210,16 +219,16 @@ def parse_tle(line1: str, line2: str, name: str = "", *, source: str = "<string>
         bstar=_exponent_field(f1["bstar"]), name=name.strip(), classification=f1["classification"].strip() or "U",
         intl_designator=designator, ephemeris_type=int(f1["ephemeris type"].strip() or 0),
         element_number=int(f1["element number"].strip() or 0), rev_number=int(f2["revolution number"].strip() or 0),
-        lines=(line1, line2), **angles)
+        lines=(line1, line2), trailing=(note1, note2), **angles)
 
 
 def read_tle_text(text: str, *, source: str = "<string>", verify_checksum: bool = True,
-                  on_error: str = "raise") -> tuple[list[TLE], list[TLEError]]:
+                  on_error: str = "raise", strict: bool = False) -> tuple[list[TLE], list[TLEError]]:
     """All element sets in a text of two-line or three-line entries (names optional, '0 NAME' accepted).
 
     Blank lines and lines starting with '#' are skipped. on_error="raise" stops at the first bad entry;
     on_error="skip" keeps reading and returns the errors next to the records, so nothing is dropped
-    silently."""
+    silently. `strict` as in `parse_tle`."""
     if on_error not in ("raise", "skip"):
         raise ValueError(f"on_error must be 'raise' or 'skip', not {on_error!r}")
     records, errors = [], []
@@ -243,7 +252,7 @@ def read_tle_text(text: str, *, source: str = "<string>", verify_checksum: bool 
             if i >= len(lines):
                 raise TLEError("line 1 of an element set is the last line of the text", source=source, lineno=i)
             records.append(parse_tle(raw, lines[i], pending_name, source=source, lineno=i,
-                                     verify_checksum=verify_checksum))
+                                     verify_checksum=verify_checksum, strict=strict))
             i += 1
         except TLEError as err:
             if on_error == "raise":
