@@ -1,5 +1,6 @@
 import dataclasses
 import json
+import logging
 import os
 import signal
 import subprocess
@@ -373,7 +374,7 @@ def test_j2_plan_of_the_small_problem_meets_the_target_when_flown_by_scipy():
     np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
 
 
-def test_a_model_with_tabulated_terms_takes_its_gradient_steps_in_its_zonal_part_and_holds_in_itself():
+def test_a_model_with_tabulated_terms_takes_its_gradient_steps_in_its_zonal_part_and_holds_in_itself(caplog):
     from homa_jax.optimize.perturbed import gradient_model
 
     model = hj.ForceModel(gravity="J2", third_bodies=("sun", "moon"), table_span_days=(0.0, 1.0))
@@ -385,6 +386,15 @@ def test_a_model_with_tabulated_terms_takes_its_gradient_steps_in_its_zonal_part
     # flown in J2 alone the same plan misses: the Sun and the Moon were in the final shooting
     in_j2 = verify_plan(dataclasses.replace(problem, dynamics=gradient_model(model)), result.times, result.dv)
     assert in_j2["position_error_km"] > 1e-3 and not in_j2["ok"], in_j2
+    # at another epoch the same programs run with that epoch's tables as arguments: nothing compiles, and
+    # the plan holds in that epoch's model, where the first plan misses
+    later = dataclasses.replace(problem, epoch="2024-09-15T06:00:00Z")
+    with jax.log_compiles(), caplog.at_level(logging.WARNING, logger="jax"):
+        caplog.clear()
+        moved = rendezvous(later, generations=40, seed=1, refine_steps=300, model_steps=40, **SMALL_RUN)
+        assert not [r.getMessage() for r in caplog.records if "Compiling" in r.getMessage()]
+    assert moved.feasible and moved.verification["position_error_km"] < 1e-3, moved.verification
+    assert verify_plan(later, result.times, result.dv)["position_error_km"] > 1e-3
 
     full = hj.ForceModel(gravity=(4, 4), srp=hj.dynamics.SolarRadiationPressure(0.015), table_span_days=(0.0, 1.0))
     assert gradient_model(full).gravity == "J2" and gradient_model(full).srp is None

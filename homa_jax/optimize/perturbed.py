@@ -76,20 +76,25 @@ def gradient_model(model: ForceModel) -> ForceModel:
     return ForceModel(central=model.central, epoch=model.epoch, gravity=gravity)
 
 
+_grid = jax.jit(ephemeris, static_argnums=(2, 3))  # the model's tables are arguments: one program for every epoch
+
+
 @lru_cache(maxsize=8)
 def ephemerides(problem) -> tuple[Ephemeris, Ephemeris]:
     """The chaser's initial orbit and the target, flown in the model over the horizon."""
-    grid = jax.jit(lambda x: ephemeris(problem.dynamics, x, problem.horizon_s, STEP_S))
     with jax.ensure_compile_time_eval():  # concrete arrays even when first asked for under a trace
-        return grid(jnp.asarray(problem.chaser_state0)), grid(jnp.asarray(problem.target_state0))
+        return tuple(_grid(problem.dynamics, jnp.asarray(x), problem.horizon_s, STEP_S)
+                     for x in (problem.chaser_state0, problem.target_state0))
 
 
-def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None):
-    """As `problem.evaluate_plan`, flown in problem.dynamics (one candidate x (D,); vmap for populations).
+def evaluate_plan_in_model(problem, x, steps: ModelSteps, eph: tuple[Ephemeris, Ephemeris], penalty_weight=None,
+                           model=None):
+    """As `problem.evaluate_plan`, flown in `model` (default problem.dynamics; one candidate x (D,); vmap for
+    populations). A model passed in carries its tables as arguments of the caller's program.
 
     The `PlanEvaluation` has `final_miss_km` (the shooting's miss at the target) and `converged`; a
     candidate whose final arc does not converge gets the fitness of a missing Lambert solution."""
-    model = problem.dynamics
+    model = problem.dynamics if model is None else model
     weight = problem.penalty_weight if penalty_weight is None else penalty_weight
     x = f64(x)
     times = problem.decode_times(x)

@@ -6,7 +6,7 @@ import sys
 import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache, partial
 from pathlib import Path
 
@@ -16,6 +16,7 @@ import numpy as np
 
 from ..compiled import on_threads, stored_program
 from ..dynamics.forces import ForceModel
+from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
 from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
@@ -237,7 +238,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     if population % len(devices):
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
-    search = replace(problem, dynamics="two-body")  # the same compiled search whatever the force model
+    search = replace(problem, dynamics="two-body", epoch=DEFAULT_EPOCH)  # one compiled search for any model and epoch
     init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
         search, population, refine_top, tuple(devices), memetic_steps)
 
@@ -322,23 +323,46 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     return best
 
 
+_STAGE_ARGUMENTS = ("chaser_state0", "target_state0", "epoch", "dynamics", "name")
+
+
+class _Stage:
+    """A problem as the perturbed stage's programs see it: the states (through the ephemerides), the epoch
+    and the model's tables are their arguments, so that problems differing only there share them."""
+
+    def __init__(self, problem):
+        leaves, tree = jax.tree_util.tree_flatten(problem.dynamics)
+        self.problem = problem
+        self.key = (tuple(getattr(problem, f.name) for f in fields(problem) if f.name not in _STAGE_ARGUMENTS), tree,
+                    tuple(jax.ShapeDtypeStruct(np.shape(a), np.result_type(a)) for a in leaves))
+
+    def __hash__(self):
+        return hash(self.key)
+
+    def __eq__(self, other):
+        return self.key == other.key
+
+
 @lru_cache(maxsize=8)
-def _model_evaluator(problem, steps, shape):
+def _model_evaluator(stage: _Stage, steps, shape):
     """The candidates' plans in the force model, compiled for candidates of `shape`."""
-    run = lambda x, eph: jax.vmap(lambda xi: evaluate_plan_in_model(problem, xi, steps, eph))(x)
-    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem)).compile()
+    problem = stage.problem
+    run = lambda x, eph, model: jax.vmap(lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, model=model))(x)
+    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), problem.dynamics).compile()
 
 
 @lru_cache(maxsize=8)
-def _model_refiner(problem, steps, shape):
+def _model_refiner(stage: _Stage, steps, shape):
     """The perturbed stage's refinement compiled for candidates of `shape`."""
+    problem = stage.problem
     lo, hi = (jnp.asarray(b) for b in problem.bounds())
 
-    def run(x, eph, n):
-        one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT).fitness
+    def run(x, eph, model, n):
+        one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT, model).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
-    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), 0).compile()
+    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), problem.dynamics,
+                              0).compile()
 
 
 def _timed(build, *args):
@@ -355,12 +379,12 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     stage = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
     with ThreadPoolExecutor(1) as pool:  # XLA runs the refinement on one core: the evaluator compiles beside it
-        evaluating = pool.submit(_timed, _model_evaluator, problem, steps, shape)
-        refiner, refine_s = _timed(_model_refiner, stage, steps, shape)
+        evaluating = pool.submit(_timed, _model_evaluator, _Stage(problem), steps, shape)
+        refiner, refine_s = _timed(_model_refiner, _Stage(stage), steps, shape)
         t0 = time.perf_counter()
-        xr, _ = refiner(jnp.asarray(x), ephemerides(stage), n_steps)
+        xr, _ = refiner(jnp.asarray(x), ephemerides(stage), stage.dynamics, n_steps)
         evaluator, evaluate_s = evaluating.result()
-        plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem)))
+        plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem), problem.dynamics))
     return np.asarray(xr), plans, refine_s + evaluate_s, time.perf_counter() - t0, steps
 
 
