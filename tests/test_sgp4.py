@@ -291,8 +291,11 @@ def test_vallados_own_file_loads_notes_after_column_69_ignored():
     # the notes themselves are kept: Vallado's start, stop and step times of each case
     assert [[float(x) for x in t.trailing[1].split()] for t in sats.tles] == [times for _, _, times in cases]
     assert all(t.trailing[0] == "" for t in sats.tles)
-    with pytest.warns(UserWarning, match="skipped 3 bad entries"):
+    with pytest.warns(UserWarning) as caught:
         checked = hs.load(str(path), on_error="skip")
+    messages = [str(w.message) for w in caught]
+    assert any("skipped 3 bad entries" in m for m in messages), messages
+    assert any("ignored notes after column 69 in 30 element set" in m for m in messages), messages
     assert len(checked.tles) == 30
     assert [e.lineno for e in checked.rejected] == [100, 103, 106]
     assert all("checksum" in e.reason for e in checked.rejected)
