@@ -348,7 +348,8 @@ def _model_evaluator(stage: _Stage, steps, shape):
     """The candidates' plans in the force model, compiled for candidates of `shape`."""
     problem = stage.problem
     run = lambda x, eph, model: jax.vmap(lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, model=model))(x)
-    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), problem.dynamics).compile()
+    x = jax.ShapeDtypeStruct(shape, jnp.float64)
+    return jax.jit(run).lower(x, ephemerides(problem), problem.dynamics).compile()
 
 
 @lru_cache(maxsize=8)
@@ -361,8 +362,8 @@ def _model_refiner(stage: _Stage, steps, shape):
         one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT, model).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
-    return jax.jit(run).lower(jax.ShapeDtypeStruct(shape, jnp.float64), ephemerides(problem), problem.dynamics,
-                              0).compile()
+    x = jax.ShapeDtypeStruct(shape, jnp.float64)
+    return jax.jit(run).lower(x, ephemerides(problem), problem.dynamics, 0).compile()
 
 
 def _timed(build, *args):

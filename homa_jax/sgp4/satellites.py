@@ -148,8 +148,9 @@ def load(source, line2: str | None = None, *, name: str = "", verify_checksum: b
 def _warn_of_trailing(records) -> None:
     noted = [t for t in records if any(t.trailing)]
     if noted:
-        warnings.warn(f"ignored notes after column 69 in {len(noted)} element set(s) (see each TLE's "
-                      f".trailing; strict=True refuses them); first: {next(n for n in noted[0].trailing if n)!r}", stacklevel=3)
+        first = next(n for n in noted[0].trailing if n)
+        warnings.warn(f"ignored notes after column 69 in {len(noted)} element set(s) (see each TLE's .trailing; "
+                      f"strict=True refuses them); first: {first!r}", stacklevel=3)
 
 
 def _as_satellites(sats) -> Satellites:
