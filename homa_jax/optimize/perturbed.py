@@ -10,6 +10,8 @@ model itself. Gradients flow through the flights and the shooting's implicit der
 The refinement's gradient steps fly `gradient_model(model)`: the model itself for point mass and zonal
 fields, and its zonal part for models with tabulated terms (a full field, Sun, Moon, drag, SRP), whose
 gradients cost tens of times more; the refined plans are then shot again, and verified, in the model.
+The ephemerides and the model's tables are arguments of the compiled programs, not constants in them:
+the same problem at another epoch compiles nothing again.
 """
 from __future__ import annotations
 
