@@ -377,13 +377,13 @@ def _model_stage(problem, x, two_body_plans, n_steps):
     through `gradient_model(problem.dynamics)`, then evaluated in problem.dynamics. Returns (refined x,
     their plans in the model, seconds of compilation, seconds of refinement and evaluation, steps)."""
     steps = steps_for_candidates(problem, two_body_plans)
-    stage = replace(problem, dynamics=gradient_model(problem.dynamics))
+    gradient_problem = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
     with ThreadPoolExecutor(1) as pool:  # XLA runs the refinement on one core: the evaluator compiles beside it
         evaluating = pool.submit(_timed, _model_evaluator, _Stage(problem), steps, shape)
-        refiner, refine_s = _timed(_model_refiner, _Stage(stage), steps, shape)
+        refiner, refine_s = _timed(_model_refiner, _Stage(gradient_problem), steps, shape)
         t0 = time.perf_counter()
-        xr, _ = refiner(jnp.asarray(x), ephemerides(stage), stage.dynamics, n_steps)
+        xr, _ = refiner(jnp.asarray(x), ephemerides(gradient_problem), gradient_problem.dynamics, n_steps)
         evaluator, evaluate_s = evaluating.result()
         plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem), problem.dynamics))
     return np.asarray(xr), plans, refine_s + evaluate_s, time.perf_counter() - t0, steps
