@@ -129,12 +129,27 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
+@lru_cache(maxsize=None)
+def quick_compile_options() -> dict | None:
+    """XLA options that compile a gradient refinement (a loop of small vector steps) in about two thirds of
+    the default's time, for a program that runs as fast: the older code generator of fused loops on the
+    CPU. None on other backends, or where this XLA lacks the option."""
+    options = {"xla_cpu_use_fusion_emitters": False}
+    if jax.default_backend() != "cpu":
+        return None
+    try:
+        jax.jit(lambda: 0.0).lower().compile(compiler_options=options)
+    except Exception:  # jaxlib's XlaRuntimeError: "No such compile option"
+        return None
+    return options
+
+
 class _CompilingProgram:
     """A program compiled on a background thread (XLA releases the GIL), so that the caller goes on tracing
     or running other programs meanwhile; the first call waits for it."""
 
-    def __init__(self, lowered):
-        self._future = _COMPILER.submit(lowered.compile)
+    def __init__(self, lowered, options: dict | None = None):
+        self._future = _COMPILER.submit(lowered.compile, options)
 
     def __call__(self, *args):
         return self._future.result()(*args)
@@ -143,15 +158,17 @@ class _CompilingProgram:
 _COMPILER = ThreadPoolExecutor(2, thread_name_prefix="homa_jax_compile")
 
 
-def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = None):
+def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = None,
+                   compiler_options: dict | None = None):
     """jax.jit(fn) compiled for arguments shaped as `specs` (jax.ShapeDtypeStruct) on a background thread,
     and kept on disk when JAX's persistent compilation cache is on: the traced and lowered program is
     serialized (jax.export) into that folder (or `folder`), so that a later process skips tracing and
     lowering, and its XLA compilation is a cache hit. `key` must name everything fn closes over; the
-    package's source and the versions of JAX, optax, diffrax and equinox are added to it."""
+    package's source and the versions of JAX, optax, diffrax and equinox are added to it.
+    compiler_options: XLA's (e.g. `quick_compile_options()`)."""
     folder = folder or jax.config.jax_compilation_cache_dir
     if not folder:
-        return _CompilingProgram(jax.jit(fn).lower(*specs))
+        return _CompilingProgram(jax.jit(fn).lower(*specs), compiler_options)
     digest = hashlib.sha256(f"{key} {specs} {jax.default_backend()} {_code_digest()}".encode()).hexdigest()[:40]
     path = Path(folder) / "homa_jax_programs" / f"{name}-{digest}.bin"
     try:
@@ -165,7 +182,7 @@ def stored_program(fn, name: str, key: str, *specs, folder: str | Path | None = 
             tmp.replace(path)
         except OSError:  # a read-only cache: run without storing
             pass
-    return _CompilingProgram(jax.jit(exported.call).lower(*specs))
+    return _CompilingProgram(jax.jit(exported.call).lower(*specs), compiler_options)
 
 
 _POOLS: dict[int, ThreadPoolExecutor] = {}

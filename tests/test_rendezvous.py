@@ -90,6 +90,18 @@ def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
     assert len(traced) == 3 and len(list((tmp_path / "homa_jax_programs").iterdir())) == 2
 
 
+def test_a_stored_program_compiles_with_the_options_it_is_given(tmp_path):
+    # the refinement compiles with quick_compile_options(): they must reach XLA (which refuses an unknown one)
+    from homa_jax.compiled import quick_compile_options, stored_program
+
+    spec = jax.ShapeDtypeStruct((3,), jnp.float64)
+    x = jnp.array([0.1, 0.2, 0.3])
+    with pytest.raises(Exception, match="xla_no_such_option"):
+        stored_program(jnp.sin, "sine", "key", spec, folder=tmp_path, compiler_options={"xla_no_such_option": 1})(x)
+    quick = stored_program(jnp.sin, "sine", "key", spec, folder=tmp_path, compiler_options=quick_compile_options())
+    np.testing.assert_allclose(quick(x), np.sin([0.1, 0.2, 0.3]), rtol=1e-15)
+
+
 def test_verify_plan_rejects_a_wrong_plan():
     problem = small_problem()
     lo, hi = problem.bounds()

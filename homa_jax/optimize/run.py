@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..compiled import on_threads, stored_program
+from ..compiled import on_threads, quick_compile_options, stored_program
 from ..dynamics.forces import ForceModel
 from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
@@ -128,17 +128,19 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
     fitness_only = jnp.zeros((part, len(GRADIENT_ROWS))).at[:, 0].set(1.0)
     if len(devices) == 1:  # the two programs that hold the problem, kept on disk with the XLA cache
         key, spec = repr(replace(problem, name="")), partial(jax.ShapeDtypeStruct, dtype=jnp.float64)
+        # the refinement first: its compilation is the longer, and the search needs it only after a chunk
+        polish_part = stored_program(polish_program, "polish", key, spec((part, len(lo))),
+                                     jax.ShapeDtypeStruct((), jnp.int64), spec((part, len(GRADIENT_ROWS))),
+                                     compiler_options=quick_compile_options())
         fitness_part = stored_program(partial(fitness, problem), "fitness", key,
                                       spec((population // pop_parts, len(lo))))
-        polish_part = stored_program(polish_program, "polish", key, spec((part, len(lo))),
-                                     jax.ShapeDtypeStruct((), jnp.int64), spec((part, len(GRADIENT_ROWS))))
 
         def population_fitness(pop):
             return jnp.concatenate(on_threads(lambda p: fitness_part(p).block_until_ready(),
                                               jnp.split(pop, pop_parts)))
     else:
         population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
-        polish_part = jax.jit(polish_program)
+        polish_part = jax.jit(polish_program, compiler_options=quick_compile_options())
     join = jax.jit(lambda parts: jax.tree_util.tree_map(lambda *a: jnp.concatenate(a), *parts))
     sample = jax.jit(lambda key: de_sample(key, lo, hi, population), out_shardings=(sh_mat, sh_rep))
     propose = jax.jit(lambda state: de_propose(state, lo, hi), out_shardings=(sh_mat, sh_rep))
