@@ -6,7 +6,8 @@ as one jitted program when called from Python, and inline when called under a tr
 grad or vmap), where the caller's compilation decides. With `core_ndims`, the batch is flattened and
 padded (`fine_bucket`), so that a new batch size reuses one of a few compiled programs; `clear` forgets
 those programs. `stored_program` keeps a traced program on disk beside JAX's persistent compilation
-cache, and `on_threads` runs independent parts of a batch side by side on the cores.
+cache, `quick_compile_options` are XLA's options for a quicker compilation of a gradient loop, and
+`on_threads` runs independent parts of a batch side by side on the cores.
 """
 from __future__ import annotations
 
