@@ -1,9 +1,10 @@
 """Benchmark: rendezvous plans that hold in a force model (issue 18's targets), in one run.
 
-Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert] [--skip-full | --full-only]
+Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert | --lambert-only] [--skip-full | --full-only]
 1. `hj.lambert_perturbed` on 10^4 J2 arcs (LEO to GEO radii, 0.1-1 day) against scipy shooting (DOP853 at
    rtol 1e-12, scipy.optimize.root from the same two-body start) on a sample of the same arcs: solves/s,
-   compile time, the largest miss of our v1 when scipy flies it.
+   compile time, the largest miss of our v1 when scipy flies it at rtol 1e-13 (its own error at 1e-12 is
+   a few mm on the eccentric arcs).
 2. HOMA Table 1 with seed 0 in two-body and in J2 (`--dynamics j2`): total dv, the two-body plan's miss
    in J2, the J2 plan flown by scipy DOP853 (its own J2 field: mu 398600.4418, J2 1.08262668355e-3,
    Re 6378.1363 km, pole along z), the perturbed stage's compile time and run time.
@@ -31,8 +32,8 @@ def j2_field(t, y):
     return np.concatenate([y[3:], -MU * y[:3] / r**3 * np.array([1 + k * (1 - 5 * z2)] * 2 + [1 + k * (3 - 5 * z2)])])
 
 
-def scipy_flight(y, dt):
-    return solve_ivp(j2_field, (0.0, dt), y, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1] if dt > 0 else y
+def scipy_flight(y, dt, rtol=1e-12):
+    return solve_ivp(j2_field, (0.0, dt), y, method="DOP853", rtol=rtol, atol=rtol).y[:, -1] if dt > 0 else y
 
 
 def arcs(n, seed=0):
@@ -69,22 +70,24 @@ def lambert_side(n=10_000, n_scipy=10):
         sol = root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], guess[i], tol=1e-12)
         solved += bool(sol.success)
         if ok[i]:
-            misses.append(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i])[:3] - r2[i]))
+            misses.append(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]))
     scipy_s = (time.perf_counter() - t) / n_scipy
-    print(f"lambert_perturbed, J2, {n:,} arcs of 0.1-1 day (1024 RK8 steps each): {n / run_s:,.0f} solves/s "
+    print(f"lambert_perturbed, J2, {n:,} arcs of 0.1-1 day (1024 RK8 steps each in Sundman's variable): "
+          f"{n / run_s:,.0f} solves/s "
           f"({ok.sum():,} ok, {run_s:.2f} s; compilation about {compile_s:.1f} s); scipy shooting {1 / scipy_s:.2f} solves/s "
           f"on one core ({solved}/{n_scipy} converged): {scipy_s * n / run_s:,.0f}x, "
           f"{scipy_s * n / run_s / 2:,.0f}x per core; on those arcs our v1 flown by scipy misses r2 by at most "
           f"{max(misses) * 1e6:.2f} mm")
-    # the default: each lane the fewest steps of at most a day / 1024 for its own tof (the same programs)
+    # the default: each lane the fewest steps that keep its time step at the lowest point of its two-body arc
+    # within a day / 1024 (the same programs)
     t = time.perf_counter()
     v1, _, status = hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
     v1.block_until_ready()
     per_lane_s = time.perf_counter() - t
     v1 = np.asarray(v1)
-    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i])[:3] - r2[i]) for i in sample
+    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
                 if np.isfinite(v1[i, 0]))
-    print(f"  with each lane's own steps of at most 84.4 s: {n / per_lane_s:,.0f} solves/s "
+    print(f"  with each lane's own steps, at most 84.4 s at its lowest point: {n / per_lane_s:,.0f} solves/s "
           f"({int(np.sum(np.asarray(status) == 0)):,} ok, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
           f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
 
@@ -131,6 +134,8 @@ def main():
     print(f"machine: {machine()}")
     if "--skip-lambert" not in sys.argv:
         lambert_side()
+    if "--lambert-only" in sys.argv:
+        return
     two_body = table1("two-body")
     j2 = table1("j2")
     print(f"J2 plan against the two-body optimum of the same seed: {j2.total_dv / two_body.total_dv - 1:+.2%}")

@@ -11,6 +11,7 @@ from conftest import ONE_MM, scipy_flight
 MU = hj.EARTH.mu
 MODEL = hj.ForceModel(gravity="J2")
 STEPS = 256  # one compiled program for every call here: arcs up to 20,000 s in steps under 80 s
+TOL_KM = 1e-7  # a tenth of a millimetre in our own flights, where scipy checks them to a millimetre
 
 
 def transfers(n, seed=1):
@@ -25,12 +26,12 @@ def transfers(n, seed=1):
 
 def test_against_scipy_shooting_in_j2():
     r1, r2, tof = transfers(5)
-    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
+    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS, tol_km=TOL_KM))
     assert np.all(status == hj.Status.OK)
     two_body, _ = hj.lambert(r1, r2, tof, MU)
     for i in range(len(tof)):
         y = scipy_flight(r1[i], v1[i], tof[i])
-        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM  # our v1 flown by scipy reaches r2 (measured <= 0.2 mm)
+        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM  # our v1 flown by scipy reaches r2
         assert np.linalg.norm(y[3:] - v2[i]) < 1e-9    # and arrives with our v2 (1 mm/s is 1e-6)
         ref = root(lambda v: scipy_flight(r1[i], v, tof[i])[:3] - r2[i], v1[i], tol=1e-13).x
         assert np.linalg.norm(ref - v1[i]) < 1e-10
@@ -47,11 +48,12 @@ def test_a_newton_step_that_overshoots_is_cut_back():
     r2 = np.array([[5506.253, -1496.433, -6172.829], [-11627.797, -4048.745, -229.799], [5294.703, 4703.32, -3151.939],
                    [9230.826, -5336.114, -689.75], [1593.383, 8954.289, 2749.09]])
     tof = np.array([85938.3, 79602.3, 49650.2, 82358.1, 81021.9])
-    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=60.0))
+    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=60.0,
+                                                                        tol_km=TOL_KM))
     assert np.all(status == hj.Status.OK)
     for i in range(len(tof)):  # scipy's own error on these arcs is about 3 mm at rtol 1e-12
         y = scipy_flight(r1[i], v1[i], tof[i], rtol=1e-13)
-        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM  # measured 0.13-0.38 mm
+        assert np.linalg.norm(y[:3] - r2[i]) < ONE_MM
 
 
 def test_derivatives_against_central_differences():
@@ -87,8 +89,8 @@ def test_status_and_bad_input():
 def test_parts_and_rounds_from_python_give_the_traced_solution():
     # 200 lanes: two parts of 128, later rounds gathered; under jit the same iteration runs on all lanes
     r1, r2, tof = transfers(200, seed=3)
-    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS))
-    traced = jax.jit(lambda a, b, c: hj.lambert_perturbed(a, b, c, MODEL, steps=STEPS))
+    v1, v2, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, steps=STEPS, tol_km=TOL_KM))
+    traced = jax.jit(lambda a, b, c: hj.lambert_perturbed(a, b, c, MODEL, steps=STEPS, tol_km=TOL_KM))
     w1, w2, status_jit = (np.asarray(a) for a in traced(r1, r2, tof))
     np.testing.assert_array_equal(status, status_jit)
     assert np.sum(status == hj.Status.OK) >= 190
@@ -104,17 +106,25 @@ def test_parts_and_rounds_from_python_give_the_traced_solution():
         assert np.linalg.norm(scipy_flight(r1[k], v1[k], tof[k])[:3] - r2[k]) < ONE_MM
 
 
-def test_by_default_each_lane_takes_the_steps_its_own_tof_needs():
+def test_by_default_each_lane_takes_the_steps_its_own_arc_needs():
+    # steps in Sundman's variable s (dt = |r| ds / sqrt(mu)), as few as keep the time step at the lowest point
+    # of the two-body arc within step_s
+    from homa_jax.dynamics.kepler import arc_min_radius, arc_universal_anomaly, kepler
+
     r1, r2, _ = transfers(3, seed=4)
     tof = np.array([2500.0, 9000.0, 19000.0])
     tight = dict(tol_km=1e-9)  # each lane at the root of its own discretisation, not just within 1 mm of it
     v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=80.0, **tight))
     assert np.all(status == hj.Status.OK)
-    for k, n in enumerate(np.ceil(tof / 80.0).astype(int)):  # 32, 113 and 238 steps
+    start = np.concatenate([r1, np.asarray(hj.lambert(r1, r2, tof, MU)[0])], 1)
+    lowest = np.asarray(arc_min_radius(start, tof, MU, kepler(start, tof, MU)))
+    steps = np.ceil(np.asarray(arc_universal_anomaly(start, tof, MU)) * lowest / np.sqrt(MU) / 80.0).astype(int)
+    assert list(steps) == [21, 59, 91] and np.all(steps < np.ceil(tof / 80.0))  # fewer than equal time steps
+    for k, n in enumerate(steps):
         alone = np.asarray(hj.lambert_perturbed(r1[k], r2[k], tof[k], MODEL, steps=int(n), **tight)[0])
         np.testing.assert_allclose(v1[k], alone, rtol=0, atol=1e-12)
     # the short arc in the long one's steps is another discretisation (a lane's steps are its own)
-    fine = np.asarray(hj.lambert_perturbed(r1[0], r2[0], tof[0], MODEL, steps=238, **tight)[0])
+    fine = np.asarray(hj.lambert_perturbed(r1[0], r2[0], tof[0], MODEL, steps=int(steps[-1]), **tight)[0])
     assert np.linalg.norm(fine - v1[0]) > 1e-10
 
 

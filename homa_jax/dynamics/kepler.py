@@ -134,6 +134,23 @@ def _kepler(state, dt, mu):
     return jnp.concatenate([r, v], axis=-1)
 
 
+def arc_universal_anomaly(state, dt, mu):
+    """The universal anomaly chi (km^0.5) swept by the conic through `state` (..., 6) over dt (...) seconds,
+    whole revolutions included: sqrt(mu) dt = integral of |r| dchi, so chi is the independent variable in
+    which dt = |r| dchi / sqrt(mu) (Sundman's transformation) spaces equal steps by the radius."""
+    state, dt = f64(state), f64(dt)
+    r0v, v0v = state[..., :3], state[..., 3:]
+    r0 = norm(r0v)
+    sqrt_mu = jnp.sqrt(jnp.asarray(mu, jnp.float64))
+    sigma0 = jnp.sum(r0v * v0v, -1) / sqrt_mu
+    alpha = 2.0 / r0 - jnp.sum(v0v * v0v, -1) / mu
+    alpha_pos = jnp.where(alpha > 0, alpha, 1.0)
+    period = 2.0 * jnp.pi / (sqrt_mu * alpha_pos**1.5)
+    revs = jnp.where(alpha > 0, jnp.round(dt / period), 0.0)
+    chi = _universal_anomaly(dt - revs * period, r0, sigma0, alpha, sqrt_mu * jnp.ones_like(dt))
+    return chi + revs * 2.0 * jnp.pi / jnp.sqrt(alpha_pos)
+
+
 def perigee_ahead(state, dt, mu):
     """Perigee radius of the conic through `state`, and whether it is reached within the next dt seconds."""
     r, v = state[..., :3], state[..., 3:]

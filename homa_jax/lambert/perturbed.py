@@ -1,11 +1,11 @@
 """Lambert's problem in a force model: `lambert_perturbed(r1, r2, tof, model)`, batched and differentiable.
 
 Shooting on the departure velocity: from Izzo's two-body solution, Newton's method on the miss at r2,
-with the Jacobian d r(t1 + tof) / d v1 by forward-mode differentiation through a fixed-step RK8 flight.
-Point mass and zonal models take the batch as rows (`rows_shooting`: the variational equations flown with
-the state, a backtracking line search where a Newton step overshoots, chord steps near the root, parts on
-every core from Python); other models fly each lane through `dynamics.flight.fly` under `vmap` (`shoot`,
-also the optimiser's). Every lane stops when its miss is below `tol_km`; a lane that does not converge,
+with the Jacobian by forward-mode differentiation through a fixed-step RK8 flight. Point mass and zonal
+models take the batch as rows (`rows_shooting`: steps in Sundman's variable, the span of that variable a
+fourth unknown beside v1, Jacobians from flights in coarser steps, a backtracking line search where a
+Newton step overshoots, chord steps near the root, parts on every core from Python); other models fly
+each lane in time steps through `dynamics.flight.fly` under `vmap` (`shoot`, also the optimiser's). Every lane stops when its miss is below `tol_km`; a lane that does not converge,
 or goes non-finite, is flagged. Derivatives with respect to r1, r2, tof and the start time come from the
 implicit function theorem at the solution (no differentiation through the iterations).
 
@@ -28,6 +28,7 @@ from ..compiled import compiled_call, under_trace
 from ..status import STATUS_NAMES as STATUS_NAMES, Status
 from ..dynamics.flight import fly
 from ..dynamics.forces import ForceModel, rows_acceleration
+from ..dynamics.kepler import arc_min_radius, arc_universal_anomaly, kepler
 from .izzo import lambert_izzo
 from .rows_shooting import MAX_STEP_KM_S, rows_shoot, shoot_from_python
 
@@ -122,8 +123,8 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
     flat = lambda a, k: a.reshape((-1,) + a.shape[len(lead):]) if k else a.reshape(-1)
     acceleration = rows_acceleration(model)
     if acceleration is not None:  # the whole batch as rows in one loop
-        v1, v2, miss = rows_shoot(acceleration, int(steps), float(tol_km), int(max_iter) + 1, flat(r1, 1).T,
-                                   flat(r2, 1).T, flat(tof, 0), flat(g1, 1).T)
+        v1, v2, miss, _ = rows_shoot(acceleration, model.central.mu, int(steps), float(tol_km), int(max_iter) + 1,
+                                     flat(r1, 1).T, flat(r2, 1).T, flat(tof, 0), flat(g1, 1).T)
         v1, v2 = v1.T, v2.T
     else:
         solve = partial(shoot, model, int(steps), float(tol_km), int(max_iter))
@@ -135,22 +136,29 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
 def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograde, right, tol_km, max_iter):
     """`lambert_perturbed` for concrete inputs and a model with `rows_acceleration`: the starts compiled
     once per padded size, then the Newton rounds in parts on the cores; steps (every lane) or, if None,
-    the fewest steps of at most step_s for each lane's own tof."""
+    for each lane the fewest steps whose time step at the lowest point of its two-body arc is at most step_s."""
     lead = np.broadcast_shapes(np.shape(r1)[:-1], np.shape(r2)[:-1], np.shape(tof), np.shape(t0))  # t0: no effect
     r1, r2 = (np.broadcast_to(np.asarray(a, float), lead + (3,)).reshape(-1, 3) for a in (r1, r2))
     tof = np.broadcast_to(np.asarray(tof, float), lead).reshape(-1)
-    g1, has_guess = (np.asarray(a) for a in compiled_call(
-        _flat_starts, r1, r2, tof, core_ndims=(1, 1, 0), mu=model.central.mu, revs=revs, prograde=prograde,
-        right=right))
-    per_lane = np.broadcast_to(steps, tof.shape) if steps else np.maximum(1, np.ceil(tof / step_s - 1e-9))
-    v1, v2, miss = shoot_from_python(rows_acceleration(model), per_lane, tol_km, max_iter + 1, r1, r2, tof, g1,
-                                     has_guess)
+    mu = model.central.mu
+    g1, has_guess, span, dt_low = (np.asarray(a) for a in compiled_call(
+        _flat_starts, r1, r2, tof, core_ndims=(1, 1, 0), mu=mu, revs=revs, prograde=prograde, right=right))
+    per_lane = np.broadcast_to(steps, tof.shape) if steps else np.maximum(1, np.ceil(dt_low / step_s - 1e-9))
+    v1, v2, miss = shoot_from_python(rows_acceleration(model), mu, per_lane, tol_km, max_iter + 1, r1, r2, tof, g1,
+                                     span, has_guess)
     v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km)
     return jnp.asarray(v1.reshape(lead + (3,))), jnp.asarray(v2.reshape(lead + (3,))), jnp.asarray(status.reshape(lead))
 
 
 def _flat_starts(r1, r2, tof, mu, revs, prograde, right):
-    return _two_body_starts(f64(r1), f64(r2), f64(tof), mu, revs, prograde, right)
+    """The two-body starts, their spans of Sundman's variable, and the time a step of that span takes at
+    the lowest point of the arc (s: the steps of at most step_s there are this over step_s)."""
+    r1, r2, tof = f64(r1), f64(r2), f64(tof)
+    g1, has_guess = _two_body_starts(r1, r2, tof, mu, revs, prograde, right)
+    state = jnp.concatenate([r1, g1], -1)
+    span = arc_universal_anomaly(state, tof, mu)
+    r_low = arc_min_radius(state, tof, mu, kepler(state, tof, mu))
+    return g1, has_guess, span, span * r_low / np.sqrt(mu)
 
 
 @partial(jax.jit, static_argnames=("steps", "revs", "prograde", "right", "tol_km", "max_iter"))
@@ -173,10 +181,12 @@ def lambert_perturbed(r1, r2, tof, model: ForceModel, *, t0_s=0.0, revs: int = 0
         model: the `ForceModel` flown (its epoch is t = 0).
         t0_s: departure times (...) (s from the model's epoch).
         revs, prograde, branch: the two-body solution shooting starts from, as in `hj.lambert`.
-        step_s: the longest RK8 step (s) when `steps` is not given.
-        steps: RK8 steps of every lane. Default: in a point mass or zonal model, the fewest steps of at
-            most step_s for each lane's own tof; in other models enough for step_s on the longest tof,
-            rounded up to a power of 2. Give it under your own jit, where tof is not known.
+        step_s: the longest RK8 step (s) when `steps` is not given: in a point mass or zonal model, where
+            steps are equal in Sundman's variable, the time step at the lowest point of the two-body arc.
+        steps: RK8 steps of every lane. Default: in a point mass or zonal model, the fewest that keep each
+            lane's time step at the lowest point of its two-body arc within step_s; in other models enough
+            for step_s on the longest tof, rounded up to a power of 2. Give it under your own jit, where
+            tof is not known.
         tol_km: a lane converges when it misses r2 by at most this (km).
         max_iter: steps on v1 at most (Newton, chord and line-search steps alike).
 
