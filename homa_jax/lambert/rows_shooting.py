@@ -4,13 +4,13 @@ The batch is held as rows (7, N), the layout in which XLA's CPU code runs fastes
 time. A flight takes equal RK8 steps in Sundman's variable s, dt = |r| ds / sqrt(mu) (on a two-body arc s
 is the universal anomaly), so that steps are short near the perigee and long far out, where fixed steps
 in time waste work. The unknowns are the departure velocity and the span of s: the flight must end at r2
-at t = tof, four equations (the time one scaled by the arrival speed, in km). A Newton step takes its
-Jacobian from a flight with derivatives in JACOBIAN_COARSENING times fewer steps (a Jacobian to a small
-relative error is enough for the step); once a lane misses by less than NEAR_KM its Jacobian is as good
-as the exact one, and its last steps reuse it (chord steps, flights of the state alone). Far from the
-root a full Newton step can throw the arc further off (a perigee pass in J2 turns a 24-hour, e = 0.8
-transfer by thousands of km): a flight that neither lowers the miss nor lands within NEAR_KM is not kept,
-and the step from the last point kept is halved (a backtracking line search).
+at t = tof, four equations (the time one scaled by the arrival speed, in km). Newton steps fly in
+COARSENING times fewer steps, with the derivatives of the end by the four unknowns: far from the root the
+coarse flight's error does not matter. Once a lane's coarse flight misses by less than NEAR_KM, chord
+steps (full flights of the state alone, with the last Jacobian) take it to tol_km: every miss reported is
+a full flight's. Far from the root a full Newton step can throw the arc further off (a perigee pass in J2
+turns a 24-hour, e = 0.8 transfer by thousands of km): a flight that neither lowers the miss nor lands
+within NEAR_KM is not kept, and the step from the last point kept is halved (a backtracking line search).
 
 From Python the lanes go in parts of PART_LANES (a part's stages and sensitivities stay in a core's
 caches), side by side on the cores, and after each round of at most ROUND_FLIGHTS flights the lanes still
@@ -33,8 +33,9 @@ from ..dynamics.rk8 import rk8_step_unrolled
 
 MAX_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
 NEAR_KM = 1e-2
-JACOBIAN_COARSENING, COARSE_MIN_STEPS = 4, 32  # a Jacobian's flight: a quarter of the steps, 32 at least
+COARSENING, COARSE_MIN_STEPS = 4, 32  # Newton's flights: a quarter of the steps, 32 at least
 PART_LANES, ROUND_FLIGHTS = 128, 4
+DONE, NEWTON, CHORD = 0, 1, 2  # the phases of a lane from Python
 
 
 def _steps(step, steps, y):
@@ -75,10 +76,10 @@ def flight_and_sensitivity(acceleration, mu, steps, r1, v1, span):
 
 
 def coarse(steps):
-    """The steps of the flights that give Newton its Jacobian: JACOBIAN_COARSENING times fewer."""
+    """The steps of Newton's flights: COARSENING times fewer, COARSE_MIN_STEPS at least (or all of them)."""
     if isinstance(steps, int):
-        return min(steps, max(COARSE_MIN_STEPS, -(-steps // JACOBIAN_COARSENING)))
-    return jnp.minimum(steps, jnp.maximum(COARSE_MIN_STEPS, (steps + JACOBIAN_COARSENING - 1) // JACOBIAN_COARSENING))
+        return min(steps, max(COARSE_MIN_STEPS, -(-steps // COARSENING)))
+    return jnp.minimum(steps, jnp.maximum(COARSE_MIN_STEPS, (steps + COARSENING - 1) // COARSENING))
 
 
 def _residual(end, r2, tof):
@@ -99,10 +100,10 @@ def _solve(jac, b):
 
 
 def iterate(acceleration, mu, steps, tol_km, jacobian: bool, r1, r2, tof, lanes, budget):
-    """Newton (jacobian=True) or chord steps on (v1, span) for rows r1, r2 (3, N) and tof (N,), in `steps`
-    RK8 steps: a static number, or one traced count per lane (N,), with a backtracking line search: a flight
-    that neither lowers the miss nor lands within NEAR_KM is not kept, and the step from the last point
-    kept is halved.
+    """Newton (jacobian=True, flights in coarse(steps)) or chord steps on (v1, span) for rows r1, r2 (3, N)
+    and tof (N,), in `steps` RK8 steps: a static number, or one traced count per lane (N,), with a
+    backtracking line search: a flight that neither lowers the miss nor lands within NEAR_KM is not kept,
+    and the step from the last point kept is halved.
 
     lanes = (best (4, N), step (4, N), jac (N, 4, 4), v2 (3, N), miss (N,)): best is the last point kept
     (v1 and span), best + step the next to fly, v2 its arrival velocity, miss its miss, jac the Jacobian
@@ -114,9 +115,10 @@ def iterate(acceleration, mu, steps, tol_km, jacobian: bool, r1, r2, tof, lanes,
     def body(c):
         (best, step, jac, v2, miss), flying, taken = c
         x = best + step
-        end = flight(acceleration, mu, steps, jnp.concatenate([r1, x[:3]]), x[3])
-        if jacobian:  # in coarser steps: a Newton step needs the Jacobian only to a small relative error
-            _, d = flight_and_sensitivity(acceleration, mu, coarse(steps), r1, x[:3], x[3])
+        if jacobian:
+            end, d = flight_and_sensitivity(acceleration, mu, coarse(steps), r1, x[:3], x[3])
+        else:
+            end = flight(acceleration, mu, steps, jnp.concatenate([r1, x[:3]]), x[3])
         res, speed = _residual(end, r2, tof)
         m = jnp.sqrt(jnp.sum(res * res, 0))
         # kept if it lowers the miss, or lands within NEAR_KM (where steps converge and rounding would decide);
@@ -153,19 +155,17 @@ def two_body_span(mu, r1, v1, tof):
     return arc_universal_anomaly(jnp.concatenate([r1, v1]).T, tof, mu)
 
 
-def _near(miss, tol_km):
-    return (miss > tol_km) & (miss <= NEAR_KM)
-
-
 @partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2, 3, 4))
 def rows_shoot(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof, v_guess):
     """(v1, v2, miss, span) for rows (3, N) under the caller's trace: Newton flights on every lane until each
     is near, then chord flights, at most max_flights in all."""
-    budget = jnp.full(tof.shape, max_flights, jnp.int32)
+    budget = jnp.full(tof.shape, max_flights - 1, jnp.int32)  # one flight kept for the chord steps
     lanes = start(v_guess, two_body_span(mu, r1, v_guess, tof))
     lanes, taken = iterate(acceleration, mu, steps, tol_km, True, r1, r2, tof, lanes, budget)
+    near = lanes[4] <= NEAR_KM  # of the coarse flight: the chord steps judge their own flights
+    lanes = (*lanes[:4], jnp.where(near, jnp.inf, lanes[4]))
     lanes, _ = iterate(acceleration, mu, steps, tol_km, False, r1, r2, tof, lanes,
-                       jnp.where(_near(lanes[4], tol_km), budget - taken, 0))
+                       jnp.where(near, budget + 1 - taken, 0))
     x, _, _, v2, miss = lanes
     return x[:3], v2, miss, x[3]
 
@@ -207,14 +207,11 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
                                           np.broadcast_to(np.eye(4), (n, 4, 4)), np.full((n, 3), np.nan),
                                           np.full(n, np.inf))]
     left = np.where(live, max_flights, 0)
-    chord = np.zeros(n, bool)  # lanes that came near: chord steps from then on, as in `rows_shoot`
+    phase = np.where(live, NEWTON, DONE)
     while True:
-        flown = left < max_flights
-        going = live & (left > 0) & (~flown | (np.isfinite(lanes[4]) & (lanes[4] > tol_km)))
-        chord |= going & _near(lanes[4], tol_km)
         tasks = []
-        for jacobian in (True, False):
-            todo = np.flatnonzero(going & (chord != jacobian))
+        for jacobian, now in ((True, NEWTON), (False, CHORD)):
+            todo = np.flatnonzero((phase == now) & (left > 0))
             todo = todo[np.argsort(steps[todo], kind="stable")]
             if todo.size:
                 padded = pad_lanes(todo, -(-todo.size // size) * size)
@@ -224,7 +221,7 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
 
         def run(task):
             jacobian, part, _ = task
-            budget = np.minimum(left[part], ROUND_FLIGHTS).astype(np.int32)
+            budget = np.minimum(left[part] - jacobian, ROUND_FLIGHTS).astype(np.int32)
             return jax.device_get(_round(acceleration, mu, steps[part], tol_km, jacobian, r1[part], r2[part],
                                          tof[part], [a[part] for a in lanes], budget))
 
@@ -233,3 +230,10 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
             for a, b in zip(lanes, out):
                 a[part] = b[:real]
             left[part] -= taken[:real]
+        # as in `rows_shoot`: a Newton lane near its root (on its coarse flight) goes on in chord steps
+        miss = lanes[4]
+        phase[(phase == CHORD) & ((miss <= tol_km) | ~np.isfinite(miss))] = DONE
+        newton = phase == NEWTON
+        phase[newton & (~np.isfinite(miss) | (left <= 1))] = DONE
+        near = newton & (miss <= NEAR_KM)
+        phase[near], miss[near] = CHORD, np.inf
