@@ -4,10 +4,11 @@ Shooting on the departure velocity: from Izzo's two-body solution, Newton's meth
 with the Jacobian by forward-mode differentiation through a fixed-step RK8 flight. Point mass and zonal
 models take the batch as rows (`rows_shooting`: steps in Sundman's variable, the span of that variable a
 fourth unknown beside v1, Newton steps on flights in coarser steps, a backtracking line search where a
-Newton step overshoots, chord steps on full flights near the root, parts on every core from Python); other models fly
-each lane in time steps through `dynamics.flight.fly` under `vmap` (`shoot`, also the optimiser's). Every lane stops when its miss is below `tol_km`; a lane that does not converge,
-or goes non-finite, is flagged. Derivatives with respect to r1, r2, tof and the start time come from the
-implicit function theorem at the solution (no differentiation through the iterations).
+Newton step overshoots, chord steps on full flights near the root, parts on every core from Python);
+other models fly each lane in time steps through `dynamics.flight.fly` under `vmap` (`shoot`, also the
+optimiser's). Every lane stops when its miss is below `tol_km`; a lane that does not converge, or goes
+non-finite, is flagged. Derivatives with respect to r1, r2, tof and the start time come from the implicit
+function theorem at the solution (no differentiation through the iterations).
 
 Status per lane (`homa_jax.Status`): OK, NO_GUESS (no two-body solution to start from, e.g. a tof below the
 minimum for `revs`), NOT_CONVERGED (the miss is still above tol_km after max_iter steps), NON_FINITE.
