@@ -130,12 +130,8 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
-@lru_cache(maxsize=None)
-def quick_compile_options() -> dict | None:
-    """XLA options that compile a gradient refinement (a loop of small vector steps) in about two thirds of
-    the default's time, for a program that runs as fast: the older code generator of fused loops on the
-    CPU. None on other backends, or where this XLA lacks the option."""
-    options = {"xla_cpu_use_fusion_emitters": False}
+def _cpu_options(options: dict) -> dict | None:
+    """options where XLA on the CPU takes them; None on other backends, or where this XLA lacks them."""
     if jax.default_backend() != "cpu":
         return None
     try:
@@ -143,6 +139,22 @@ def quick_compile_options() -> dict | None:
     except Exception:  # jaxlib's XlaRuntimeError: "No such compile option"
         return None
     return options
+
+
+@lru_cache(maxsize=None)
+def quick_compile_options() -> dict | None:
+    """XLA options that compile a gradient refinement (a loop of small vector steps) in about two thirds of
+    the default's time, for a program that runs as fast: the older code generator of fused loops on the
+    CPU. None on other backends, or where this XLA lacks the option."""
+    return _cpu_options({"xla_cpu_use_fusion_emitters": False})
+
+
+@lru_cache(maxsize=None)
+def wide_vector_options() -> dict | None:
+    """XLA options for programs that step rows of lanes in a loop (fixed-step flights of a population):
+    LLVM may use the CPU's widest vectors (512 bits with AVX-512) where XLA's default stops at 256. None on
+    other backends, or where this XLA lacks the option."""
+    return _cpu_options({"xla_cpu_prefer_vector_width": 512})
 
 
 class _CompilingProgram:

@@ -42,7 +42,7 @@ from jax import lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
-from ..compiled import fine_bucket, on_threads, pad_lanes, under_trace
+from ..compiled import fine_bucket, on_threads, pad_lanes, under_trace, wide_vector_options
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, rows_acceleration, rows_vector_field
 from .rk8 import rk8_step, rk8_step_unrolled
@@ -136,12 +136,13 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = model.params_per_lane(params, y0.shape[:1])
     # keyed by the model's static part: a model that differs only in its tables (its epoch) reuses the program
-    run = _compiled(jax.tree_util.tree_structure(model), n_steps // save_every, r_min, scheme)
+    key = (jax.tree_util.tree_structure(model), n_steps // save_every, r_min, scheme)
     classes = [(np.float64(h / c), np.int32(save_every * c), np.flatnonzero(m == c)) for c in map(int, np.unique(m))]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        out = _run_classes_traced(run, model, classes or [(h, save_every, m)], y0, params, n)
-    else:
-        out = _run_parts(run, model, classes, y0, params, n, threads)
+        out = _run_classes_traced(_compiled(*key), model, classes or [(h, save_every, m)], y0, params, n)
+    else:  # a program of its own, where XLA takes compiler options
+        out = _run_parts(_compiled(*key, options=_options(wide_vector_options())), model, classes, y0, params, n,
+                         threads)
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -232,10 +233,15 @@ def _components_field(model: ForceModel):
     return None if acceleration is None else rows_vector_field(acceleration)
 
 
+def _options(options: dict | None):
+    return tuple(sorted(options.items())) if options else None
+
+
 @lru_cache(maxsize=64)
-def _compiled(structure, n_out, r_min, scheme):
+def _compiled(structure, n_out, r_min, scheme, options=None):
     """run(y0, params, h, substeps, model): n_out outputs every `substeps` steps of h (both traced: step
-    classes and spans share the program)."""
+    classes and spans share the program); options: XLA's, as sorted (name, value) pairs, for calls from
+    Python only (JAX refuses them on a nested jit)."""
     fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
@@ -294,7 +300,6 @@ def _compiled(structure, n_out, r_min, scheme):
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
         return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
 
-    @jax.jit
     def run(y0, params, h, substeps, model):
         f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
         y = y0.T if lanes_last else y0
@@ -306,4 +311,4 @@ def _compiled(structure, n_out, r_min, scheme):
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
-    return run
+    return jax.jit(run, compiler_options=dict(options) if options else None)

@@ -20,14 +20,14 @@ and derivatives come from the implicit function theorem at the solution (`rows_s
 """
 from __future__ import annotations
 
-from functools import partial
+from functools import lru_cache, partial
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from ..compiled import fine_bucket, on_threads, pad_lanes
+from ..compiled import fine_bucket, on_threads, pad_lanes, wide_vector_options
 from ..dynamics.kepler import arc_universal_anomaly
 from ..dynamics.rk8 import rk8_step_unrolled
 
@@ -187,7 +187,12 @@ def _rows_shoot_jvp(acceleration, mu, steps, tol_km, max_flights, primals, tange
     return (v1, v2, miss, span), (dx[:3], dv2, jnp.zeros_like(miss), dx[3])
 
 
-@partial(jax.jit, static_argnums=(0, 1, 3, 4))
+@lru_cache(maxsize=None)
+def _round_program():
+    """`_round` compiled for calls from Python, with the CPU's widest vectors."""
+    return jax.jit(_round, static_argnums=(0, 1, 3, 4), compiler_options=wide_vector_options())
+
+
 def _round(acceleration, mu, steps, tol_km, jacobian, r1, r2, tof, lanes, budget):
     """`iterate` on a part given as (N, ...) arrays, in and out; steps per lane (N,), traced, so that one
     program serves every number of steps."""
@@ -222,7 +227,7 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
         def run(task):
             jacobian, part, _ = task
             budget = np.minimum(left[part] - jacobian, ROUND_FLIGHTS).astype(np.int32)
-            return jax.device_get(_round(acceleration, mu, steps[part], tol_km, jacobian, r1[part], r2[part],
+            return jax.device_get(_round_program()(acceleration, mu, steps[part], tol_km, jacobian, r1[part], r2[part],
                                          tof[part], [a[part] for a in lanes], budget))
 
         for (_, part, real), (out, taken) in zip(tasks, on_threads(run, tasks)):
