@@ -227,8 +227,8 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
         def run(task):
             jacobian, part, _ = task
             budget = np.minimum(left[part] - jacobian, ROUND_FLIGHTS).astype(np.int32)
-            return jax.device_get(_round_program()(acceleration, mu, steps[part], tol_km, jacobian, r1[part], r2[part],
-                                         tof[part], [a[part] for a in lanes], budget))
+            return jax.device_get(_round_program()(acceleration, mu, steps[part], tol_km, jacobian, r1[part],
+                                                   r2[part], tof[part], [a[part] for a in lanes], budget))
 
         for (_, part, real), (out, taken) in zip(tasks, on_threads(run, tasks)):
             part = part[:real]  # the padding cut
