@@ -46,6 +46,15 @@ def arcs(n, seed=0):
     return r1, r2, rng.uniform(8640.0, 86400.0, n)
 
 
+def clear_arcs(n, seed=1):
+    """n arcs of `arcs` whose two-body solutions stay 200 km above the Earth: transfers a mission could fly."""
+    r1, r2, tof = arcs(8 * n, seed)
+    g = np.asarray(hj.lambert(r1, r2, tof, MU)[0])
+    a, e = np.asarray(hj.rv_to_coe(np.concatenate([r1, g], 1), MU))[:, :2].T
+    keep = np.flatnonzero(np.nan_to_num(a * (1 - e), nan=0.0) > hj.EARTH.radius + 200.0)[:n]
+    return r1[keep], r2[keep], tof[keep]
+
+
 def lambert_side(n=10_000, n_scipy=10):
     model = hj.ForceModel(gravity="J2")
     r1, r2, tof = arcs(n)
@@ -87,9 +96,17 @@ def lambert_side(n=10_000, n_scipy=10):
     v1 = np.asarray(v1)
     worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
                 if np.isfinite(v1[i, 0]))
+    counts = np.bincount(np.asarray(status), minlength=7)
     print(f"  with each lane's own steps, at most 84.4 s at its lowest point: {n / per_lane_s:,.0f} solves/s "
-          f"({int(np.sum(np.asarray(status) == 0)):,} ok, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
+          f"({counts[0]:,} ok, {counts[1]:,} through the Earth, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
           f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
+    r1, r2, tof = clear_arcs(n)
+    hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
+    t = time.perf_counter()
+    _, _, status = hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
+    clear_s = time.perf_counter() - t
+    print(f"  {n:,} arcs that stay 200 km above the Earth, the same steps: {n / clear_s:,.0f} solves/s "
+          f"({int(np.sum(np.asarray(status) == 0)):,} ok, {clear_s:.2f} s)")
 
 
 def table1(dynamics):

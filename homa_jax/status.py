@@ -13,7 +13,8 @@ class Status(IntEnum):
     """Outcome of one lane; `Status(code).label` reads a code from a status array."""
 
     OK = 0
-    IMPACT = 1         # the radius fell below the threshold: the lane stopped at the event
+    IMPACT = 1         # the radius fell below the threshold: the lane stopped there (an arc of
+                       # lambert_perturbed: it passes through the central body)
     MAX_STEPS = 2      # the adaptive solver used up max_steps
     FAILED = 3         # the adaptive solver failed for another reason
     NON_FINITE = 4     # the state stopped being finite

@@ -7,6 +7,7 @@ from scipy.optimize import root
 
 import homa_jax as hj
 from conftest import ONE_MM, scipy_flight
+from homa_jax.dynamics.kepler import arc_min_radius, kepler
 
 MU = hj.EARTH.mu
 MODEL = hj.ForceModel(gravity="J2")
@@ -14,14 +15,27 @@ STEPS = 256  # one compiled program for every call here: arcs up to 20,000 s in 
 TOL_KM = 1e-7  # a tenth of a millimetre in our own flights, where scipy checks them to a millimetre
 
 
-def transfers(n, seed=1):
+def transfers(n, seed=1, tof=None):
+    """n random arcs from LEO whose two-body solutions stay above the Earth (arcs through it are IMPACT);
+    with tof (n,), those times of flight in that order."""
     rng = np.random.default_rng(seed)
+    m = 16 * n
     def orbit(a_lo, a_hi, e_hi):
-        return np.stack([rng.uniform(a_lo, a_hi, n), rng.uniform(0, e_hi, n), rng.uniform(0, 1.5, n),
-                         *rng.uniform(0, 2 * np.pi, (3, n))], axis=1)
+        return np.stack([rng.uniform(a_lo, a_hi, m), rng.uniform(0, e_hi, m), rng.uniform(0, 1.5, m),
+                         *rng.uniform(0, 2 * np.pi, (3, m))], axis=1)
     r1 = np.asarray(hj.coe_to_rv(orbit(6800, 8000, 0.05), MU))[:, :3]
     r2 = np.asarray(hj.coe_to_rv(orbit(7000, 26000, 0.1), MU))[:, :3]
-    return r1, r2, rng.uniform(2000.0, 20000.0, n)
+    # with tof, the candidates for arc k are at k, k + n, k + 2n, ...
+    times = rng.uniform(2000.0, 20000.0, m) if tof is None else np.tile(tof, 16)
+    start = np.concatenate([r1, np.asarray(hj.lambert(r1, r2, times, MU)[0])], 1)
+    lowest = np.asarray(arc_min_radius(start, times, MU, kepler(start, times, MU)))
+    clear = np.nan_to_num(lowest, nan=0.0) > hj.EARTH.radius
+    if tof is None:
+        keep = np.flatnonzero(clear)[:n]
+    else:
+        keep = np.array([k + n * np.flatnonzero(clear[k::n])[0] for k in range(n)])
+    assert keep.size == n
+    return r1[keep], r2[keep], times[keep]
 
 
 def test_against_scipy_shooting_in_j2():
@@ -74,11 +88,15 @@ def test_derivatives_against_central_differences():
 
 
 def test_status_and_bad_input():
-    # Der II (REFERENCES.md): no 1-revolution solution in 5 h; one lane must not hold up the other
-    r1 = np.array([[22592.145603, -1599.915239, -19783.950506], [7000.0, 0.0, 0.0]])
-    r2 = np.array([[1922.067697, 4054.157051, -8925.727465], [0.0, 8000.0, 100.0]])
-    v1, _, status = hj.lambert_perturbed(r1, r2, np.array([5 * 3600.0, 5 * 3600.0]), MODEL, revs=1, steps=STEPS)
-    assert list(np.asarray(status)) == [hj.Status.NO_GUESS, hj.Status.OK] and np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1]))
+    # Der II (REFERENCES.md): no 1-revolution solution in 5 h; one lane must not hold up the others; the
+    # third lane's 1-revolution arc passes through the Earth: converged, but no transfer
+    r1 = np.array([[22592.145603, -1599.915239, -19783.950506], [7000.0, 0.0, 0.0], [7000.0, 0.0, 0.0]])
+    r2 = np.array([[1922.067697, 4054.157051, -8925.727465], [0.0, -8000.0, 100.0], [0.0, 8000.0, 100.0]])
+    v1, _, status = hj.lambert_perturbed(r1, r2, np.full(3, 5 * 3600.0), MODEL, revs=1, steps=STEPS)
+    assert list(np.asarray(status)) == [hj.Status.NO_GUESS, hj.Status.OK, hj.Status.IMPACT]
+    assert np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1])) and np.all(np.isnan(v1[2]))
+    start = np.concatenate([r1[2], np.asarray(hj.lambert(r1[2], r2[2], 5 * 3600.0, MU, revs=1)[0])])
+    assert float(arc_min_radius(start, 5 * 3600.0, MU, kepler(start, 5 * 3600.0, MU))) < hj.EARTH.radius
     for kwargs, message in (({"tof": -1.0}, "tof must be positive"), ({"r1": np.zeros(3)}, "r1 must be non-zero"),
                             ({"r2": np.ones(4)}, "r2"), ({"model": "j2"}, "model must be")):
         args = {"r1": r1[1], "r2": r2[1], "tof": 3000.0, "model": MODEL, **kwargs}
@@ -93,7 +111,7 @@ def test_parts_and_rounds_from_python_give_the_traced_solution():
     traced = jax.jit(lambda a, b, c: hj.lambert_perturbed(a, b, c, MODEL, steps=STEPS, tol_km=TOL_KM))
     w1, w2, status_jit = (np.asarray(a) for a in traced(r1, r2, tof))
     np.testing.assert_array_equal(status, status_jit)
-    assert np.sum(status == hj.Status.OK) >= 190
+    assert np.sum(status == hj.Status.OK) >= 195
     ok = status == hj.Status.OK
     np.testing.assert_allclose(v1[ok], w1[ok], rtol=0, atol=1e-12)
     np.testing.assert_allclose(v2[ok], w2[ok], rtol=0, atol=1e-12)
@@ -109,17 +127,17 @@ def test_parts_and_rounds_from_python_give_the_traced_solution():
 def test_by_default_each_lane_takes_the_steps_its_own_arc_needs():
     # steps in Sundman's variable s (dt = |r| ds / sqrt(mu)), as few as keep the time step at the lowest point
     # of the two-body arc within step_s
-    from homa_jax.dynamics.kepler import arc_min_radius, arc_universal_anomaly, kepler
+    from homa_jax.dynamics.kepler import arc_universal_anomaly
 
-    r1, r2, _ = transfers(3, seed=4)
-    tof = np.array([2500.0, 9000.0, 19000.0])
+    r1, r2, tof = transfers(3, seed=4, tof=np.array([2500.0, 9000.0, 19000.0]))
     tight = dict(tol_km=1e-9)  # each lane at the root of its own discretisation, not just within 1 mm of it
-    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=80.0, **tight))
+    # long steps, so that two discretisations of an arc differ far above the 1e-12 compared below
+    v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=300.0, **tight))
     assert np.all(status == hj.Status.OK)
     start = np.concatenate([r1, np.asarray(hj.lambert(r1, r2, tof, MU)[0])], 1)
     lowest = np.asarray(arc_min_radius(start, tof, MU, kepler(start, tof, MU)))
-    steps = np.ceil(np.asarray(arc_universal_anomaly(start, tof, MU)) * lowest / np.sqrt(MU) / 80.0).astype(int)
-    assert list(steps) == [21, 59, 91] and np.all(steps < np.ceil(tof / 80.0))  # fewer than equal time steps
+    steps = np.ceil(np.asarray(arc_universal_anomaly(start, tof, MU)) * lowest / np.sqrt(MU) / 300.0).astype(int)
+    assert list(steps) == [5, 13, 25] and np.all(steps < np.ceil(tof / 300.0))  # fewer than equal time steps
     for k, n in enumerate(steps):
         alone = np.asarray(hj.lambert_perturbed(r1[k], r2[k], tof[k], MODEL, steps=int(n), **tight)[0])
         np.testing.assert_allclose(v1[k], alone, rtol=0, atol=1e-12)

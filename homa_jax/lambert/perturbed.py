@@ -10,8 +10,10 @@ optimiser's). Every lane stops when its miss is below `tol_km`; a lane that does
 non-finite, is flagged. Derivatives with respect to r1, r2, tof and the start time come from the implicit
 function theorem at the solution (no differentiation through the iterations).
 
-Status per lane (`homa_jax.Status`): OK, NO_GUESS (no two-body solution to start from, e.g. a tof below the
-minimum for `revs`), NOT_CONVERGED (the miss is still above tol_km after max_iter steps), NON_FINITE.
+Status per lane (`homa_jax.Status`): OK, IMPACT (converged, but the arc dips below the central body's
+radius: no transfer, and fixed steps through such a perigee are not accurate), NO_GUESS (no two-body solution
+to start from, e.g. a tof below the minimum for `revs`), NOT_CONVERGED (the miss is still above tol_km after
+max_iter steps), NON_FINITE.
 v1 and v2 are NaN where the status is not OK.
 """
 from __future__ import annotations
@@ -33,8 +35,8 @@ from ..dynamics.kepler import arc_min_radius, arc_universal_anomaly, kepler
 from .izzo import lambert_izzo
 from .rows_shooting import MAX_STEP_KM_S, rows_shoot, shoot_from_python
 
-OK, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (Status.OK, Status.NO_GUESS, Status.NOT_CONVERGED,
-                                                            Status.NON_FINITE))
+OK, IMPACT, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (
+    Status.OK, Status.IMPACT, Status.NO_GUESS, Status.NOT_CONVERGED, Status.NON_FINITE))
 
 
 def _arrival(model, steps, r1, v1, t0, tof):
@@ -104,10 +106,18 @@ def _two_body_starts(r1, r2, tof, mu, revs, prograde, right):
     return jnp.where(has_guess[..., None], g1, fallback), has_guess
 
 
-def _with_status(xp, has_guess, v1, v2, miss, tol_km):
+def _lowest_radius(r1, v1, tof, mu):
+    """The lowest radius (km) of the two-body arc from (r1, v1) over tof: where a solution dips into the
+    central body, fixed steps are not accurate and the arc is no transfer."""
+    state = jnp.concatenate([f64(r1), f64(v1)], -1)
+    return arc_min_radius(state, f64(tof), mu, kepler(state, f64(tof), mu))
+
+
+def _with_status(xp, has_guess, v1, v2, miss, tol_km, lowest, radius):
     """(v1, v2, status): NaN velocities where the status (NumPy or JAX arrays, `xp`) is not OK."""
     finite = xp.isfinite(miss) & xp.all(xp.isfinite(v1), -1) & xp.all(xp.isfinite(v2), -1)
-    status = xp.where(~has_guess, NO_GUESS, xp.where(~finite, NON_FINITE, xp.where(miss <= tol_km, OK, NOT_CONVERGED)))
+    status = xp.where(miss <= tol_km, xp.where(lowest < radius, IMPACT, OK), NOT_CONVERGED)
+    status = xp.where(~has_guess, NO_GUESS, xp.where(~finite, NON_FINITE, status))
     good = (status == OK)[..., None]
     return xp.where(good, v1, np.nan), xp.where(good, v2, np.nan), status.astype(np.int32)
 
@@ -131,7 +141,8 @@ def solve_lambert_perturbed(r1, r2, tof, model: ForceModel, t0, steps: int, *, r
         solve = partial(shoot, model, int(steps), float(tol_km), int(max_iter))
         v1, v2, miss = jax.vmap(solve)(flat(r1, 1), flat(r2, 1), flat(t0, 0), flat(tof, 0), flat(g1, 1))
     v1, v2, miss = v1.reshape(lead + (3,)), v2.reshape(lead + (3,)), miss.reshape(lead)
-    return (*_with_status(jnp, has_guess, v1, v2, miss, tol_km), miss)
+    lowest = _lowest_radius(r1, jnp.where(jnp.isfinite(v1), v1, g1), tof, model.central.mu)
+    return (*_with_status(jnp, has_guess, v1, v2, miss, tol_km, lowest, model.central.radius), miss)
 
 
 def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograde, right, tol_km, max_iter):
@@ -147,7 +158,9 @@ def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograd
     per_lane = np.broadcast_to(steps, tof.shape) if steps else np.maximum(1, np.ceil(dt_low / step_s - 1e-9))
     v1, v2, miss = shoot_from_python(rows_acceleration(model), mu, per_lane, tol_km, max_iter + 1, r1, r2, tof, g1,
                                      span, has_guess)
-    v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km)
+    lowest = np.asarray(compiled_call(_lowest_radius, r1, np.where(np.isfinite(v1), v1, g1), tof,
+                                      core_ndims=(1, 1, 0), mu=mu))
+    v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km, lowest, model.central.radius)
     return jnp.asarray(v1.reshape(lead + (3,))), jnp.asarray(v2.reshape(lead + (3,))), jnp.asarray(status.reshape(lead))
 
 
