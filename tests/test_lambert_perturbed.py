@@ -15,6 +15,12 @@ STEPS = 256  # one compiled program for every call here: arcs up to 20,000 s in 
 TOL_KM = 1e-7  # a tenth of a millimetre in our own flights, where scipy checks them to a millimetre
 
 
+def lowest_radius(r1, v1, tof):
+    """The lowest radius (km) of the two-body arc from (r1, v1) over tof."""
+    start = np.concatenate([r1, v1], -1)
+    return np.asarray(arc_min_radius(start, tof, MU, kepler(start, tof, MU)))
+
+
 def transfers(n, seed=1, tof=None):
     """n random arcs from LEO whose two-body solutions stay above the Earth (arcs through it are IMPACT);
     with tof (n,), those times of flight in that order."""
@@ -27,8 +33,7 @@ def transfers(n, seed=1, tof=None):
     r2 = np.asarray(hj.coe_to_rv(orbit(7000, 26000, 0.1), MU))[:, :3]
     # with tof, the candidates for arc k are at k, k + n, k + 2n, ...
     times = rng.uniform(2000.0, 20000.0, m) if tof is None else np.tile(tof, 16)
-    start = np.concatenate([r1, np.asarray(hj.lambert(r1, r2, times, MU)[0])], 1)
-    lowest = np.asarray(arc_min_radius(start, times, MU, kepler(start, times, MU)))
+    lowest = lowest_radius(r1, np.asarray(hj.lambert(r1, r2, times, MU)[0]), times)
     clear = np.nan_to_num(lowest, nan=0.0) > hj.EARTH.radius
     if tof is None:
         keep = np.flatnonzero(clear)[:n]
@@ -95,8 +100,8 @@ def test_status_and_bad_input():
     v1, _, status = hj.lambert_perturbed(r1, r2, np.full(3, 5 * 3600.0), MODEL, revs=1, steps=STEPS)
     assert list(np.asarray(status)) == [hj.Status.NO_GUESS, hj.Status.OK, hj.Status.IMPACT]
     assert np.all(np.isnan(v1[0])) and np.all(np.isfinite(v1[1])) and np.all(np.isnan(v1[2]))
-    start = np.concatenate([r1[2], np.asarray(hj.lambert(r1[2], r2[2], 5 * 3600.0, MU, revs=1)[0])])
-    assert float(arc_min_radius(start, 5 * 3600.0, MU, kepler(start, 5 * 3600.0, MU))) < hj.EARTH.radius
+    assert lowest_radius(r1[2], np.asarray(hj.lambert(r1[2], r2[2], 5 * 3600.0, MU, revs=1)[0]), 5 * 3600.0) \
+        < hj.EARTH.radius
     for kwargs, message in (({"tof": -1.0}, "tof must be positive"), ({"r1": np.zeros(3)}, "r1 must be non-zero"),
                             ({"r2": np.ones(4)}, "r2"), ({"model": "j2"}, "model must be")):
         args = {"r1": r1[1], "r2": r2[1], "tof": 3000.0, "model": MODEL, **kwargs}
@@ -134,9 +139,9 @@ def test_by_default_each_lane_takes_the_steps_its_own_arc_needs():
     # long steps, so that two discretisations of an arc differ far above the 1e-12 compared below
     v1, _, status = (np.asarray(a) for a in hj.lambert_perturbed(r1, r2, tof, MODEL, step_s=300.0, **tight))
     assert np.all(status == hj.Status.OK)
-    start = np.concatenate([r1, np.asarray(hj.lambert(r1, r2, tof, MU)[0])], 1)
-    lowest = np.asarray(arc_min_radius(start, tof, MU, kepler(start, tof, MU)))
-    steps = np.ceil(np.asarray(arc_universal_anomaly(start, tof, MU)) * lowest / np.sqrt(MU) / 300.0).astype(int)
+    guess = np.asarray(hj.lambert(r1, r2, tof, MU)[0])
+    span = np.asarray(arc_universal_anomaly(np.concatenate([r1, guess], 1), tof, MU))
+    steps = np.ceil(span * lowest_radius(r1, guess, tof) / np.sqrt(MU) / 300.0).astype(int)
     assert list(steps) == [5, 13, 25] and np.all(steps < np.ceil(tof / 300.0))  # fewer than equal time steps
     for k, n in enumerate(steps):
         alone = np.asarray(hj.lambert_perturbed(r1[k], r2[k], tof[k], MODEL, steps=int(n), **tight)[0])

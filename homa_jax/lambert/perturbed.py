@@ -169,10 +169,8 @@ def _flat_starts(r1, r2, tof, mu, revs, prograde, right):
     the lowest point of the arc (s: the steps of at most step_s there are this over step_s)."""
     r1, r2, tof = f64(r1), f64(r2), f64(tof)
     g1, has_guess = _two_body_starts(r1, r2, tof, mu, revs, prograde, right)
-    state = jnp.concatenate([r1, g1], -1)
-    span = arc_universal_anomaly(state, tof, mu)
-    r_low = arc_min_radius(state, tof, mu, kepler(state, tof, mu))
-    return g1, has_guess, span, span * r_low / np.sqrt(mu)
+    span = arc_universal_anomaly(jnp.concatenate([r1, g1], -1), tof, mu)
+    return g1, has_guess, span, span * _lowest_radius(r1, g1, tof, mu) / np.sqrt(mu)
 
 
 @partial(jax.jit, static_argnames=("steps", "revs", "prograde", "right", "tol_km", "max_iter"))
