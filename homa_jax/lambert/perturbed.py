@@ -33,7 +33,7 @@ from ..dynamics.flight import fly
 from ..dynamics.forces import ForceModel, rows_acceleration
 from ..dynamics.kepler import arc_min_radius, arc_universal_anomaly, kepler
 from .izzo import lambert_izzo
-from .rows_shooting import MAX_STEP_KM_S, rows_shoot, shoot_from_python
+from .rows_shooting import MAX_STEP_KM_S, rows_shoot, shoot_from_python, two_body_jacobian
 
 OK, IMPACT, NO_GUESS, NOT_CONVERGED, NON_FINITE = (int(s) for s in (
     Status.OK, Status.IMPACT, Status.NO_GUESS, Status.NOT_CONVERGED, Status.NON_FINITE))
@@ -153,11 +153,11 @@ def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograd
     r1, r2 = (np.broadcast_to(np.asarray(a, float), lead + (3,)).reshape(-1, 3) for a in (r1, r2))
     tof = np.broadcast_to(np.asarray(tof, float), lead).reshape(-1)
     mu = model.central.mu
-    g1, has_guess, span, dt_low = (np.asarray(a) for a in compiled_call(
+    g1, has_guess, span, dt_low, jac = (np.asarray(a) for a in compiled_call(
         _flat_starts, r1, r2, tof, core_ndims=(1, 1, 0), mu=mu, revs=revs, prograde=prograde, right=right))
     per_lane = np.broadcast_to(steps, tof.shape) if steps else np.maximum(1, np.ceil(dt_low / step_s - 1e-9))
     v1, v2, miss = shoot_from_python(rows_acceleration(model), mu, per_lane, tol_km, max_iter + 1, r1, r2, tof, g1,
-                                     span, has_guess)
+                                     span, jac, has_guess)
     lowest = np.asarray(compiled_call(_lowest_radius, r1, np.where(np.isfinite(v1), v1, g1), tof,
                                       core_ndims=(1, 1, 0), mu=mu))
     v1, v2, status = _with_status(np, has_guess, v1, v2, miss, tol_km, lowest, model.central.radius)
@@ -165,12 +165,14 @@ def _solve_rows_from_python(r1, r2, tof, t0, model, steps, step_s, revs, prograd
 
 
 def _flat_starts(r1, r2, tof, mu, revs, prograde, right):
-    """The two-body starts, their spans of Sundman's variable, and the time a step of that span takes at
-    the lowest point of the arc (s: the steps of at most step_s there are this over step_s)."""
+    """The two-body starts, their spans of Sundman's variable, the time a step of that span takes at the
+    lowest point of the arc (s: the steps of at most step_s there are this over step_s), and the two-body
+    Jacobian of the shooting there."""
     r1, r2, tof = f64(r1), f64(r2), f64(tof)
     g1, has_guess = _two_body_starts(r1, r2, tof, mu, revs, prograde, right)
     span = arc_universal_anomaly(jnp.concatenate([r1, g1], -1), tof, mu)
-    return g1, has_guess, span, span * _lowest_radius(r1, g1, tof, mu) / np.sqrt(mu)
+    return (g1, has_guess, span, span * _lowest_radius(r1, g1, tof, mu) / np.sqrt(mu),
+            two_body_jacobian(mu, r1.T, g1.T, span))
 
 
 @partial(jax.jit, static_argnames=("steps", "revs", "prograde", "right", "tol_km", "max_iter"))
