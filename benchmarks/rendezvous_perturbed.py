@@ -55,6 +55,17 @@ def clear_arcs(n, seed=1):
     return r1[keep], r2[keep], tof[keep]
 
 
+def timed(call, runs=3):
+    """(the wall times of `runs` calls, the last call's result): the machine's noise shows in their range."""
+    times = []
+    for _ in range(runs):
+        t = time.perf_counter()
+        out = call()
+        out[0].block_until_ready()
+        times.append(time.perf_counter() - t)
+    return times, out
+
+
 def lambert_side(n=10_000, n_scipy=10):
     model = hj.ForceModel(gravity="J2")
     r1, r2, tof = arcs(n)
@@ -89,24 +100,22 @@ def lambert_side(n=10_000, n_scipy=10):
           f"{max(misses) * 1e6:.2f} mm")
     # the default: each lane the fewest steps that keep its time step at the lowest point of its two-body arc
     # within a day / 1024 (the same programs)
-    t = time.perf_counter()
-    v1, _, status = hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
-    v1.block_until_ready()
-    per_lane_s = time.perf_counter() - t
+    times, (v1, _, status) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024))
+    per_lane_s = min(times)
     v1 = np.asarray(v1)
     worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
                 if np.isfinite(v1[i, 0]))
     counts = np.bincount(np.asarray(status), minlength=7)
     print(f"  with each lane's own steps, at most 84.4 s at its lowest point: {n / per_lane_s:,.0f} solves/s "
-          f"({counts[0]:,} ok, {counts[1]:,} through the Earth, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
+          f"(best of {len(times)}; {n / max(times):,.0f} in the slowest run; {counts[0]:,} ok, {counts[1]:,} through "
+          f"the Earth, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
           f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
     r1, r2, tof = clear_arcs(n)
     hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
-    t = time.perf_counter()
-    _, _, status = hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
-    clear_s = time.perf_counter() - t
-    print(f"  {n:,} arcs that stay 200 km above the Earth, the same steps: {n / clear_s:,.0f} solves/s "
-          f"({int(np.sum(np.asarray(status) == 0)):,} ok, {clear_s:.2f} s)")
+    times, (_, _, status) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024))
+    print(f"  {n:,} arcs that stay 200 km above the Earth, the same steps: {n / min(times):,.0f} solves/s "
+          f"(best of {len(times)}; {n / max(times):,.0f} in the slowest run; {int(np.sum(np.asarray(status) == 0)):,} "
+          f"ok, {min(times):.2f} s)")
 
 
 def table1(dynamics):

@@ -18,7 +18,7 @@ within NEAR_KM is not kept, and the step from the last point kept is halved (a b
 From Python the lanes go in parts of PART_LANES (a part's stages and sensitivities stay in a core's
 caches), side by side on the cores, and after each round of at most ROUND_FLIGHTS flights the lanes still
 iterating are gathered into new parts: a few slow lanes never keep the others flying. A part flies with
-derivatives if any of its lanes asks for them, so lanes that ask go in parts of their own, for one flight.
+derivatives if any of its lanes asks for them, so lanes that ask go in parts of their own.
 A lane's arithmetic does not depend on its part or round. Under the caller's trace the same iteration
 runs on the whole batch, every Newton flight with derivatives (one program less to compile), and the
 derivatives of the solution come from the implicit function theorem (`rows_shoot`).
@@ -254,24 +254,23 @@ def shoot_from_python(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof,
     while True:
         tasks = []
         refresh = lanes[5]
-        for jacobian, todo, cap in ((True, (phase == NEWTON) & refresh, 1), (True, (phase == NEWTON) & ~refresh,
-                                    ROUND_FLIGHTS), (False, phase == CHORD, ROUND_FLIGHTS)):
+        for jacobian, todo in ((True, (phase == NEWTON) & refresh), (True, (phase == NEWTON) & ~refresh),
+                               (False, phase == CHORD)):
             todo = np.flatnonzero(todo & (left > 0))
             todo = todo[np.argsort(steps[todo], kind="stable")]
             if todo.size:
                 padded = pad_lanes(todo, -(-todo.size // size) * size)
-                tasks += [(jacobian, padded[i:i + size], min(size, todo.size - i), cap)
-                          for i in range(0, todo.size, size)]
+                tasks += [(jacobian, padded[i:i + size], min(size, todo.size - i)) for i in range(0, todo.size, size)]
         if not tasks:
             return lanes[0][:, :3], lanes[3], lanes[4]
 
         def run(task):
-            jacobian, part, _, cap = task
-            budget = np.minimum(left[part] - jacobian, cap).astype(np.int32)
+            jacobian, part, _ = task
+            budget = np.minimum(left[part] - jacobian, ROUND_FLIGHTS).astype(np.int32)
             return jax.device_get(_round_program()(acceleration, mu, steps[part], tol_km, jacobian, r1[part],
                                                    r2[part], tof[part], [a[part] for a in lanes], budget))
 
-        for (_, part, real, _), (out, taken) in zip(tasks, on_threads(run, tasks)):
+        for (_, part, real), (out, taken) in zip(tasks, on_threads(run, tasks)):
             part = part[:real]  # the padding cut
             for a, b in zip(lanes, out):
                 a[part] = b[:real]
