@@ -56,7 +56,9 @@ def clear_arcs(n, seed=1):
 
 
 def timed(call, runs=3):
-    """(the wall times of `runs` calls, the last call's result): the machine's noise shows in their range."""
+    """(the wall times of `runs` calls after a first that compiles, the last call's result): the machine's
+    noise shows in their range."""
+    call()
     times = []
     for _ in range(runs):
         t = time.perf_counter()
@@ -110,8 +112,14 @@ def lambert_side(n=10_000, n_scipy=10):
           f"(best of {len(times)}; {n / max(times):,.0f} in the slowest run; {counts[0]:,} ok, {counts[1]:,} through "
           f"the Earth, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
           f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
+    # a lane's own miss may sit just under tol_km, and its flight's discretisation adds to it
+    times, (v1, _, _) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024, tol_km=1e-7))
+    v1 = np.asarray(v1)
+    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
+                if np.isfinite(v1[i, 0]))
+    print(f"  the same at tol_km = 1e-7: {n / min(times):,.0f} solves/s (best of {len(times)}; {n / max(times):,.0f} in "
+          f"the slowest run); flown by scipy at most {worst * 1e6:.2f} mm")
     r1, r2, tof = clear_arcs(n)
-    hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024)
     times, (_, _, status) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024))
     print(f"  {n:,} arcs that stay 200 km above the Earth, the same steps: {n / min(times):,.0f} solves/s "
           f"(best of {len(times)}; {n / max(times):,.0f} in the slowest run; {int(np.sum(np.asarray(status) == 0)):,} "
