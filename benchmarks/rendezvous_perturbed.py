@@ -87,38 +87,33 @@ def lambert_side(n=10_000, n_scipy=10):
     a, e = np.asarray(hj.rv_to_coe(np.concatenate([r1, guess], 1), MU))[:, :2].T
     sample = np.flatnonzero(a * (1 - e) > hj.EARTH.radius + 200.0)[:n_scipy]
     t = time.perf_counter()
-    misses, solved = [], 0
-    for i in sample:
-        sol = root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], guess[i], tol=1e-12)
-        solved += bool(sol.success)
-        if ok[i]:
-            misses.append(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]))
+    solved = sum(bool(root(lambda v: scipy_flight(np.concatenate([r1[i], v]), tof[i])[:3] - r2[i], guess[i],
+                           tol=1e-12).success) for i in sample)
     scipy_s = (time.perf_counter() - t) / n_scipy
+
+    def worst_mm(v1):  # our v1 of the sample flown by scipy at rtol 1e-13: its largest miss at r2
+        return 1e6 * max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i])
+                         for i in sample if np.isfinite(v1[i, 0]))
+
     print(f"lambert_perturbed, J2, {n:,} arcs of 0.1-1 day (1024 RK8 steps each in Sundman's variable): "
           f"{n / run_s:,.0f} solves/s "
           f"({ok.sum():,} ok, {run_s:.2f} s; compilation about {compile_s:.1f} s); scipy shooting {1 / scipy_s:.2f} solves/s "
           f"on one core ({solved}/{n_scipy} converged): {scipy_s * n / run_s:,.0f}x, "
           f"{scipy_s * n / run_s / 2:,.0f}x per core; on those arcs our v1 flown by scipy misses r2 by at most "
-          f"{max(misses) * 1e6:.2f} mm")
+          f"{worst_mm(v1):.2f} mm")
     # the default: each lane the fewest steps that keep its time step at the lowest point of its two-body arc
     # within a day / 1024 (the same programs)
     times, (v1, _, status) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024))
     per_lane_s = min(times)
-    v1 = np.asarray(v1)
-    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
-                if np.isfinite(v1[i, 0]))
     counts = np.bincount(np.asarray(status), minlength=7)
     print(f"  with each lane's own steps, at most 84.4 s at its lowest point: {n / per_lane_s:,.0f} solves/s "
           f"(best of {len(times)}; {n / max(times):,.0f} in the slowest run; {counts[0]:,} ok, {counts[1]:,} through "
           f"the Earth, {per_lane_s:.2f} s), {scipy_s * n / per_lane_s / 2:,.0f}x "
-          f"scipy per core; on the same arcs flown by scipy at most {worst * 1e6:.2f} mm")
+          f"scipy per core; on the same arcs flown by scipy at most {worst_mm(np.asarray(v1)):.2f} mm")
     # a lane's own miss may sit just under tol_km, and its flight's discretisation adds to it
     times, (v1, _, _) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024, tol_km=1e-7))
-    v1 = np.asarray(v1)
-    worst = max(np.linalg.norm(scipy_flight(np.concatenate([r1[i], v1[i]]), tof[i], 1e-13)[:3] - r2[i]) for i in sample
-                if np.isfinite(v1[i, 0]))
-    print(f"  the same at tol_km = 1e-7: {n / min(times):,.0f} solves/s (best of {len(times)}; {n / max(times):,.0f} in "
-          f"the slowest run); flown by scipy at most {worst * 1e6:.2f} mm")
+    print(f"  the same at tol_km = 1e-7: {n / min(times):,.0f} solves/s (best of {len(times)}; "
+          f"{n / max(times):,.0f} in the slowest run); flown by scipy at most {worst_mm(np.asarray(v1)):.2f} mm")
     r1, r2, tof = clear_arcs(n)
     times, (_, _, status) = timed(lambda: hj.lambert_perturbed(r1, r2, tof, model, step_s=86400.0 / 1024))
     print(f"  {n:,} arcs that stay 200 km above the Earth, the same steps: {n / min(times):,.0f} solves/s "

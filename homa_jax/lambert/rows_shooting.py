@@ -34,7 +34,7 @@ from jax import lax
 
 from ..compiled import fine_bucket, on_threads, pad_lanes, wide_vector_options
 from ..dynamics.kepler import arc_universal_anomaly, stumpff
-from ..dynamics.rk8 import rk8_step_unrolled
+from ..dynamics.rk8 import rk8_step, rk8_step_unrolled
 
 MAX_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
 NEAR_KM = 1e-2
@@ -63,20 +63,20 @@ def _sundman_field(acceleration, mu):
     return field
 
 
-def flight(acceleration, mu, steps, y, span):
+def flight(acceleration, mu, steps, y, span, rk8=rk8_step_unrolled):
     """The rows (r, v, t) (7, N) after `steps` RK8 steps of span / steps (N,) in s from the states y (6, N)
-    at t = 0."""
+    at t = 0; rk8: the stages written out (the fastest) or in a loop (`rk8_step`: far quicker to compile)."""
     field = _sundman_field(acceleration, mu)
     h = span / steps
     y0 = jnp.concatenate([y, jnp.zeros_like(span)[None]])
-    return _steps(lambda y_: rk8_step_unrolled(field, 0.0, y_, h), steps, y0)
+    return _steps(lambda y_: rk8(field, 0.0, y_, h), steps, y0)
 
 
-def flight_and_sensitivity(acceleration, mu, steps, r1, v1, span):
+def flight_and_sensitivity(acceleration, mu, steps, r1, v1, span, rk8=rk8_step_unrolled):
     """(the rows (7, N) at the end of the flight from (r1, v1), d of them by v1 and span (4, 7, N))."""
     n = span.shape[0]
     tangents = jnp.zeros((4, 4, n), span.dtype).at[jnp.arange(4), jnp.arange(4)].set(1.0)
-    go = lambda v, s: flight(acceleration, mu, steps, jnp.concatenate([r1, v]), s)
+    go = lambda v, s: flight(acceleration, mu, steps, jnp.concatenate([r1, v]), s, rk8)
     end, d = jax.vmap(lambda t: jax.jvp(go, (v1, span), (t[:3], t[3])), out_axes=(None, 0))(tangents)
     return end, d
 
@@ -210,14 +210,15 @@ def rows_shoot(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof, v_gues
 @rows_shoot.defjvp
 def _rows_shoot_jvp(acceleration, mu, steps, tol_km, max_flights, primals, tangents):
     """At the solution r(v1, span; r1) = r2 and t(v1, span; r1) = tof:
-    J (dv1, dspan) = (dr2, dtof) - d(r, t)/dr1 dr1."""
+    J (dv1, dspan) = (dr2, dtof) - d(r, t)/dr1 dr1, with the RK8 stages in a loop: derivatives compile in
+    a fraction of the time and cost a few flights at most."""
     r1, r2, tof, v_guess = primals
     dr1, dr2, dtof, _ = tangents
     v1, v2, miss, span = rows_shoot(acceleration, mu, steps, tol_km, max_flights, r1, r2, tof, v_guess)
     v1, span = lax.stop_gradient(v1), lax.stop_gradient(span)
-    end, d = flight_and_sensitivity(acceleration, mu, steps, r1, v1, span)
+    end, d = flight_and_sensitivity(acceleration, mu, steps, r1, v1, span, rk8_step)
     _, speed = _residual(end, r2, tof)
-    _, de = jax.jvp(lambda r: flight(acceleration, mu, steps, jnp.concatenate([r, v1]), span), (r1,), (dr1,))
+    _, de = jax.jvp(lambda r: flight(acceleration, mu, steps, jnp.concatenate([r, v1]), span, rk8_step), (r1,), (dr1,))
     b = jnp.concatenate([dr2 - de[:3], (speed * (dtof - de[6]))[None]])
     dx = _solve(_jacobian(d[:, :3], d[:, 6], speed), b)
     dv2 = de[3:6] + jnp.einsum("jin,jn->in", d[:, 3:6], dx)
