@@ -138,7 +138,8 @@ def table1(dynamics):
         st = result.stage
         line += (f"\n          two-body start {st['two_body_total_dv_km_s']:.4f} km/s misses by "
                  f"{st['two_body_miss_in_model_km']:.1f} km in this model; perturbed stage {st['seconds']:.1f} s after "
-                 f"{st['compile_s']:.1f} s of compilation ({opt['model_steps']} Adam steps on {opt['refine_top']} plans, "
+                 f"{st['compile_s']:.1f} s waiting for compilation (its two programs' builds, which overlap, sum to "
+                 f"{st['compile_builds_s']:.1f} s; {opt['model_steps']} Adam steps on {opt['refine_top']} plans, "
                  f"{st['rk8_steps_per_plan']} RK8 steps per plan)")
     if dynamics == "j2":
         chaser, t0 = np.asarray(problem.chaser_state0), 0.0

@@ -309,13 +309,14 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
-        xr, model_plans, compile_s, run_s, steps = _model_stage(problem, xr, plans, model_steps)
+        xr, model_plans, compile_s, run_s, builds_s, steps = _model_stage(problem, xr, plans, model_steps)
         evaluations += (model_steps + 2) * len(picks)
         best = _pick(problem, np.asarray(xr), model_plans)
         best.stage = {"two_body_total_dv_km_s": two_body.total_dv,
                       "two_body_miss_in_model_km": two_body.verification["position_error_km"],
                       "gradient_dynamics": dynamics_name(gradient_model(problem.dynamics)),
-                      "compile_s": compile_s, "seconds": run_s, "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
+                      "compile_s": compile_s, "compile_builds_s": builds_s, "seconds": run_s,
+                      "rk8_steps_per_plan": sum(steps.arcs) + steps.final}
     best.history, best.evaluations, best.seconds = history, evaluations, time.perf_counter() - t_start
     best.settings = settings
     if not best.feasible:
@@ -377,7 +378,8 @@ def _timed(build, *args):
 def _model_stage(problem, x, two_body_plans, n_steps):
     """The perturbed stage: the candidates x (K, D), whose two-body plans are given, refined by gradients
     through `gradient_model(problem.dynamics)`, then evaluated in problem.dynamics. Returns (refined x,
-    their plans in the model, seconds of compilation, seconds of refinement and evaluation, steps)."""
+    their plans in the model, seconds spent waiting for compilation, seconds of refinement and evaluation,
+    the two programs' compile times summed (they overlap), steps)."""
     steps = steps_for_candidates(problem, two_body_plans)
     gradient_problem = replace(problem, dynamics=gradient_model(problem.dynamics))
     shape = tuple(np.shape(x))
@@ -386,9 +388,13 @@ def _model_stage(problem, x, two_body_plans, n_steps):
         refiner, refine_s = _timed(_model_refiner, _Stage(gradient_problem), steps, shape)
         t0 = time.perf_counter()
         xr, _ = refiner(jnp.asarray(x), ephemerides(gradient_problem), gradient_problem.dynamics, n_steps)
+        xr = jax.block_until_ready(xr)
+        t_refined = time.perf_counter()
         evaluator, evaluate_s = evaluating.result()
+        wait_s = time.perf_counter() - t_refined  # what is left of the evaluator's compilation
         plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem), problem.dynamics))
-    return np.asarray(xr), plans, refine_s + evaluate_s, time.perf_counter() - t0, steps
+    return (np.asarray(xr), plans, refine_s + wait_s, time.perf_counter() - t0 - wait_s, refine_s + evaluate_s,
+            steps)
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
