@@ -18,10 +18,10 @@ within NEAR_KM is not kept, and the step from the last point kept is halved (a b
 From Python the lanes go in parts of PART_LANES (a part's stages and sensitivities stay in a core's
 caches), side by side on the cores, and after each round of at most ROUND_FLIGHTS flights the lanes still
 iterating are gathered into new parts: a few slow lanes never keep the others flying. A part flies with
-derivatives if any of its lanes asks for them, so lanes that ask go in parts of their own.
-A lane's arithmetic does not depend on its part or round. Under the caller's trace the same iteration
-runs on the whole batch, every Newton flight with derivatives (one program less to compile), and the
-derivatives of the solution come from the implicit function theorem (`rows_shoot`).
+derivatives if any of its lanes asks for them, so lanes that ask go in parts of their own. A lane's
+arithmetic does not depend on its part or round. Under the caller's trace the same iteration runs on the
+whole batch, every Newton flight with derivatives (one program less to compile), and the derivatives of
+the solution come from the implicit function theorem (`rows_shoot`).
 """
 from __future__ import annotations
 
@@ -73,7 +73,8 @@ def flight(acceleration, mu, steps, y, span, rk8=rk8_step_unrolled):
 
 
 def flight_and_sensitivity(acceleration, mu, steps, r1, v1, span, rk8=rk8_step_unrolled):
-    """(the rows (7, N) at the end of the flight from (r1, v1), d of them by v1 and span (4, 7, N))."""
+    """(the rows (7, N) at the end of the flight from (r1, v1), d of them by v1 and span (4, 7, N)); rk8 as in
+    `flight`."""
     n = span.shape[0]
     tangents = jnp.zeros((4, 4, n), span.dtype).at[jnp.arange(4), jnp.arange(4)].set(1.0)
     go = lambda v, s: flight(acceleration, mu, steps, jnp.concatenate([r1, v]), s, rk8)
