@@ -105,27 +105,24 @@ def kepler(state: Float[ArrayLike, "*batch 6"], dt: Float[ArrayLike, "*batch"], 
     return compiled_call(_kepler, state, dt, mu, core_ndims=(1, 0, 0))
 
 
-def _kepler(state, dt, mu):
-    state, dt = f64(state), f64(dt)
-    state, dt = jnp.broadcast_arrays(state, dt[..., None])
-    dt = dt[..., 0]
+def _conic(state, mu):
+    """(r0 vector, v0 vector, |r0| (NaN where zero), sqrt(mu), sigma0 = r0.v0 / sqrt(mu), alpha = 1/a) of the
+    conic through `state` (..., 6)."""
     r0v, v0v = state[..., :3], state[..., 3:]
     r0 = norm(r0v)
     r0 = jnp.where(r0 > 0, r0, jnp.nan)
     sqrt_mu = jnp.sqrt(jnp.asarray(mu, jnp.float64))
     sigma0 = jnp.sum(r0v * v0v, -1) / sqrt_mu
-    alpha = 2.0 / r0 - jnp.sum(v0v * v0v, -1) / mu  # 1/a
+    alpha = 2.0 / r0 - jnp.sum(v0v * v0v, -1) / mu
+    return r0v, v0v, r0, sqrt_mu, sigma0, alpha
 
-    # Ellipses: remove whole periods (exact for two-body motion), so the iteration sees |dt| <= T/2.
-    alpha_pos = jnp.where(alpha > 0, alpha, 1.0)
-    T = 2.0 * jnp.pi / (sqrt_mu * alpha_pos**1.5)
-    dt_red = jnp.where(alpha > 0, dt - T * lax.stop_gradient(jnp.round(dt / T)), dt)
 
-    chi = _universal_anomaly(dt_red, r0, sigma0, alpha, sqrt_mu * jnp.ones_like(dt))
+def _lagrange(r0v, v0v, r0, sqrt_mu, alpha, chi, dt):
+    """The state (..., 6) at universal anomaly chi, dt seconds on, from Lagrange's f and g."""
     z = alpha * chi * chi
     c, s = stumpff(z)
     f = 1.0 - chi * chi / r0 * c
-    g = dt_red - chi**3 * s / sqrt_mu
+    g = dt - chi**3 * s / sqrt_mu
     r = f[..., None] * r0v + g[..., None] * v0v
     rn = norm(r)
     fdot = sqrt_mu / (rn * r0) * chi * (z * s - 1.0)
@@ -134,21 +131,41 @@ def _kepler(state, dt, mu):
     return jnp.concatenate([r, v], axis=-1)
 
 
+def _kepler(state, dt, mu):
+    state, dt = f64(state), f64(dt)
+    state, dt = jnp.broadcast_arrays(state, dt[..., None])
+    dt = dt[..., 0]
+    r0v, v0v, r0, sqrt_mu, sigma0, alpha = _conic(state, mu)
+
+    # Ellipses: remove whole periods (exact for two-body motion), so the iteration sees |dt| <= T/2.
+    alpha_pos = jnp.where(alpha > 0, alpha, 1.0)
+    T = 2.0 * jnp.pi / (sqrt_mu * alpha_pos**1.5)
+    dt_red = jnp.where(alpha > 0, dt - T * lax.stop_gradient(jnp.round(dt / T)), dt)
+
+    chi = _universal_anomaly(dt_red, r0, sigma0, alpha, sqrt_mu * jnp.ones_like(dt))
+    return _lagrange(r0v, v0v, r0, sqrt_mu, alpha, chi, dt_red)
+
+
 def arc_universal_anomaly(state, dt, mu):
     """The universal anomaly chi (km^0.5) swept by the conic through `state` (..., 6) over dt (...) seconds,
     whole revolutions included: sqrt(mu) dt = integral of |r| dchi, so chi is the independent variable in
     which dt = |r| dchi / sqrt(mu) (Sundman's transformation) spaces equal steps by the radius."""
     state, dt = f64(state), f64(dt)
-    r0v, v0v = state[..., :3], state[..., 3:]
-    r0 = norm(r0v)
-    sqrt_mu = jnp.sqrt(jnp.asarray(mu, jnp.float64))
-    sigma0 = jnp.sum(r0v * v0v, -1) / sqrt_mu
-    alpha = 2.0 / r0 - jnp.sum(v0v * v0v, -1) / mu
+    _, _, r0, sqrt_mu, sigma0, alpha = _conic(state, mu)
     alpha_pos = jnp.where(alpha > 0, alpha, 1.0)
     period = 2.0 * jnp.pi / (sqrt_mu * alpha_pos**1.5)
     revs = jnp.where(alpha > 0, jnp.round(dt / period), 0.0)
     chi = _universal_anomaly(dt - revs * period, r0, sigma0, alpha, sqrt_mu * jnp.ones_like(dt))
     return chi + revs * 2.0 * jnp.pi / jnp.sqrt(alpha_pos)
+
+
+def at_universal_anomaly(state, chi, mu):
+    """(the state (..., 6), the time (...) s) on the conic through `state` at universal anomaly chi (...),
+    whole revolutions included: the inverse of `arc_universal_anomaly`, in closed form."""
+    state, chi = f64(state), f64(chi)
+    r0v, v0v, r0, sqrt_mu, sigma0, alpha = _conic(state, mu)
+    dt = _universal_residual(chi, 0.0, r0, sigma0, alpha, sqrt_mu) / sqrt_mu  # Kepler's equation
+    return _lagrange(r0v, v0v, r0, sqrt_mu, alpha, chi, dt), dt
 
 
 def perigee_ahead(state, dt, mu):

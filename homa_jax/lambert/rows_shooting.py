@@ -33,7 +33,7 @@ import numpy as np
 from jax import lax
 
 from ..compiled import fine_bucket, on_threads, pad_lanes, wide_vector_options
-from ..dynamics.kepler import arc_universal_anomaly, stumpff
+from ..dynamics.kepler import arc_universal_anomaly, at_universal_anomaly
 from ..dynamics.rk8 import rk8_step, rk8_step_unrolled
 
 MAX_STEP_KM_S = 1.0  # longest Newton step on v1: far from the root a full step can overshoot wildly
@@ -75,11 +75,15 @@ def flight(acceleration, mu, steps, y, span, rk8=rk8_step_unrolled):
 def flight_and_sensitivity(acceleration, mu, steps, r1, v1, span, rk8=rk8_step_unrolled):
     """(the rows (7, N) at the end of the flight from (r1, v1), d of them by v1 and span (4, 7, N)); rk8 as in
     `flight`."""
+    return _with_derivatives(lambda v, s: flight(acceleration, mu, steps, jnp.concatenate([r1, v]), s, rk8), v1, span)
+
+
+def _with_derivatives(end, v1, span):
+    """(end(v1, span), its derivatives by the four unknowns, v1 (3, N) and span (N,), stacked first), by
+    forward mode."""
     n = span.shape[0]
     tangents = jnp.zeros((4, 4, n), span.dtype).at[jnp.arange(4), jnp.arange(4)].set(1.0)
-    go = lambda v, s: flight(acceleration, mu, steps, jnp.concatenate([r1, v]), s, rk8)
-    end, d = jax.vmap(lambda t: jax.jvp(go, (v1, span), (t[:3], t[3])), out_axes=(None, 0))(tangents)
-    return end, d
+    return jax.vmap(lambda t: jax.jvp(end, (v1, span), (t[:3], t[3])), out_axes=(None, 0))(tangents)
 
 
 def coarse(steps):
@@ -162,21 +166,12 @@ def iterate(acceleration, mu, steps, tol_km, jacobian: bool, r1, r2, tof, lanes,
 def two_body_jacobian(mu, r1, v1, span):
     """d residual / d (v1, span) (N, 4, 4) of the two-body arc from rows r1, v1 (3, N) over the universal
     anomaly span (N,), in closed form: the first Newton step needs no flight with derivatives."""
-    sqrt_mu = float(np.sqrt(mu))
-    r0 = jnp.sqrt(jnp.sum(r1 * r1, 0))
+    def end(v, chi):  # the rows (r, v, t) at the universal anomaly chi, as a flight's
+        state, t = at_universal_anomaly(jnp.concatenate([r1, v]).T, chi, mu)
+        return jnp.concatenate([state.T, t[None]])
 
-    def end(v, chi):  # (r, t) at the universal anomaly chi
-        alpha = 2.0 / r0 - jnp.sum(v * v, 0) / mu
-        c, s = stumpff(alpha * chi * chi)
-        t = (jnp.sum(r1 * v, 0) / sqrt_mu * chi * chi * c + (1.0 - alpha * r0) * chi**3 * s + r0 * chi) / sqrt_mu
-        r = (1.0 - chi * chi * c / r0) * r1 + (t - chi**3 * s / sqrt_mu) * v
-        return jnp.concatenate([r, t[None]]), alpha
-
-    n = span.shape[0]
-    tangents = jnp.zeros((4, 4, n), span.dtype).at[jnp.arange(4), jnp.arange(4)].set(1.0)
-    (e, alpha), (d, _) = jax.vmap(lambda t: jax.jvp(end, (v1, span), (t[:3], t[3])), out_axes=(None, 0))(tangents)
-    speed = jnp.sqrt(mu * jnp.maximum(2.0 / jnp.sqrt(jnp.sum(e[:3] * e[:3], 0)) - alpha, 0.0))
-    return _jacobian(d[:, :3], d[:, 3], speed)
+    e, d = _with_derivatives(end, v1, span)
+    return _jacobian(d[:, :3], d[:, 6], jnp.sqrt(jnp.sum(e[3:6] * e[3:6], 0)))
 
 
 def start(mu, r1, v, span):
