@@ -141,8 +141,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         out = _run_classes_traced(_compiled(*key), model, classes or [(h, save_every, m)], y0, params, n)
     else:  # a program of its own, where XLA takes compiler options
-        out = _run_parts(_compiled(*key, options=_options(wide_vector_options())), model, classes, y0, params, n,
-                         threads)
+        out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads)
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -233,15 +232,11 @@ def _components_field(model: ForceModel):
     return None if acceleration is None else rows_vector_field(acceleration)
 
 
-def _options(options: dict | None):
-    return tuple(sorted(options.items())) if options else None
-
-
 @lru_cache(maxsize=64)
-def _compiled(structure, n_out, r_min, scheme, options=None):
+def _compiled(structure, n_out, r_min, scheme, wide=False):
     """run(y0, params, h, substeps, model): n_out outputs every `substeps` steps of h (both traced: step
-    classes and spans share the program); options: XLA's, as sorted (name, value) pairs, for calls from
-    Python only (JAX refuses them on a nested jit)."""
+    classes and spans share the program); wide: with `wide_vector_options()`, for calls from Python only
+    (JAX refuses compiler options on a nested jit)."""
     fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
     lanes_last = fast is not None
@@ -311,4 +306,4 @@ def _compiled(structure, n_out, r_min, scheme, options=None):
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
-    return jax.jit(run, compiler_options=dict(options) if options else None)
+    return jax.jit(run, compiler_options=wide_vector_options() if wide else None)
