@@ -21,7 +21,7 @@ def leo_population(n, seed=0):
     return np.asarray(hj.coe_to_rv(coe, MU))
 
 
-@pytest.mark.parametrize("scheme, step_s", [("rk8", 60.0), ("adams10", 40.0)])
+@pytest.mark.parametrize("scheme, step_s", [("rk8", 60.0), ("adams10", 40.0), ("stormer12", 60.0)])
 def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre(scheme, step_s):
     x0 = leo_population(48)
     model = hj.ForceModel(gravity="J2")
@@ -31,13 +31,15 @@ def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre(schem
     miss = np.linalg.norm(np.asarray(res.states[:, -1, :3]) - ref[:, :3], axis=-1)
     assert miss.max() < ONE_MM, miss.max()
     # the generic (N, 6) path, used for every other model, agrees with the fast one (closed-form J2 there,
-    # the gradient of the potential here: round-off differences grow to micrometres over a day)
-    shifted = hj.ForceModel(gravity="J2", extra=(lambda t, s: 0.0 * s[..., :3],))
+    # the gradient of the potential here: round-off differences grow to micrometres over a day); Stormer
+    # takes no velocity-dependent term, so there Neptune's pull (a few nanometres on a LEO in a day) does it
+    zero = (lambda t, s: 0.0 * s[..., :3],)
+    shifted = hj.ForceModel(gravity="J2", **({"third_bodies": ("neptune",)} if scheme == "stormer12" else {"extra": zero}))
     other = propagate_batch(x0[:8], 86400.0, shifted, step_s=step_s, save_every=int(86400 / step_s), scheme=scheme)
     np.testing.assert_allclose(np.asarray(other.states[:, -1]), np.asarray(res.states[:8, -1]), rtol=0, atol=0.1 * ONE_MM)
 
 
-@pytest.mark.parametrize("scheme", ["rk8", "adams10"])
+@pytest.mark.parametrize("scheme", ["rk8", "adams10", "stormer12"])
 def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     x0 = leo_population(16, seed=3)
     radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])            # falls into the Earth
@@ -62,8 +64,11 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     r = np.linalg.norm(np.asarray(hj.kepler(radial, ts, MU))[:, :3], axis=-1)
     t_hit = ts[np.argmax(r < hj.EARTH.radius)]
     assert abs(float(res.event_t_s[8]) - t_hit) < 5.0
-    assert np.all(np.isfinite(np.asarray(res.states)[8]))  # frozen at its last state above the surface
-    if scheme == "adams10":  # launched upwards from just above the surface: its start, taken backwards, fails
+    # frozen at its last state above the surface, velocity included (Stormer rebuilds it from its history)
+    t_last = np.floor(float(res.event_t_s[8]) / 30.0) * 30.0
+    frozen = np.asarray(res.states)[8, -1]
+    np.testing.assert_allclose(frozen, np.asarray(hj.kepler(radial, t_last, MU)), rtol=0, atol=1e-6)
+    if scheme != "rk8":  # launched upwards from just above the surface: its start, taken backwards, fails
         launch = np.array([hj.EARTH.radius + 5.0, 0.0, 0.0, 2.0, 7.0, 0.0])
         out = propagate_batch(np.stack([x0[0], launch]), 600.0, model, step_s=30.0, scheme=scheme)
         assert list(np.asarray(out.status)) == [OK, NON_FINITE] and float(out.event_t_s[1]) == 0.0
@@ -72,13 +77,17 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
 def test_unknown_scheme_is_refused():
     with pytest.raises(ValueError, match="scheme must be one of"):
         propagate_batch(leo_population(1), 60.0, scheme="rk4")
+    drag = hj.ForceModel(gravity="J2", drag=hj.dynamics.Drag(0.01))
+    with pytest.raises(ValueError, match="scheme='stormer12' needs accelerations of the position alone"):
+        propagate_batch(leo_population(1), 60.0, drag, scheme="stormer12")
 
 
-def test_state_transition_matrix_through_the_batch_matches_kepler():
+@pytest.mark.parametrize("scheme", ["rk8", "stormer12"])
+def test_state_transition_matrix_through_the_batch_matches_kepler(scheme):
     x0 = leo_population(3, seed=5)
 
     def final(x):
-        return propagate_batch(x, 3000.0, hj.ForceModel(), step_s=30.0, save_every=100).states[:, -1]
+        return propagate_batch(x, 3000.0, hj.ForceModel(), step_s=30.0, save_every=100, scheme=scheme).states[:, -1]
 
     jac = jax.jit(jax.jacfwd(lambda x: final(x).ravel()))(jnp.asarray(x0)).reshape(3, 6, 3, 6)
     stms = jax.jit(jax.vmap(jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))))(jnp.asarray(x0))
@@ -188,7 +197,7 @@ def mixed_population(n, seed=0):
     return np.asarray(hj.coe_to_rv(coe, MU)), a
 
 
-@pytest.mark.parametrize("scheme", ["rk8", "adams10"])
+@pytest.mark.parametrize("scheme", ["rk8", "adams10", "stormer12"])
 def test_per_lane_steps_meet_the_reference_with_far_fewer_steps_on_high_orbits(scheme):
     # steps that grow with the orbital period: GEO lanes take about a twentieth of the LEO lanes' steps;
     # every lane still meets the adaptive J2 reference within a millimetre, in its own place

@@ -16,6 +16,13 @@ stability region: keep step_s below about 1/100 of the shortest orbital period i
 gives about 1 mm after a day and 40 s 0.3 mm, benchmarks/propagation.py). A lane whose backward start goes
 non-finite or below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
 
+`scheme="stormer12"` is faster still where the acceleration depends on the position alone (gravity, third
+bodies, SRP; no drag, relativity or user terms): the Stormer-Cowell method of order 12 in PECE mode, which
+integrates r'' = a(t, r) as it stands instead of the first-order system, on the pair (r, r - r(t - h)) and
+a ring of twelve back values of a (half of Adams' history per value), started the same way. Velocities are
+rebuilt from that history at the outputs alone. Its stability bounds the step too: about 1/80 of the
+shortest period (72 s in LEO gives about 0.6 mm after a day, benchmarks/propagation.py).
+
 Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
 body's equatorial radius, i.e. impact) is frozen at its last state above it, with status IMPACT and
 the event time interpolated linearly in radius between the two steps; a lane whose state stops being
@@ -52,22 +59,39 @@ OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINI
 ADAMS_ORDER = 10
 
 
-def _adams_weights(k: int):
-    """Adams-Bashforth (k steps) and Adams-Moulton (k nodes with the new point) weights, exact rationals
-    integrated from the Lagrange basis on nodes s = 1, 0, -1, ... (units of the step), as floats."""
-    def integral_0_1(nodes, j):  # int_0^1 prod_{i != j} (s - s_i) / (s_j - s_i) ds
-        poly = [Fraction(1)]
+def _lagrange_weights(nodes, moment) -> list[float]:
+    """Quadrature weights for f at `nodes` (units of the step): int kernel(s) L_j(s) ds for each node's
+    Lagrange basis polynomial L_j, from the kernel's exact moments int kernel(s) s^n ds = moment(n)."""
+    weights = []
+    for j, sj in enumerate(nodes):
+        poly = [Fraction(1)]  # coefficients of s^0, s^1, ... of L_j
         for i, si in enumerate(nodes):
             if i != j:
-                d = Fraction(nodes[j] - si)
+                d = Fraction(sj - si)
                 poly = [a + b for a, b in zip([Fraction(0)] + [c / d for c in poly], [-si * c / d for c in poly] + [0])]
-        return float(sum(c / (n + 1) for n, c in enumerate(poly)))
-
-    ab_nodes, am_nodes = [-j for j in range(k)], [1] + [-j for j in range(k - 1)]
-    return ([integral_0_1(ab_nodes, j) for j in range(k)], [integral_0_1(am_nodes, j) for j in range(k)])
+        weights.append(float(sum(c * moment(n) for n, c in enumerate(poly))))
+    return weights
 
 
-SCHEMES = ("rk8", "adams10")
+def _adams_weights(k: int):
+    """Adams-Bashforth (k steps) and Adams-Moulton (k nodes with the new point) weights: int_0^1 over the
+    nodes s = 0, -1, ... and s = 1, 0, -1, ..."""
+    step = lambda n: Fraction(1, n + 1)
+    return _lagrange_weights([-j for j in range(k)], step), _lagrange_weights([1] + [-j for j in range(k - 1)], step)
+
+
+def _stormer_weights(k: int):
+    """Stormer (explicit, nodes s = 0, -1, ...) and Cowell (implicit, s = 1, 0, -1, ...) weights of
+    r(t + h) - 2 r(t) + r(t - h) = h^2 int_-1^1 (1 - |s|) a(t + s h) ds, and the weights of the velocity
+    v(t) = (r(t) - r(t - h)) / h + h int_-1^0 (1 + s) a(t + s h) ds on s = 0, -1, ..."""
+    second = lambda n: Fraction(2, (n + 1) * (n + 2)) if n % 2 == 0 else Fraction(0)
+    velocity = lambda n: Fraction((-1) ** n, (n + 1) * (n + 2))
+    back, ahead = [-j for j in range(k)], [1] + [-j for j in range(k - 1)]
+    return _lagrange_weights(back, second), _lagrange_weights(ahead, second), _lagrange_weights(back, velocity)
+
+
+SCHEMES = ("rk8", "adams10", "stormer12")
+STORMER_ORDER = 12
 
 
 class BatchResult(NamedTuple):
@@ -95,8 +119,9 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
         params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
             coefficient per lane, say); the batch is differentiable with respect to them and to states0.
-        scheme: "rk8" (self-starting, any step) or "adams10" (two force evaluations per step, faster at LEO
-            accuracies; mind its step limit, see the module docstring and BENCHMARKS.md).
+        scheme: "rk8" (self-starting, any step), "adams10" (two force evaluations per step, faster at LEO
+            accuracies) or "stormer12" (two evaluations per longer step, for accelerations of the position
+            alone); mind the multistep schemes' step limits, see the module docstring and BENCHMARKS.md.
         strict: a lane that stops early (impact, non-finite state) is an error instead of a status.
         threads: threads that run the parts of a large batch called from Python (default: one per core
             this process may use). The parts depend on the batch size (and the step classes) alone, so the
@@ -107,7 +132,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         event (inf where none).
 
     Raises:
-        ValueError: states0 not (N, 6), a non-positive duration or step, an unknown scheme; with strict=True
+        ValueError: states0 not (N, 6), a non-positive duration or step, an unknown scheme ("stormer12" for a
+            model with velocity-dependent terms); with strict=True
             also a lane that stopped early, naming the lanes and their status (from Python). Under jit,
             strict=True is a `jax.experimental.checkify` check.
     """
@@ -122,6 +148,9 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         raise ValueError(f"duration_s and step_s must be positive and finite, got {duration_s}, {step_s}")
     if scheme not in SCHEMES:
         raise ValueError(f"scheme must be one of {SCHEMES}, got {scheme!r}")
+    if scheme == "stormer12" and (model.drag is not None or model.relativity or model.extra):
+        raise ValueError("scheme='stormer12' needs accelerations of the position alone; this model has drag, "
+                         "relativity or extra terms (use 'adams10' or 'rk8')")
     if threads is not None and not (isinstance(threads, int) and threads >= 1):
         raise ValueError(f"threads must be a positive integer or None, got {threads!r}")
     if not (isinstance(save_every, int) and save_every >= 1):
@@ -226,46 +255,69 @@ def _stopped_early(status, bad):
     return f"{bad.sum()} of {bad.size} lanes stopped early: {by_status}"
 
 
-def _components_field(model: ForceModel):
-    """The vector field on the state as 6 rows (6, N) for models with `rows_acceleration`, else None."""
-    acceleration = rows_acceleration(model)
-    return None if acceleration is None else rows_vector_field(acceleration)
-
-
 @lru_cache(maxsize=64)
 def _compiled(structure, n_out, r_min, scheme, wide=False):
     """run(y0, params, h, substeps, model): n_out outputs every `substeps` steps of h (both traced: step
     classes and spans share the program); wide: with `wide_vector_options()`, for calls from Python only
     (JAX refuses compiler options on a nested jit)."""
-    fast = _components_field(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
+    rows = rows_acceleration(jax.tree_util.tree_unflatten(structure, [None] * structure.num_leaves))
     # rows: the population as 6 rows (6, N) for the fast path; otherwise the usual (N, 6)
-    lanes_last = fast is not None
+    lanes_last = rows is not None
+    fast = rows_vector_field(rows) if lanes_last else None
     # a cheap field compiles fast written out and runs fastest so; a full model's stages go in a loop
     rk8 = rk8_step_unrolled if lanes_last else rk8_step
-    adams = scheme == "adams10"
-    ab, am = _adams_weights(ADAMS_ORDER)
-    weights = jnp.asarray(np.stack([ab, am[1:] + [0.0]]))  # predictor and corrector weights, newest first
+    adams, stormer = scheme == "adams10", scheme == "stormer12"
+    if stormer:  # the state between outputs is the pair (r, r - r(t - h)), the history a ring of a
+        back = STORMER_ORDER
+        first, second, vel = _stormer_weights(back)
+        vel = jnp.asarray(vel)
+    else:  # the history is a ring of f
+        back = ADAMS_ORDER
+        first, second = _adams_weights(back)
+    c0 = second[0]
+    # predictor and corrector weights, newest first; for Stormer also the oldest value, the one step i replaces
+    weights = jnp.asarray(np.stack([first, second[1:] + [0.0]] + ([[0.0] * (back - 1) + [1.0]] if stormer else [])))
+    split = 0 if lanes_last else -1  # the axis of the state's components
 
-    def radius(y):
-        r = y[:3] if lanes_last else jnp.moveaxis(y[..., :3], -1, 0)
+    def halves(y):  # (position, velocity) of a state
+        return (y[:3], y[3:]) if lanes_last else (y[..., :3], y[..., 3:])
+
+    def radius(y):  # of a state, or of Stormer's pair (r, d)
+        r = y[0] if isinstance(y, tuple) else halves(y)[0]
+        r = r if lanes_last else jnp.moveaxis(r, -1, 0)
         return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
 
     def all_finite(y):  # per lane
-        return jnp.all(jnp.isfinite(y), axis=0 if lanes_last else -1)
+        return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x), axis=split) for x in jax.tree_util.tree_leaves(y)]), 0)
 
     def lane(mask):  # a per-lane mask broadcast against the state layout
         return mask[None, :] if lanes_last else mask[:, None]
 
-    def step(carry, f, h):
-        """One step of the whole population; carry = (t, i, y, status, event_t, history). For Adams the
-        history is a ring (K, ...) of f: step i writes slot i mod K, so nothing is shifted or copied."""
+    def ages(i):  # ring slot -> steps since it was written, before step i writes slot i mod K
+        return jnp.mod(i - 1 - jnp.arange(back), back)
+
+    def state(y, history, h):
+        """Stormer: the state [r, v] at y = (r, r - r(t - h)), each lane's velocity from the ring as it was
+        after the lane's last step; the initial velocity of a lane that never stepped."""
+        (r, d), (ring, steps, v0) = y, history
+        w = vel[jnp.mod(steps[None, :] - 1 - jnp.arange(back)[:, None], back)]  # (K, N): slot -> weight
+        v = d / h + h * jnp.sum(ring * (w[:, None, :] if lanes_last else w[:, :, None]), axis=0)
+        return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, v)], axis=split)
+
+    def step(carry, f, a, h):
+        """One step of the whole population; carry = (t, i, y, status, event_t, history). The history is a
+        ring (K, ...) that step i writes at slot i mod K, so nothing is shifted or copied: f for Adams;
+        for Stormer, a with each lane's count of steps (a lane that stops leaves its slots as they were)
+        and the initial velocities."""
         t, i, y, status, event_t, history = carry
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
-            age = jnp.mod(i - 1 - jnp.arange(ADAMS_ORDER), ADAMS_ORDER)  # slot -> steps since it was written
-            sums = jnp.tensordot(weights[:, age], history, axes=1)     # both sums in one pass over the ring
-            y_pred = y + h * sums[0]
-            y_new = y + h * (am[0] * f(t + h, y_pred) + sums[1])
-            history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), jnp.mod(i, ADAMS_ORDER), 0)
+            sums = jnp.tensordot(weights[:, ages(i)], history, axes=1)  # both sums in one pass over the ring
+            y_new = y + h * (c0 * f(t + h, y + h * sums[0]) + sums[1])
+        elif stormer:  # PECE on the second difference of r: predict (Stormer), evaluate, correct (Cowell), evaluate
+            (r, d), (ring, steps, v0) = y, history
+            sums = jnp.tensordot(weights[:, ages(i)], ring, axes=1)
+            d_new = d + h * h * (c0 * a(t + h, r + (d + h * h * sums[0])) + sums[1])
+            y_new = (r + d_new, d_new)
         else:
             y_new = rk8(f, t, y, h)
         r_old, r_new = radius(y), radius(y_new)
@@ -276,33 +328,60 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
         event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
-        return t + h, i + 1, jnp.where(lane(status == OK), y_new, y), status, event_t, history
+        on = status == OK
+        slot = jnp.mod(i, back)
+        if adams:
+            history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), slot, 0)
+        elif stormer:
+            a_new = jnp.where(lane(on), a(t + h, y_new[0]), sums[2])
+            history = (lax.dynamic_update_index_in_dim(ring, a_new, slot, 0), jnp.where(on, i + 1, steps), v0)
+        y = jax.tree_util.tree_map(lambda new, old: jnp.where(lane(on), new, old), y_new, y)
+        return t + h, i + 1, y, status, event_t, history
 
-    def chunk(carry, f, h, substeps):
-        carry = lax.fori_loop(0, substeps, lambda _, c: step(c, f, h), carry)
-        return carry, carry[2]
+    def chunk(carry, f, a, h, substeps):
+        carry = lax.fori_loop(0, substeps, lambda _, c: step(c, f, a, h), carry)
+        return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
 
     def start(y, f, status, h):
-        """Back values f(t_0), f(t_-1), ... for Adams, from RK8 steps backwards; lanes that fail there are
+        """(history, y, status) for step 0: the back values f(t_0), f(t_-1), ... (Adams) or a(t_0), a(t_-1),
+        ... (Stormer, with y = (r, r - r(t_-1))) from RK8 steps backwards; lanes that fail there are
         flagged NON_FINITE."""
-        if not adams:
-            return (), status
-        history, yb, bad = [f(0.0, y)], y, jnp.zeros_like(status, dtype=bool)
-        for j in range(1, ADAMS_ORDER):
+        if not (adams or stormer):
+            return (), y, status
+
+        def back_step(carry, j):
+            yb, bad = carry
             yb = rk8(f, -(j - 1) * h, yb, -h)
-            history.append(f(-j * h, yb))
-            bad = bad | ~all_finite(yb) | (radius(yb) < r_min)
+            return (yb, bad | ~all_finite(yb) | (radius(yb) < r_min)), f(-j * h, yb)
+
+        carry, history = (y, jnp.zeros_like(status, dtype=bool)), [f(0.0, y)]
+        if adams:
+            for j in range(1, back):
+                carry, fj = back_step(carry, j)
+                history.append(fj)
+        else:  # the first step gives r(t_-1); the others in a loop (one RK8 step to compile and differentiate)
+            carry, fj = back_step(carry, 1)
+            r_back = halves(carry[0])[0]
+            carry, rest = lax.scan(back_step, carry, jnp.arange(2, back))
+            history += [fj] + list(rest)
+        status = jnp.where(carry[1] & (status == OK), NON_FINITE, status)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
-        return jnp.stack(history[::-1]), jnp.where(bad & (status == OK), NON_FINITE, status)
+        if adams:
+            return jnp.stack(history[::-1]), y, status
+        (r, v), ring = halves(y), jnp.stack([halves(fj)[1] for fj in history[::-1]])
+        return (ring, jnp.zeros_like(status), v), (r, r - r_back), status
 
     def run(y0, params, h, substeps, model):
         f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
-        y = y0.T if lanes_last else y0
-        status0 = jnp.where(radius(y) < r_min, IMPACT, OK).astype(jnp.int32)
-        history, status0 = start(y, f, status0, h)
+        a = (lambda t, r: jnp.stack(rows(r[0], r[1], r[2]))) if lanes_last else (
+            lambda t, r: model.acceleration(t, r, params))  # of the position alone (checked by the caller)
+        x0 = y0.T if lanes_last else y0
+        status0 = jnp.where(radius(x0) < r_min, IMPACT, OK).astype(jnp.int32)
+        history, y, status0 = start(x0, f, status0, h)
         carry0 = (jnp.zeros_like(h), jnp.asarray(0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
-        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f, h, substeps), carry0, None, length=n_out)
-        ys = jnp.concatenate([y[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
+        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
+                                                     length=n_out)
+        ys = jnp.concatenate([x0[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
