@@ -1,7 +1,7 @@
 """Benchmark: batched propagation of LEO populations (two-body + J2, one day) against peers, one run.
 
-Side by side: homa_jax `propagate_batch` (fixed steps over the population: RK8, and Adams-Bashforth-Moulton
-order 10), on both cores and on one, heyoka's batch mode
+Side by side: homa_jax `propagate_batch` (fixed steps over the population: RK8, Adams-Bashforth-Moulton
+order 10 and Stormer-Cowell order 12), on both cores and on one, heyoka's batch mode
 (`taylor_adaptive_batch`, SIMD lanes) in one process and in two at once, scipy's DOP853 in a Python loop, and a naive
 `jax.vmap` over adaptive diffrax (`hj.propagate`). Each at the setting that gives about 1 mm after one
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
@@ -12,7 +12,7 @@ a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the 
 batch mode steps each lane on its own).
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only]   (default 10000;
 --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
---full-only the 20x20 + Sun + Moon model alone, rk8 and adams10 each at its step for 1 mm)
+--full-only the 20x20 + Sun + Moon model alone, each scheme at its step for 1 mm)
 """
 import os
 import sys
@@ -166,35 +166,42 @@ def miss_mm(a, b):
     return np.linalg.norm(a[:, :3] - b[:, :3], axis=-1).max() / ONE_MM
 
 
-def adams_step(ref_x, ref):
-    """The longest adams10 step (s) that gives at most 1 mm after a day on the reference orbits."""
-    return max(s for s in (30.0, 36.0, 40.0, 43.2, 45.0, 48.0)
-               if miss_mm(homa_batch(ref_x, s, scheme="adams10")[0], ref) <= 1.0)
+MULTISTEP = {"adams10": (30.0, 36.0, 40.0, 43.2, 45.0, 48.0), "stormer12": (60.0, 64.0, 72.0, 80.0, 86.4, 90.0)}
 
 
-def mixed(n_large, step_ad):
-    """The mixed LEO/MEO/GEO table: adams10 with the LEO step on every lane and with per-lane steps, against
-    heyoka; settings again for at most 1 mm against heyoka at tol 1e-15 on 64 mixed orbits."""
+def multistep_steps(ref_x, ref):
+    """For each multistep scheme, the longest step (s) that gives at most 1 mm after a day on the reference
+    orbits."""
+    return {scheme: max(s for s in steps if miss_mm(homa_batch(ref_x, s, scheme=scheme)[0], ref) <= 1.0)
+            for scheme, steps in MULTISTEP.items()}
+
+
+def mixed(n_large, leo_steps):
+    """The mixed LEO/MEO/GEO table: each multistep scheme with its LEO step on every lane and with per-lane
+    steps, against heyoka; settings again for at most 1 mm against heyoka at tol 1e-15 on 64 mixed orbits."""
     ref_x = mixed_population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
-    misses = {s: miss_mm(homa_batch(ref_x, perigee_steps(ref_x, s), scheme="adams10")[0], ref)
-              for s in (step_ad, 0.9 * step_ad, 0.8 * step_ad)}
-    step_leo = max(s for s, miss in misses.items() if miss <= 1.0)
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
-    uniform_miss = miss_mm(homa_batch(ref_x, step_ad, scheme="adams10")[0], ref)
-    print(f"\nmixed population (60 % LEO, 25 % MEO, 15 % GEO): adams10 with {step_ad:g} s on every lane misses "
-          f"by {uniform_miss:.2f} mm; per-lane steps {step_leo:g} s x (r_p / 6578 km)^1.5 (miss "
-          f"{misses[step_leo]:.2f} mm); "
+    print("\nmixed population (60 % LEO, 25 % MEO, 15 % GEO): per-lane steps s x (r_p / 6578 km)^1.5; "
           f"heyoka tol {tol_hy:g}; heyoka's lanes sorted by semi-major axis (its SIMD batches then hold alike orbits)")
+    per_lane = {}
+    for scheme, step in leo_steps.items():
+        misses = {s: miss_mm(homa_batch(ref_x, perigee_steps(ref_x, s), scheme=scheme)[0], ref)
+                  for s in (step, 0.9 * step, 0.8 * step)}
+        per_lane[scheme] = max(s for s, miss in misses.items() if miss <= 1.0)
+        uniform_miss = miss_mm(homa_batch(ref_x, step, scheme=scheme)[0], ref)
+        print(f"{scheme}: {step:g} s on every lane misses by {uniform_miss:.2f} mm; per-lane steps from "
+              f"{per_lane[scheme]:g} s by {misses[per_lane[scheme]]:.2f} mm")
     rows = []
     for n in (1024, n_large):
         x0 = mixed_population(n)
-        steps = perigee_steps(x0, step_leo)
-        rows.append((n, f"homa_jax adams10, {step_ad:g} s on every lane (both cores)",
-                     *homa_batch(x0, step_ad, scheme="adams10", repeat=3)[1::2]))
-        for threads, cores in ((None, "both cores"), (1, "1 core")):
-            rows.append((n, f"homa_jax adams10, per-lane steps ({cores})",
-                         *homa_batch(x0, steps, scheme="adams10", repeat=3, threads=threads)[1::2]))
+        for scheme, step in leo_steps.items():
+            rows.append((n, f"homa_jax {scheme}, {step:g} s on every lane (both cores)",
+                         *homa_batch(x0, step, scheme=scheme, repeat=3)[1::2]))
+            for threads, cores in ((None, "both cores"), (1, "1 core")):
+                rows.append((n, f"homa_jax {scheme}, per-lane steps ({cores})",
+                             *homa_batch(x0, perigee_steps(x0, per_lane[scheme]), scheme=scheme, repeat=3,
+                                         threads=threads)[1::2]))
         by_a = x0[np.argsort(np.asarray(hj.rv_to_coe(x0, MU))[:, 0])]
         rows.append((n, "heyoka taylor_adaptive_batch (1 process)", heyoka_run(by_a, tol_hy)[1], None))
         rows.append((n, "heyoka taylor_adaptive_batch (2 processes)", heyoka_processes(by_a, tol_hy)[1], None))
@@ -229,7 +236,7 @@ def heyoka_full_run(x0, tol, epoch_tt_s):
 
 
 def full_model(n=1024):
-    """20x20 + Sun + Moon (DE421), one day: rk8 and adams10 at the largest step that stays within 1 mm of
+    """20x20 + Sun + Moon (DE421), one day: rk8, adams10 and stormer12 at the largest step that stays within 1 mm of
     the adaptive propagator (`hj.propagate`, Dopri8 at rtol 1e-13) in the same model on 8 orbits, then
     their rates on n orbits."""
     epoch = "2024-03-01T00:00:00Z"
@@ -242,7 +249,8 @@ def full_model(n=1024):
           f"{n} orbits (both cores) | compile (s) |\n|---|---:|---:|---:|---:|")
     x0 = population(n)
     rates = {}
-    for scheme, steps in (("rk8", (60.0, 90.0, 120.0)), ("adams10", (20.0, 30.0, 45.0))):
+    for scheme, steps in (("rk8", (60.0, 90.0, 120.0)), ("adams10", (20.0, 30.0, 45.0)),
+                          ("stormer12", (30.0, 36.0, 40.0, 45.0))):
         misses = {h: miss_mm(homa_batch(ref_x, h, model, scheme=scheme, repeat=1)[0], ref) for h in steps}
         h = max([h for h, m in misses.items() if m <= 1.0] or [min(steps)])
         _, t_run, _, c = homa_batch(x0, h, model, scheme=scheme, repeat=1)
@@ -274,21 +282,22 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     ref_x = population(64, seed=1)
     ref, _ = heyoka_run(ref_x, 1e-15)
     # settings for about 1 mm at one day, chosen against the reference
-    step_ad = adams_step(ref_x, ref)
+    multi = multistep_steps(ref_x, ref)
     if mixed_only:
-        return mixed(n_large, step_ad)
+        return mixed(n_large, multi)
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
     tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
-    print(f"settings for <= 1 mm after one day: homa_jax rk8 step {step:.0f} s, adams10 step {step_ad:g} s, "
+    print(f"settings for <= 1 mm after one day: homa_jax rk8 step {step:.0f} s, "
+          f"{', '.join(f'{k} step {v:g} s' for k, v in multi.items())}, "
           f"heyoka tol {tol_hy:g}, "
           f"scipy rtol {tol_sp:g}, diffrax rtol {tol_dx:g}")
 
     rows = []
     for n in (1024, n_large):
         x0 = population(n)
-        for scheme, h in (("rk8", step), ("adams10", step_ad)):
+        for scheme, h in (("rk8", step), *multi.items()):
             for threads, cores in ((None, "both cores"), (1, "1 core")):
                 _, t, _, c = homa_batch(x0, h, scheme=scheme, repeat=3, threads=threads)
                 rows.append((n, f"homa_jax propagate_batch {scheme} ({cores})", n / t, c))
@@ -305,13 +314,13 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     by = {(n, label): rate for n, label, rate, _ in rows}
     rate = lambda n, start: next(r for (m, label), r in by.items() if m == n and label.startswith(start))
     for n in (1024, n_large):
-        for scheme in ("rk8", "adams10"):
+        for scheme in ("rk8", *multi):
             both = rate(n, f"homa_jax propagate_batch {scheme} (both")
             one = rate(n, f"homa_jax propagate_batch {scheme} (1 core")
             print(f"homa_jax {scheme} at {n}: both cores / heyoka on 2 processes "
                   f"{both / rate(n, 'heyoka taylor_adaptive_batch (2'):.2f}; 1 core / heyoka 1 process "
                   f"{one / rate(n, 'heyoka taylor_adaptive_batch (1'):.2f}")
-    for scheme in ("rk8", "adams10"):
+    for scheme in ("rk8", *multi):
         h = rate(1024, f"homa_jax propagate_batch {scheme} (both")
         print(f"homa_jax {scheme} at 1024: {h / rate(1024, 'scipy'):.0f}x scipy, {h / rate(1024, 'diffrax'):.1f}x diffrax vmap")
     if table_only:
@@ -323,12 +332,13 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     status = np.asarray(res.status)
     print(f"pathological batch (10 near-radial lanes of 1024), rk8: {t_bad:.3f} s vs clean {t_clean:.3f} s "
           f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}")
-    _, t_clean, *_ = homa_batch(population(1024), step_ad, scheme="adams10")
-    _, t_bad, res, _ = homa_batch(bad, step_ad, scheme="adams10")
-    status = np.asarray(res.status)
-    print(f"pathological batch, adams10: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
-          f"lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
-          f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
+    for scheme, h in multi.items():
+        _, t_clean, *_ = homa_batch(population(1024), h, scheme=scheme)
+        _, t_bad, res, _ = homa_batch(bad, h, scheme=scheme)
+        status = np.asarray(res.status)
+        print(f"pathological batch, {scheme}: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
+              f"lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
+              f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
     t_dclean = time.perf_counter() - t
@@ -349,7 +359,7 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
         total = m.temp_size_in_bytes + m.output_size_in_bytes + m.argument_size_in_bytes
         print(f"compiled memory, {n} orbits: {total / 1e6:.1f} MB ({total / n:.0f} bytes per orbit)")
     full_model()
-    mixed(n_large, step_ad)
+    mixed(n_large, multi)
 
 
 if __name__ == "__main__":
