@@ -132,10 +132,9 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         event (inf where none).
 
     Raises:
-        ValueError: states0 not (N, 6), a non-positive duration or step, an unknown scheme ("stormer12" for a
-            model with velocity-dependent terms); with strict=True
-            also a lane that stopped early, naming the lanes and their status (from Python). Under jit,
-            strict=True is a `jax.experimental.checkify` check.
+        ValueError: states0 not (N, 6), a non-positive duration or step, an unknown scheme, "stormer12" for a
+            model with velocity-dependent terms; with strict=True also a lane that stopped early, naming the
+            lanes and their status (from Python). Under jit, strict=True is a `jax.experimental.checkify` check.
     """
     model = ForceModel() if model is None else model
     y0 = f64(states0)
