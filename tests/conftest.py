@@ -49,11 +49,11 @@ def scipy_flight(r1, v1, tof, rtol=1e-12):
     return solve_ivp(j2_field, (0.0, tof), y0, method="DOP853", rtol=rtol, atol=rtol).y[:, -1] if tof > 0 else y0
 
 
-# heaviest files first: with per-file distribution (pyproject) the two workers start on them and the
-# light files fill in at the end, which balances the workers
-_FIRST = ("test_rendezvous.py", "test_rendezvous_table1.py", "test_lambert.py", "test_propagate.py", "test_batch.py",
-          "test_geopotential.py", "test_examples.py", "test_viewer.py", "test_kepler.py",
-          "test_lambert_perturbed.py", "test_cli_plots_examples.py")
+# files in order of their time in the suite, longest first: with per-file distribution (pyproject) each
+# worker takes the next file when it is done, and the light files fill in at the end, which balances them
+_FIRST = ("test_lambert_perturbed.py", "test_rendezvous.py", "test_batch.py", "test_lambert.py",
+          "test_rendezvous_table1.py", "test_propagate.py", "test_viewer.py", "test_examples.py",
+          "test_cli_plots_examples.py", "test_geopotential.py", "test_kepler.py")
 
 
 def pytest_collection_modifyitems(config, items):
