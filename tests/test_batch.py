@@ -33,8 +33,8 @@ def test_j2_population_matches_the_adaptive_propagator_within_a_millimetre(schem
     # the generic (N, 6) path, used for every other model, agrees with the fast one (closed-form J2 there,
     # the gradient of the potential here: round-off differences grow to micrometres over a day); Stormer
     # takes no velocity-dependent term, so there Neptune's pull (a few nanometres on a LEO in a day) does it
-    zero = (lambda t, s: 0.0 * s[..., :3],)
-    shifted = hj.ForceModel(gravity="J2", **({"third_bodies": ("neptune",)} if scheme == "stormer12" else {"extra": zero}))
+    generic = {"third_bodies": ("neptune",)} if scheme == "stormer12" else {"extra": (lambda t, s: 0.0 * s[..., :3],)}
+    shifted = hj.ForceModel(gravity="J2", **generic)
     other = propagate_batch(x0[:8], 86400.0, shifted, step_s=step_s, save_every=int(86400 / step_s), scheme=scheme)
     np.testing.assert_allclose(np.asarray(other.states[:, -1]), np.asarray(res.states[:8, -1]), rtol=0, atol=0.1 * ONE_MM)
 
