@@ -10,8 +10,9 @@ a 20x20 + Sun + Moon model on 1,024 orbits against heyoka's own model of those t
 a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the high orbits:
 `propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
 batch mode steps each lane on its own).
-Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only]   (default 10000;
---table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
+Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only]
+(default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
+--pathological-only the batch with near-radial lanes alone,
 --full-only the 20x20 + Sun + Moon model alone, each scheme at its step for 1 mm)
 """
 import os
@@ -275,7 +276,21 @@ def full_model(n=1024):
         print(f"homa_jax {scheme}: 1 core / heyoka 1 process {one / (m / t_hy):.1f}x; both cores {both / (m / t_hy):.1f}x")
 
 
-def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
+def pathological(steps):
+    """Each scheme (steps: scheme -> step) on 1,024 orbits of which 10 are near-radial, against a clean batch;
+    returns the pathological batch."""
+    bad = population(1024, radial=10)
+    for scheme, h in steps.items():
+        _, t_clean, *_ = homa_batch(population(1024), h, scheme=scheme, repeat=3)
+        _, t_bad, res, _ = homa_batch(bad, h, scheme=scheme, repeat=3)
+        status = np.asarray(res.status)
+        print(f"pathological batch (10 near-radial lanes of 1024), {scheme}: {t_bad:.3f} s vs clean {t_clean:.3f} s "
+              f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
+              f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
+    return bad
+
+
+def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pathological_only=False):
     print(f"# {machine()}")
     if full_only:
         return full_model()
@@ -286,6 +301,8 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     if mixed_only:
         return mixed(n_large, multi)
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
+    if pathological_only:
+        return pathological({"rk8": step, **multi})
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
     tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
@@ -326,19 +343,7 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
     if table_only:
         return
 
-    bad = population(1024, radial=10)
-    _, t_clean, *_ = homa_batch(population(1024), step)
-    _, t_bad, res, _ = homa_batch(bad, step)
-    status = np.asarray(res.status)
-    print(f"pathological batch (10 near-radial lanes of 1024), rk8: {t_bad:.3f} s vs clean {t_clean:.3f} s "
-          f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}")
-    for scheme, h in multi.items():
-        _, t_clean, *_ = homa_batch(population(1024), h, scheme=scheme)
-        _, t_bad, res, _ = homa_batch(bad, h, scheme=scheme)
-        status = np.asarray(res.status)
-        print(f"pathological batch, {scheme}: {t_bad:.3f} s vs clean {t_clean:.3f} s ({t_bad / t_clean:.2f}x); "
-              f"lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
-              f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
+    bad = pathological({"rk8": step, **multi})
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
     t_dclean = time.perf_counter() - t
@@ -365,4 +370,4 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False):
 if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
     main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv,
-         full_only="--full-only" in sys.argv)
+         full_only="--full-only" in sys.argv, pathological_only="--pathological-only" in sys.argv)
