@@ -23,14 +23,19 @@ def child_json(*args, env=None):
     return json.loads(lines[-1]) if lines else {"error": child.stderr[-500:]}
 
 
-def best_of(fn, repeat=5):
-    """Best wall time of `repeat` calls of fn() (s); fn must block until its result is ready."""
-    best = float("inf")
+def wall_times(fn, repeat=5):
+    """The wall times (s) of `repeat` calls of fn(); fn must block until its result is ready."""
+    times = []
     for _ in range(repeat):
         t = time.perf_counter()
         fn()
-        best = min(best, time.perf_counter() - t)
-    return best
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def best_of(fn, repeat=5):
+    """Best wall time of `repeat` calls of fn() (s); fn must block until its result is ready."""
+    return min(wall_times(fn, repeat))
 
 
 def cpu_model() -> str:

@@ -11,7 +11,7 @@ Run: python benchmarks/rendezvous_perturbed.py [--skip-lambert | --lambert-only]
 3. The same in the full model (20x20, Sun, Moon, Harris-Priester drag, SRP), in a fresh process (nothing
    compiled before it): miss when verify_plan reflies it with adaptive Dopri8.
 """
-import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
+import _common  # first: keeps benchmarks/sgp4.py from shadowing the sgp4 package
 
 import subprocess
 import sys
@@ -56,16 +56,10 @@ def clear_arcs(n, seed=1):
 
 
 def timed(call, runs=3):
-    """(the wall times of `runs` calls after a first that compiles, the last call's result): the machine's
-    noise shows in their range."""
-    call()
-    times = []
-    for _ in range(runs):
-        t = time.perf_counter()
-        out = call()
-        out[0].block_until_ready()
-        times.append(time.perf_counter() - t)
-    return times, out
+    """(the wall times of `runs` calls after a first that compiles, that first call's result, the same as
+    every later one's): the machine's noise shows in the times' range."""
+    out = call()
+    return _common.wall_times(lambda: call()[0].block_until_ready(), runs), out
 
 
 def lambert_side(n=10_000, n_scipy=10):
