@@ -56,7 +56,7 @@ from .rk8 import rk8_step, rk8_step_unrolled
 
 OK, IMPACT, NON_FINITE = int(Status.OK), int(Status.IMPACT), int(Status.NON_FINITE)
 
-ADAMS_ORDER = 10
+ADAMS_ORDER, STORMER_ORDER = 10, 12
 
 
 def _lagrange_weights(nodes, moment) -> list[float]:
@@ -91,7 +91,6 @@ def _stormer_weights(k: int):
 
 
 SCHEMES = ("rk8", "adams10", "stormer12")
-STORMER_ORDER = 12
 
 
 class BatchResult(NamedTuple):
@@ -274,8 +273,10 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         back = ADAMS_ORDER
         first, second = _adams_weights(back)
     c0 = second[0]
-    # predictor and corrector weights, newest first; for Stormer also the oldest value, the one step i replaces
-    weights = jnp.asarray(np.stack([first, second[1:] + [0.0]] + ([[0.0] * (back - 1) + [1.0]] if stormer else [])))
+    weight_rows = [first, second[1:] + [0.0]]  # predictor and corrector weights, newest first
+    if stormer:  # and the oldest value, the one step i replaces (a lane that stops keeps it)
+        weight_rows.append([0.0] * (back - 1) + [1.0])
+    weights = jnp.asarray(np.stack(weight_rows))
     split = 0 if lanes_last else -1  # the axis of the state's components
 
     def halves(y):  # (position, velocity) of a state
