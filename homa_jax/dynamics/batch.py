@@ -273,19 +273,24 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         back = ADAMS_ORDER
         first, second = _adams_weights(back)
     c0 = second[0]
-    weight_rows = [first, second[1:] + [0.0]]  # predictor and corrector weights, newest first
-    if stormer:  # and the oldest value, the one step i replaces (a lane that stops keeps it)
-        weight_rows.append([0.0] * (back - 1) + [1.0])
-    weights = jnp.asarray(np.stack(weight_rows))
+    weights = np.stack([first, second[1:] + [0.0]])  # predictor and corrector, newest first
+    # for step i, weights[:, age of slot k] in column k (the slot of age j is i - 1 - j mod K): a table by
+    # i mod K, sliced whole each step, where XLA's fast small matrix product takes it
+    by_phase = jnp.asarray(np.stack([weights[:, (p - 1 - np.arange(back)) % back] for p in range(back)]))
     split = 0 if lanes_last else -1  # the axis of the state's components
 
     def halves(y):  # (position, velocity) of a state
         return (y[:3], y[3:]) if lanes_last else (y[..., :3], y[..., 3:])
 
-    def radius(y):  # of a state, or of Stormer's pair (r, d)
-        r = y[0] if isinstance(y, tuple) else halves(y)[0]
-        r = r if lanes_last else jnp.moveaxis(r, -1, 0)
-        return jnp.sqrt(r[0] * r[0] + r[1] * r[1] + r[2] * r[2])
+    def squared_norm(x):  # per lane, of a position or a velocity
+        x = x if lanes_last else jnp.moveaxis(x, -1, 0)
+        return x[0] * x[0] + x[1] * x[1] + x[2] * x[2]
+
+    def position(y):  # of a state, or of Stormer's pair (r, d)
+        return y[0] if isinstance(y, tuple) else halves(y)[0]
+
+    def radius(y):
+        return jnp.sqrt(squared_norm(position(y)))
 
     def all_finite(y):  # per lane
         return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x), axis=split) for x in jax.tree_util.tree_leaves(y)]), 0)
@@ -293,8 +298,8 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     def lane(mask):  # a per-lane mask broadcast against the state layout
         return mask[None, :] if lanes_last else mask[:, None]
 
-    def ages(i):  # ring slot -> steps since it was written, before step i writes slot i mod K
-        return jnp.mod(i - 1 - jnp.arange(back), back)
+    def phase_weights(i):  # (2, K): the predictor's and corrector's weights by ring slot, for step i
+        return lax.dynamic_index_in_dim(by_phase, jnp.mod(i, back), 0, keepdims=False)
 
     def state(y, history, h):
         """Stormer: the state [r, v] at y = (r, r - r(t - h)), each lane's velocity from the ring as it was
@@ -309,34 +314,44 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         ring (K, ...) that step i writes at slot i mod K, so nothing is shifted or copied: f for Adams;
         for Stormer, a with each lane's count of steps (a lane that stops leaves its slots as they were)
         and the initial velocities."""
-        t, i, y, status, event_t, history = carry
+        t, i, y, status, event_t, history, r2_hit = carry
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
-            sums = jnp.tensordot(weights[:, ages(i)], history, axes=1)  # both sums in one pass over the ring
+            sums = jnp.tensordot(phase_weights(i), history, axes=1)  # both sums in one pass over the ring
             y_new = y + h * (c0 * f(t + h, y + h * sums[0]) + sums[1])
         elif stormer:  # PECE on the second difference of r: predict (Stormer), evaluate, correct (Cowell), evaluate
             (r, d), (ring, steps, v0) = y, history
-            sums = jnp.tensordot(weights[:, ages(i)], ring, axes=1)
+            sums = jnp.tensordot(phase_weights(i), ring, axes=1)
             d_new = d + h * h * (c0 * a(t + h, r + (d + h * h * sums[0])) + sums[1])
             y_new = (r + d_new, d_new)
         else:
             y_new = rk8(f, t, y, h)
-        r_old, r_new = radius(y), radius(y_new)
+        # sums of squares, not norms: no square root per lane and step (Stormer's r finite makes d finite)
+        r2_new = squared_norm(position(y_new))
+        finite = jnp.isfinite(r2_new) if stormer else jnp.isfinite(r2_new) & jnp.isfinite(squared_norm(halves(y_new)[1]))
         active = status == OK
-        finite = all_finite(y_new)
-        hit = active & finite & (r_new < r_min)
+        hit = active & finite & (r2_new < r_min * r_min)
         blown = active & ~finite
-        frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
-        event_t = jnp.where(hit, t + frac * h, jnp.where(blown, t, event_t))
+        event_t = jnp.where(hit | blown, t, event_t)  # the step's start; `impact_time` adds the fraction
+        r2_hit = jnp.where(hit, r2_new, r2_hit)
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
         on = status == OK
         slot = jnp.mod(i, back)
         if adams:
             history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), slot, 0)
         elif stormer:
-            a_new = jnp.where(lane(on), a(t + h, y_new[0]), sums[2])
+            kept = lax.dynamic_index_in_dim(ring, slot, 0, keepdims=False)  # a lane that stops keeps its slot
+            a_new = jnp.where(lane(on), a(t + h, y_new[0]), kept)
             history = (lax.dynamic_update_index_in_dim(ring, a_new, slot, 0), jnp.where(on, i + 1, steps), v0)
         y = jax.tree_util.tree_map(lambda new, old: jnp.where(lane(on), new, old), y_new, y)
-        return t + h, i + 1, y, status, event_t, history
+        return t + h, i + 1, y, status, event_t, history, r2_hit
+
+    def impact_time(y, status, event_t, r2_hit, h):
+        """The event time of lanes that hit while stepping: from the start of their last step (event_t), the
+        fraction of it linear in radius between the frozen state above r_min and the state below it."""
+        stepped = (status == IMPACT) & (r2_hit >= 0.0)
+        r_old, r_new = radius(y), jnp.sqrt(jnp.where(stepped, r2_hit, 1.0))
+        frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
+        return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
         carry = lax.fori_loop(0, substeps, lambda _, c: step(c, f, a, h), carry)
@@ -378,9 +393,11 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         x0 = y0.T if lanes_last else y0
         status0 = jnp.where(radius(x0) < r_min, IMPACT, OK).astype(jnp.int32)
         history, y, status0 = start(x0, f, status0, h)
-        carry0 = (jnp.zeros_like(h), jnp.asarray(0), y, status0, jnp.where(status0 != OK, 0.0, jnp.inf), history)
-        (_, _, _, status, event_t, _), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
-                                                     length=n_out)
+        event_t0 = jnp.where(status0 != OK, 0.0, jnp.inf)
+        carry0 = (jnp.zeros_like(h), jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
+        (_, _, y, status, event_t, _, r2_hit), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
+                                                             length=n_out)
+        event_t = impact_time(y, status, event_t, r2_hit, h)
         ys = jnp.concatenate([x0[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
         states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
