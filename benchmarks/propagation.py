@@ -10,6 +10,8 @@ a 20x20 + Sun + Moon model on 1,024 orbits against heyoka's own model of those t
 a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the high orbits:
 `propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
 batch mode steps each lane on its own).
+J2 and mixed tables: every method's best over three rounds in which all of them run in turn (this
+machine's speed wanders by a third within minutes).
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only]
 (default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --pathological-only the batch with near-radial lanes alone,
@@ -30,6 +32,7 @@ import homa_jax as hj  # noqa: E402
 
 MU, RE, J2 = hj.EARTH.mu, hj.EARTH.gravity_radius, hj.EARTH.zonal[0]  # J2 at its own reference radius
 DAY = 86400.0
+ROUNDS = 3  # of the J2 and mixed tables, each method best of 2 calls per round
 ONE_MM = 1e-6
 
 
@@ -75,9 +78,9 @@ def j2_rhs(t, s):
     return [s[3], s[4], s[5], g * x, g * y, -MU / r3 * (1 + k * (3 - 5 * z2)) * z]
 
 
-def heyoka_run(x0, tol, barrier=None):
-    """(final states, seconds) of heyoka's batch mode; the clock starts after the integrator is built (and,
-    with a barrier, once every process has built its own)."""
+def heyoka_run(x0, tol, barrier=None, repeat=1):
+    """(final states, best seconds of `repeat` runs) of heyoka's batch mode; the clock starts after the
+    integrator is built (and, with a barrier, once every process has built its own)."""
     import heyoka as hy
 
     x, y, z, vx, vy, vz = hy.make_vars("x", "y", "z", "vx", "vy", "vz")
@@ -87,12 +90,13 @@ def heyoka_run(x0, tol, barrier=None):
     r3 = r2 * hy.sqrt(r2)
     g = -MU / r3 * (1.0 + k * (1.0 - 5.0 * z2))
     sys_ = [(x, vx), (y, vy), (z, vz), (vx, g * x), (vy, g * y), (vz, -MU / r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z)]
-    return heyoka_batches(sys_, x0, tol, barrier)
+    return heyoka_batches(sys_, x0, tol, barrier, repeat)
 
 
-def heyoka_batches(sys_, x0, tol, barrier=None, **options):
-    """(final states after a day, seconds) of heyoka's `taylor_adaptive_batch` for the system sys_, the
-    population in SIMD batches; the clock starts once the integrator is built (and the barrier passed)."""
+def heyoka_batches(sys_, x0, tol, barrier=None, repeat=1, **options):
+    """(final states after a day, best seconds of `repeat` runs) of heyoka's `taylor_adaptive_batch` for the
+    system sys_, the population in SIMD batches; the clock starts once the integrator is built (and the
+    barrier passed)."""
     import heyoka as hy
 
     b = hy.recommended_simd_size()
@@ -101,28 +105,29 @@ def heyoka_batches(sys_, x0, tol, barrier=None, **options):
     out = np.empty_like(xs)
     if barrier is not None:
         barrier.wait()
-    t0 = time.perf_counter()
-    for i in range(0, len(xs), b):
-        ta.set_time(np.zeros(b))
-        ta.state[:] = xs[i:i + b].T
-        ta.propagate_until(np.full(b, DAY))
-        out[i:i + b] = ta.state.T
-    return out[:len(x0)], time.perf_counter() - t0
+
+    def run():
+        for i in range(0, len(xs), b):
+            ta.set_time(np.zeros(b))
+            ta.state[:] = xs[i:i + b].T
+            ta.propagate_until(np.full(b, DAY))
+            out[i:i + b] = ta.state.T
+    return out[:len(x0)], best_of(run, repeat)
 
 
-def _heyoka_part(x0, tol, barrier, queue, i):
-    queue.put((i, *heyoka_run(x0, tol, barrier)))
+def _heyoka_part(x0, tol, barrier, queue, i, repeat):
+    queue.put((i, *heyoka_run(x0, tol, barrier, repeat)))
 
 
-def heyoka_processes(x0, tol, k=2):
-    """heyoka's batch mode on k processes at once, a part of the population each: (final states, seconds
-    until the slowest part is done). heyoka's own thread ensemble copies the integrator per SIMD batch and
+def heyoka_processes(x0, tol, k=2, repeat=1):
+    """heyoka's batch mode on k processes at once, a part of the population each: (final states, the
+    slowest part's best seconds of `repeat` runs, the runs of the parts side by side). heyoka's own thread ensemble copies the integrator per SIMD batch and
     runs slower than one core here, so separate processes are the fair use of the machine."""
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(k), ctx.Queue()
-    procs = [ctx.Process(target=_heyoka_part, args=(part, tol, barrier, queue, i))
+    procs = [ctx.Process(target=_heyoka_part, args=(part, tol, barrier, queue, i, repeat))
              for i, part in enumerate(np.array_split(x0, k))]
     for p in procs:
         p.start()
@@ -153,6 +158,23 @@ def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
     first = time.perf_counter() - t
     best = best_of(run, repeat=repeat)
     return np.asarray(res.states[:, -1]), best, res, max(first - best, 0.0)
+
+
+def best_in_rounds(methods, rounds=ROUNDS):
+    """{label: (best seconds, compile seconds or None)} for methods {label: fn() -> (seconds, compile or
+    None)}: every method once in each round, in turn, so that the machine's slow spells fall on all alike."""
+    best = {}
+    for _ in range(rounds):
+        for label, fn in methods.items():
+            t, c = fn()
+            best[label] = (min(t, best.get(label, (t,))[0]), best.get(label, (None, c))[1])
+    return best
+
+
+def heyoka_methods(x0, tol):
+    """heyoka's batch mode on one process and on two, as `best_in_rounds` methods (2 runs a round each)."""
+    return {"heyoka taylor_adaptive_batch (1 process)": lambda: (heyoka_run(x0, tol, repeat=2)[1], None),
+            "heyoka taylor_adaptive_batch (2 processes)": lambda: (heyoka_processes(x0, tol, repeat=2)[1], None)}
 
 
 def diffrax_vmap(x0, rtol):
@@ -196,16 +218,17 @@ def mixed(n_large, leo_steps):
     rows = []
     for n in (1024, n_large):
         x0 = mixed_population(n)
+        methods = {}
         for scheme, step in leo_steps.items():
-            rows.append((n, f"homa_jax {scheme}, {step:g} s on every lane (both cores)",
-                         *homa_batch(x0, step, scheme=scheme, repeat=3)[1::2]))
+            methods[f"homa_jax {scheme}, {step:g} s on every lane (both cores)"] = (
+                lambda step=step, scheme=scheme: homa_batch(x0, step, scheme=scheme)[1::2])
             for threads, cores in ((None, "both cores"), (1, "1 core")):
-                rows.append((n, f"homa_jax {scheme}, per-lane steps ({cores})",
-                             *homa_batch(x0, perigee_steps(x0, per_lane[scheme]), scheme=scheme, repeat=3,
-                                         threads=threads)[1::2]))
+                methods[f"homa_jax {scheme}, per-lane steps ({cores})"] = (
+                    lambda scheme=scheme, threads=threads: homa_batch(
+                        x0, perigee_steps(x0, per_lane[scheme]), scheme=scheme, threads=threads)[1::2])
         by_a = x0[np.argsort(np.asarray(hj.rv_to_coe(x0, MU))[:, 0])]
-        rows.append((n, "heyoka taylor_adaptive_batch (1 process)", heyoka_run(by_a, tol_hy)[1], None))
-        rows.append((n, "heyoka taylor_adaptive_batch (2 processes)", heyoka_processes(by_a, tol_hy)[1], None))
+        methods.update(heyoka_methods(by_a, tol_hy))
+        rows += [(n, label, t, c) for label, (t, c) in best_in_rounds(methods).items()]
     print("\n| orbits | method | orbit-days/s | vs heyoka, same cores | compile (s) |\n|---|---|---:|---:|---:|")
     for n, label, t, c in rows:
         peer = next(u for m, lab, u, _ in rows if m == n and lab.startswith("heyoka")
@@ -314,12 +337,12 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
     rows = []
     for n in (1024, n_large):
         x0 = population(n)
-        for scheme, h in (("rk8", step), *multi.items()):
-            for threads, cores in ((None, "both cores"), (1, "1 core")):
-                _, t, _, c = homa_batch(x0, h, scheme=scheme, repeat=3, threads=threads)
-                rows.append((n, f"homa_jax propagate_batch {scheme} ({cores})", n / t, c))
-        rows.append((n, "heyoka taylor_adaptive_batch (1 process)", n / heyoka_run(x0, tol_hy)[1], None))
-        rows.append((n, "heyoka taylor_adaptive_batch (2 processes)", n / heyoka_processes(x0, tol_hy)[1], None))
+        methods = {f"homa_jax propagate_batch {scheme} ({cores})":
+                   (lambda h=h, scheme=scheme, threads=threads: homa_batch(x0, h, scheme=scheme, threads=threads)[1::2])
+                   for scheme, h in (("rk8", step), *multi.items())
+                   for threads, cores in ((None, "both cores"), (1, "1 core"))}
+        methods.update(heyoka_methods(x0, tol_hy))
+        rows += [(n, label, n / t, c) for label, (t, c) in best_in_rounds(methods).items()]
         if n == 1024:
             _, t_dx = diffrax_vmap(x0, tol_dx)
             rows.append((n, "diffrax vmap over adaptive Dopri8", n / t_dx, None))

@@ -169,8 +169,8 @@ def test_batch_sizes_from_python_share_padded_programs(caplog):
 
 
 def test_a_large_batch_runs_in_parts_on_threads_with_the_same_result_for_any_number():
-    # 1,100 lanes: four parts of 320 lanes (the last padded), each a call of one compiled program; the
-    # parts depend on the batch size alone, so one thread and two give the same bits, and a J2 lane with
+    # 1,100 lanes: parts of equal size (the last padded), each a call of one compiled program; the parts
+    # depend on the batch size and the machine alone, so 1 to 3 threads give the same bits, and a J2 lane with
     # drag per lane sees its own coefficient wherever it falls
     x0 = leo_population(1100, seed=3)
     model = hj.ForceModel(gravity="J2", drag=hj.Drag(0.01), epoch="2024-01-01T00:00:00Z", table_span_days=(-0.1, 0.1))

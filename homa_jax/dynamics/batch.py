@@ -31,10 +31,10 @@ Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentr
 (about 1/100 of its perigee-crossing time scale; `hj.propagate` is the adaptive alternative).
 
 Called from Python, the batch is padded with copies of its last lane to one of four sizes an octave, so
-that batch sizes share a few compiled programs, and a batch of more than PART_LANES lanes runs as parts
-of equal size, each a call of the same program, on one thread per core (`threads=`): the parts depend on
-the batch size (and the step classes) alone, so the result is the same for any number of threads. Under the caller's jit, grad or
-vmap the batch is one program of the caller's shapes.
+that batch sizes share a few compiled programs, and a large batch runs as parts of equal size, each a call
+of the same program, on one thread per core (`threads=`): the parts depend on the batch size (and the step
+classes) and the machine's cores alone, so the result is the same for any number of threads. Under the
+caller's jit, grad or vmap the batch is one program of the caller's shapes.
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ from jax import lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
-from ..compiled import fine_bucket, on_threads, pad_lanes, under_trace, wide_vector_options
+from ..compiled import cores, fine_bucket, on_threads, pad_lanes, under_trace, wide_vector_options
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, rows_acceleration, rows_vector_field
 from .rk8 import rk8_step, rk8_step_unrolled
@@ -123,8 +123,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
             alone); mind the multistep schemes' step limits, see the module docstring and BENCHMARKS.md.
         strict: a lane that stops early (impact, non-finite state) is an error instead of a status.
         threads: threads that run the parts of a large batch called from Python (default: one per core
-            this process may use). The parts depend on the batch size (and the step classes) alone, so the
-            result is the same, bit for bit, for any number of threads.
+            this process may use). The parts depend on the batch size (and the step classes) and the cores
+            this process may use alone, so the result is the same, bit for bit, for any number of threads.
 
     Returns:
         A `BatchResult`: output times t_s, states (N, outputs, 6), a `Status` per lane and the time of its
@@ -168,23 +168,33 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
         out = _run_classes_traced(_compiled(*key), model, classes or [(h, save_every, m)], y0, params, n)
     else:  # a program of its own, where XLA takes compiler options
-        out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads)
+        out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads, scheme)
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
 
 
-# From Python, a batch of more than PART_LANES lanes runs as up to MAX_PARTS parts of equal (padded) size,
-# each one call of the same compiled program, side by side in threads: XLA runs one such program on one core.
-PART_LANES, MAX_PARTS = 256, 16
-def _run_parts(run, model, classes, y0, params, n: int, threads: int | None) -> BatchResult:
-    """run on n lanes from Python: each step class [(h, substeps, lanes)] split into parts by the classes'
-    numbers of lanes alone, each part padded with copies of the class's last lane (so that batch sizes share
-    a few compiled programs and a lane's arithmetic never depends on its place or on the threads); every
-    part of every class on `threads` threads, joined on the host and cut to n lanes."""
+# From Python, a batch runs as parts of equal (padded) size, each one call of the same compiled program, side
+# by side in threads (XLA runs one such program on one core): a part per PART_LANES[scheme] lanes (rk8's
+# thirteen stages outgrow a core's cache sooner), but at least one per core while each keeps MIN_PART_LANES
+# (a step's fixed cost weighs on small parts), at most MAX_PARTS.
+PART_LANES, MIN_PART_LANES, MAX_PARTS = {"rk8": 256, "adams10": 512, "stormer12": 512}, 256, 16
+
+
+def _parts(lanes: int, scheme: str) -> int:
+    """How many parts a batch (or step class) of `lanes` lanes runs as: set by its size, the scheme and
+    this machine's cores."""
+    return min(MAX_PARTS, max(lanes // PART_LANES[scheme], min(cores(), lanes // MIN_PART_LANES), 1))
+
+
+def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, scheme: str) -> BatchResult:
+    """run on n lanes from Python: each step class [(h, substeps, lanes)] split into `_parts` parts, each
+    padded with copies of the class's last lane (so that batch sizes share a few compiled programs and a
+    lane's arithmetic never depends on its place or on the threads); every part of every class on
+    `threads` threads, joined on the host and cut to n lanes."""
     y0, params = np.asarray(y0), {k: np.asarray(v) for k, v in params.items()}
     counts, substeps = [len(lanes) for _, _, lanes in classes], [int(s) for _, s, _ in classes]
-    sizes = [fine_bucket(-(-c // min(MAX_PARTS, max(1, c // PART_LANES)))) for c in counts]
+    sizes = [fine_bucket(-(-c // _parts(c, scheme))) for c in counts]
     padded_to = lambda c, size: -(-c // size) * size
     work = [padded_to(c, size) * s for c, size, s in zip(counts, sizes, substeps)]
     # the part size of the class with the most work also for the classes it pads by little (at most a tenth
@@ -310,10 +320,10 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, v)], axis=split)
 
     def step(carry, f, a, h):
-        """One step of the whole population; carry = (t, i, y, status, event_t, history). The history is a
-        ring (K, ...) that step i writes at slot i mod K, so nothing is shifted or copied: f for Adams;
-        for Stormer, a with each lane's count of steps (a lane that stops leaves its slots as they were)
-        and the initial velocities."""
+        """One step of the whole population; carry = (t, i, y, status, event_t, history, r2_hit: the
+        squared radius below r_min of lanes that hit). The history is a ring (K, ...) that step i writes at
+        slot i mod K, so nothing is shifted or copied: f for Adams; for Stormer, a with each lane's count of
+        steps (a lane that stops leaves its slots as they were) and the initial velocities."""
         t, i, y, status, event_t, history, r2_hit = carry
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
             sums = jnp.tensordot(phase_weights(i), history, axes=1)  # both sums in one pass over the ring
@@ -327,7 +337,9 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
             y_new = rk8(f, t, y, h)
         # sums of squares, not norms: no square root per lane and step (Stormer's r finite makes d finite)
         r2_new = squared_norm(position(y_new))
-        finite = jnp.isfinite(r2_new) if stormer else jnp.isfinite(r2_new) & jnp.isfinite(squared_norm(halves(y_new)[1]))
+        finite = jnp.isfinite(r2_new)
+        if not stormer:
+            finite &= jnp.isfinite(squared_norm(halves(y_new)[1]))
         active = status == OK
         hit = active & finite & (r2_new < r_min * r_min)
         blown = active & ~finite
