@@ -70,8 +70,16 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     np.testing.assert_allclose(frozen, np.asarray(hj.kepler(radial, t_last, MU)), rtol=0, atol=1e-6)
     if scheme != "rk8":  # launched upwards from just above the surface: its start, taken backwards, fails
         launch = np.array([hj.EARTH.radius + 5.0, 0.0, 0.0, 2.0, 7.0, 0.0])
-        out = propagate_batch(np.stack([x0[0], launch]), 600.0, model, step_s=30.0, scheme=scheme)
-        assert list(np.asarray(out.status)) == [OK, NON_FINITE] and float(out.event_t_s[1]) == 0.0
+        pair = np.stack([x0[0], launch])
+        out = propagate_batch(pair, 1800.0, model, step_s=30.0, save_every=10, scheme=scheme)
+        by_rk8 = propagate_batch(launch[None], 1800.0, model, step_s=30.0, save_every=10)
+        # from Python the lane is flown by RK8 instead, to its fall back to the surface
+        assert list(np.asarray(out.status)) == [OK, IMPACT]
+        assert float(out.event_t_s[1]) == float(by_rk8.event_t_s[0]) > 1700.0
+        np.testing.assert_allclose(np.asarray(out.states[1]), np.asarray(by_rk8.states[0]), rtol=0, atol=1e-9)
+        # under the caller's jit it stays flagged at t = 0
+        traced = jax.jit(lambda x: propagate_batch(x, 1800.0, model, step_s=30.0, save_every=10, scheme=scheme))(pair)
+        assert list(np.asarray(traced.status)) == [OK, NON_FINITE] and float(traced.event_t_s[1]) == 0.0
 
 
 def test_unknown_scheme_is_refused():

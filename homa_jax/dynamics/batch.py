@@ -14,7 +14,8 @@ PECE mode (two force evaluations per step instead of 13), its nine back values s
 backwards from t = 0 (so that outputs fall on the same grid as RK8's). Multistep methods have a small
 stability region: keep step_s below about 1/100 of the shortest orbital period in the batch (45 s in LEO
 gives about 1 mm after a day and 40 s 0.3 mm, benchmarks/propagation.py). A lane whose backward start goes
-non-finite or below `min_radius_km` (launched from the surface, say) is flagged NON_FINITE at t = 0.
+non-finite or below `min_radius_km` (just risen from the surface, say) is flown by RK8 instead, at the same
+step, where the batch is called from Python; under the caller's jit it is flagged NON_FINITE at t = 0.
 
 `scheme="stormer12"` is faster still where the acceleration depends on the position alone (gravity, third
 bodies, SRP; no drag, relativity or user terms): the Stormer-Cowell method of order 12 in PECE mode, which
@@ -169,6 +170,9 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         out = _run_classes_traced(_compiled(*key), model, classes or [(h, save_every, m)], y0, params, n)
     else:  # a program of its own, where XLA takes compiler options
         out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads, scheme)
+        if scheme != "rk8":
+            out = _failed_starts_by_rk8(out, _compiled(*key[:3], "rk8", wide=True), model, classes, y0, params,
+                                        n, threads, r_min)
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -221,6 +225,24 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, sch
         for a, b in zip(joined, out[1:]):
             a[lanes[:real]] = np.asarray(b)[:real]
     return BatchResult(outs[0].t_s, *jax.device_put(joined))
+
+
+def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads, r_min: float) -> BatchResult:
+    """out with the lanes whose multistep start failed (NON_FINITE at t = 0 from a finite state above r_min:
+    the start backwards in time went below r_min, as on a lane that has just risen from the surface) flown
+    again by RK8, with their own step classes."""
+    y0 = np.asarray(y0)
+    status, event_t = np.asarray(out.status), np.asarray(out.event_t_s)
+    failed = ((status == NON_FINITE) & (event_t == 0.0) & np.all(np.isfinite(y0), axis=1)
+              & (np.linalg.norm(y0[:, :3], axis=1) >= r_min))
+    if not failed.any():
+        return out
+    again = _run_parts(rk8, model, [(h, s, lanes[failed[lanes]]) for h, s, lanes in classes if failed[lanes].any()],
+                       y0, params, n, threads, "rk8")
+    joined = [np.array(a) for a in out[1:]]
+    for a, b in zip(joined, again[1:]):
+        a[failed] = np.asarray(b)[failed]
+    return BatchResult(out.t_s, *jax.device_put(joined))
 
 
 def _run_classes_traced(run, model, classes, y0, params, n: int) -> BatchResult:
