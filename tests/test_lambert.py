@@ -28,7 +28,8 @@ LAMBDA_GRID = np.concatenate([[-1.0], -1 + 10.0 ** -np.arange(1, 13), np.linspac
 DER_R1 = [22592.145603, -1599.915239, -19783.950506]
 DER_R2 = [1922.067697, 4054.157051, -8925.727465]
 
-# (name, mu, r1, r2, tof, kwargs, v1, v2 or None, tolerance km/s): ../shared/REFERENCES.md
+# (name, mu, r1, r2, tof, kwargs, v1, v2 or None, tolerance km/s): Curtis's Example 5.2, Vallado's
+# Example 5-7, Der's test cases I and II, GMAT's hyperbolic case, and the unit circle by hand
 PUBLISHED = [
     ("curtis_ex5_2", 398600.0, [5000, 10000, 2100], [-14600, 2500, 7000], 3600.0, {},
      [-5.9925, 1.9254, 3.2456], [-3.3125, -4.1966, -0.38529], 1e-4),

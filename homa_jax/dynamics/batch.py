@@ -7,7 +7,7 @@ orbits, each force evaluation is one vectorised call, and XLA fuses the stages o
 A step per lane (`step_s` of shape (N,)) puts the lanes in a few classes of steps, each such an array:
 a GEO lane then takes a twentieth of a LEO lane's steps.
 The scheme is Dormand & Prince's 8th-order method (the tableau of `diffrax.Dopri8`, 13 evaluations per
-step), whose error over a day of LEO motion at 60 s steps is about 0.02 mm (../shared/REFERENCES.md).
+step), whose error over a day of LEO motion stays under 1 mm at 100 s steps (benchmarks/propagation.py).
 
 `scheme="adams10"` is the faster alternative for smooth orbits: Adams-Bashforth-Moulton of order 10 in
 PECE mode (two force evaluations per step instead of 13), its nine back values started by RK8 steps taken

@@ -45,7 +45,7 @@ def format_table(result: RendezvousResult) -> str:
 
 
 def plan_dict(result: RendezvousResult) -> dict:
-    """The plan in the format of ../shared/API.md (plan.json), plus checks and provenance."""
+    """The plan as plan.json holds it, plus checks and provenance."""
     p = result.problem
     return _strict({
         "version": __version__,

@@ -34,7 +34,8 @@ TLE_EPOCH_WARNING_DAYS = 30.0  # SGP4 errors grow by about 1-3 km per day away f
 OPTIMIZER_DEFAULTS = asdict(SEARCH_DEFAULTS)  # the [optimizer] table's keys and defaults
 OPTIMIZER_KEYS = set(OPTIMIZER_DEFAULTS)
 
-# The HOMA paper, Sec. 5.3, Table 1 (see ../shared/REFERENCES.md): 8 impulses, final time <= 131,700 s.
+# The HOMA paper (Shirazi, Ceberio, Lozano, IEEE AES Magazine 2021), Sec. 5.3, Table 1: 8 impulses,
+# final time <= 131,700 s.
 # The paper gives no impulse limit; 1.0 km/s is this project's default.
 TABLE1 = {
     "name": "HOMA Table 1 rendezvous",
