@@ -121,8 +121,9 @@ def _heyoka_part(x0, tol, barrier, queue, i, repeat):
 
 def heyoka_processes(x0, tol, k=2, repeat=1):
     """heyoka's batch mode on k processes at once, a part of the population each: (final states, the
-    slowest part's best seconds of `repeat` runs, the runs of the parts side by side). heyoka's own thread ensemble copies the integrator per SIMD batch and
-    runs slower than one core here, so separate processes are the fair use of the machine."""
+    slowest part's best seconds of `repeat` runs, the parts' runs side by side). heyoka's own thread
+    ensemble copies the integrator per SIMD batch and runs slower than one core here, so separate processes
+    are the fair use of the machine."""
     import multiprocessing as mp
 
     ctx = mp.get_context("spawn")
@@ -135,6 +136,45 @@ def heyoka_processes(x0, tol, k=2, repeat=1):
     for p in procs:
         p.join()
     return np.concatenate([r[1] for r in results]), max(r[2] for r in results)
+
+
+def _pin(cpus):
+    """Every thread of this process (XLA's included) on the CPUs `cpus` (Linux)."""
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            os.sched_setaffinity(int(tid), cpus)
+        except OSError:  # a thread that has just ended
+            pass
+
+
+def _heyoka_pinned(x0, tol, barrier, queue, repeat, cpu):
+    os.sched_setaffinity(0, {cpu})
+    queue.put(heyoka_run(x0, tol, barrier, repeat)[1])
+
+
+def side_by_side(x0, step, scheme, tol, repeat=10):
+    """(homa_jax seconds, heyoka seconds), each the best of `repeat` runs, at the same time: homa_jax
+    (threads=1) pinned to one core, heyoka's batch mode in a process pinned to the other."""
+    import multiprocessing as mp
+
+    cpus = sorted(os.sched_getaffinity(0))
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(2), ctx.Queue()
+    peer = ctx.Process(target=_heyoka_pinned, args=(x0, tol, barrier, queue, repeat, cpus[1]))
+    peer.start()
+    save_every = int(np.ceil(DAY / step - 1e-9))
+    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, hj.ForceModel(gravity="J2"), step_s=step,
+                                                           save_every=save_every, scheme=scheme, threads=1))
+    run()
+    _pin({cpus[0]})
+    try:
+        barrier.wait()
+        t = best_of(run, repeat)
+    finally:
+        _pin(set(cpus))
+    t_peer = queue.get()
+    peer.join()
+    return t, t_peer
 
 
 def scipy_run(x0, rtol):
@@ -360,6 +400,10 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
             print(f"homa_jax {scheme} at {n}: both cores / heyoka on 2 processes "
                   f"{both / rate(n, 'heyoka taylor_adaptive_batch (2'):.2f}; 1 core / heyoka 1 process "
                   f"{one / rate(n, 'heyoka taylor_adaptive_batch (1'):.2f}")
+    for n in (1024, n_large):
+        t, t_peer = side_by_side(population(n), multi["stormer12"], "stormer12", tol_hy)
+        print(f"side by side at {n}, each pinned to its own core: homa_jax stormer12 {n / t:,.0f} orbit-days/s, "
+              f"heyoka {n / t_peer:,.0f}: {t_peer / t:.2f}")
     for scheme in ("rk8", *multi):
         h = rate(1024, f"homa_jax propagate_batch {scheme} (both")
         print(f"homa_jax {scheme} at 1024: {h / rate(1024, 'scipy'):.0f}x scipy, {h / rate(1024, 'diffrax'):.1f}x diffrax vmap")
