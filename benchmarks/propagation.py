@@ -11,7 +11,8 @@ a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the 
 `propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
 batch mode steps each lane on its own).
 J2 and mixed tables: every method's best over three rounds in which all of them run in turn (this
-machine's speed wanders by a third within minutes).
+machine's speed wanders by a third within minutes); then stormer12 and heyoka at the same time, each
+pinned to its own core.
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only]
 (default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --pathological-only the batch with near-radial lanes alone,
@@ -121,7 +122,7 @@ def _heyoka_part(x0, tol, barrier, queue, i, repeat):
 
 def heyoka_processes(x0, tol, k=2, repeat=1):
     """heyoka's batch mode on k processes at once, a part of the population each: (final states, the
-    slowest part's best seconds of `repeat` runs, the parts' runs side by side). heyoka's own thread
+    slowest part's best seconds of `repeat` runs, run at the same time). heyoka's own thread
     ensemble copies the integrator per SIMD batch and runs slower than one core here, so separate processes
     are the fair use of the machine."""
     import multiprocessing as mp
@@ -207,7 +208,7 @@ def best_in_rounds(methods, rounds=ROUNDS):
     for _ in range(rounds):
         for label, fn in methods.items():
             t, c = fn()
-            best[label] = (min(t, best.get(label, (t,))[0]), best.get(label, (None, c))[1])
+            best[label] = (min(t, best[label][0]), best[label][1]) if label in best else (t, c)
     return best
 
 
