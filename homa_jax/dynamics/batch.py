@@ -1,4 +1,4 @@
-"""Batched propagation of whole populations: fixed-step 8th-order Runge-Kutta on one (N, 6) array.
+"""Batched propagation of whole populations: fixed steps (RK8, Adams or Stormer-Cowell) over one array.
 
 Adaptive solvers under `vmap` run every lane as long as the slowest one (a near-radial orbit in the
 batch made diffrax's adaptive vmap hit max_steps and drag all lanes with it). Here the population is
