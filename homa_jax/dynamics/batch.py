@@ -263,20 +263,27 @@ def _whole_steps(duration_s: float, step_s: float, save_every: int) -> int:
     return int(np.ceil(np.ceil(duration_s / step_s - 1e-9) / save_every)) * save_every
 
 
+# a step's fixed cost (launching its kernels) in lanes' worth of arithmetic, as step classes are chosen
+STEP_COST_LANES = 128
+
+
 def _step_classes(duration_s: float, steps: np.ndarray, save_every: int, tries: int = 32):
     """(n_steps, m) for per-lane steps: n_steps steps of h = duration_s / n_steps (a multiple of save_every,
     h at most the longest of `steps`), and for each lane the m steps of h / m it takes per step of h, the
     fewest within its own step from 1, 2, 3, 4, 6, 8, 12, 16, ... (two an octave: few classes, at most a
-    third more steps than it needs). Of the first `tries` such n_steps, the one with the least work."""
+    third more steps than it needs). Of the first `tries` such n_steps, the one with the least work: each
+    class's steps times its lanes and the fixed cost of a step (so that a small batch runs in few classes)."""
     first = _whole_steps(duration_s, steps.max(), save_every)
     best = None
     for n_steps in first + save_every * np.arange(tries):
         need = np.maximum(np.ceil(duration_s / n_steps / steps - 1e-9), 1).astype(np.int64)
         octave = 1 << (np.frexp(need)[1] - 1)  # the power of two at or below need
         m = np.where(need <= octave, octave, np.where(2 * need <= 3 * octave, 3 * octave // 2, 2 * octave))
-        if best is None or n_steps * m.sum() < best[0] * best[1].sum():
-            best = (int(n_steps), m)
-    return best
+        per_step, lanes = np.unique(m, return_counts=True)
+        work = n_steps * np.sum(per_step * (lanes + STEP_COST_LANES))
+        if best is None or work < best[2]:
+            best = (int(n_steps), m, work)
+    return best[:2]
 
 
 def _stopped_early(status, bad):
