@@ -337,8 +337,8 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     def lane(mask):  # a per-lane mask broadcast against the state layout
         return mask[None, :] if lanes_last else mask[:, None]
 
-    def phase_weights(i):  # (2, K): the predictor's and corrector's weights by ring slot, for step i
-        return lax.dynamic_index_in_dim(by_phase, jnp.mod(i, back), 0, keepdims=False)
+    def phase_weights(slot):  # (2, K): the predictor's and corrector's weights by ring slot, for step i
+        return lax.dynamic_index_in_dim(by_phase, slot, 0, keepdims=False)  # where slot = i mod K
 
     def state(y, history, h):
         """Stormer: the state [r, v] at y = (r, r - r(t - h)), each lane's velocity from the ring as it was
@@ -354,12 +354,13 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         slot i mod K, so nothing is shifted or copied: f for Adams; for Stormer, a with each lane's count of
         steps (a lane that stops leaves its slots as they were) and the initial velocities."""
         t, i, y, status, event_t, history, r2_hit = carry
+        slot = jnp.mod(i, back)
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
-            sums = jnp.tensordot(phase_weights(i), history, axes=1)  # both sums in one pass over the ring
+            sums = jnp.tensordot(phase_weights(slot), history, axes=1)  # both sums in one pass over the ring
             y_new = y + h * (c0 * f(t + h, y + h * sums[0]) + sums[1])
         elif stormer:  # PECE on the second difference of r: predict (Stormer), evaluate, correct (Cowell), evaluate
             (r, d), (ring, steps, v0) = y, history
-            sums = jnp.tensordot(phase_weights(i), ring, axes=1)
+            sums = jnp.tensordot(phase_weights(slot), ring, axes=1)
             d_new = d + h * h * (c0 * a(t + h, r + (d + h * h * sums[0])) + sums[1])
             y_new = (r + d_new, d_new)
         else:
@@ -376,7 +377,6 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         r2_hit = jnp.where(hit, r2_new, r2_hit)
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
         on = status == OK
-        slot = jnp.mod(i, back)
         if adams:
             history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), slot, 0)
         elif stormer:
