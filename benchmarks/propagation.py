@@ -116,7 +116,9 @@ def heyoka_batches(sys_, x0, tol, barrier=None, repeat=1, **options):
     return out[:len(x0)], best_of(run, repeat)
 
 
-def _heyoka_part(x0, tol, barrier, queue, i, repeat):
+def _heyoka_part(x0, tol, barrier, queue, i, repeat, cpu=None):
+    if cpu is not None:
+        os.sched_setaffinity(0, {cpu})
     queue.put((i, *heyoka_run(x0, tol, barrier, repeat)))
 
 
@@ -148,11 +150,6 @@ def _pin(cpus):
             pass
 
 
-def _heyoka_pinned(x0, tol, barrier, queue, repeat, cpu):
-    os.sched_setaffinity(0, {cpu})
-    queue.put(heyoka_run(x0, tol, barrier, repeat)[1])
-
-
 def side_by_side(x0, step, scheme, tol, repeat=10):
     """(homa_jax seconds, heyoka seconds), each the best of `repeat` runs, at the same time: homa_jax
     (threads=1) pinned to one core, heyoka's batch mode in a process pinned to the other."""
@@ -161,11 +158,9 @@ def side_by_side(x0, step, scheme, tol, repeat=10):
     cpus = sorted(os.sched_getaffinity(0))
     ctx = mp.get_context("spawn")
     barrier, queue = ctx.Barrier(2), ctx.Queue()
-    peer = ctx.Process(target=_heyoka_pinned, args=(x0, tol, barrier, queue, repeat, cpus[1]))
+    peer = ctx.Process(target=_heyoka_part, args=(x0, tol, barrier, queue, 0, repeat, cpus[1]))
     peer.start()
-    save_every = int(np.ceil(DAY / step - 1e-9))
-    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, hj.ForceModel(gravity="J2"), step_s=step,
-                                                           save_every=save_every, scheme=scheme, threads=1))
+    run = homa_run(x0, step, scheme=scheme, threads=1)
     run()
     _pin({cpus[0]})
     try:
@@ -173,7 +168,7 @@ def side_by_side(x0, step, scheme, tol, repeat=10):
         t = best_of(run, repeat)
     finally:
         _pin(set(cpus))
-    t_peer = queue.get()
+    t_peer = queue.get()[2]
     peer.join()
     return t, t_peer
 
@@ -187,13 +182,19 @@ def scipy_run(x0, rtol):
     return out, time.perf_counter() - t0
 
 
-def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
-    """(final states, best seconds, result, compilation seconds: the first call less the best); step is one
-    number or one per lane, and only the final state is saved."""
+def homa_run(x0, step, model=None, scheme="rk8", threads=None):
+    """A call that propagates x0 for a day with `propagate_batch` and blocks until done; step is one number
+    or one per lane, and only the final state is saved."""
     model = model or hj.ForceModel(gravity="J2")
     save_every = int(np.ceil(DAY / np.max(step) - 1e-9))
-    run = lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=save_every,
-                                                           scheme=scheme, threads=threads))
+    return lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=save_every,
+                                                            scheme=scheme, threads=threads))
+
+
+def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
+    """(final states, best seconds, result, compilation seconds: the first call less the best) of
+    `homa_run`."""
+    run = homa_run(x0, step, model, scheme, threads)
     t = time.perf_counter()
     res = run()
     first = time.perf_counter() - t
