@@ -228,6 +228,28 @@ def test_per_lane_steps_meet_the_reference_with_far_fewer_steps_on_high_orbits(s
     np.testing.assert_allclose(np.asarray(traced), np.asarray(res.states), rtol=0, atol=0.01 * ONE_MM)
 
 
+def test_step_classes_are_the_least_work_counted_lane_by_lane():
+    # the class choice counts lanes per m from the sorted steps; here each lane's m is found one by one
+    from homa_jax.dynamics.batch import STEP_COST_LANES, _step_classes
+    rng = np.random.default_rng(3)
+    allowed = np.array([1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64])
+    for n, spread, span, save_every in ((1, 10, 3000.0, 1), (40, 3, 86400.0, 4), (1000, 30, 86400.0, 74)):
+        steps = 20.0 * np.exp(rng.uniform(0.0, np.log(spread), n))
+        n_steps, m = _step_classes(span, steps, save_every)
+
+        def lane_by_lane(k):
+            h = span / k
+            m = np.array([allowed[np.argmax(h / allowed <= s * (1 + 1e-12))] for s in steps])
+            per_step, lanes = np.unique(m, return_counts=True)
+            return m, k * np.sum(per_step * (lanes + STEP_COST_LANES))
+        multiples = range(save_every, int(span / steps.max()) + 40 * save_every, save_every)
+        candidates = [k for k in multiples if span / k <= steps.max()][:32]
+        best = min(candidates, key=lambda k: lane_by_lane(k)[1])
+        assert n_steps == best and n_steps % save_every == 0
+        np.testing.assert_array_equal(m, lane_by_lane(best)[0])
+        assert np.all(span / n_steps / m <= steps * (1 + 1e-12))
+
+
 def test_per_lane_steps_are_checked():
     x0, _ = mixed_population(3)
     with pytest.raises(ValueError, match=r"step_s must be a number or one per lane \(3,\)"):
