@@ -265,38 +265,31 @@ def _whole_steps(duration_s: float, step_s: float, save_every: int) -> int:
 
 # a step's fixed cost (launching its kernels) in lanes' worth of arithmetic, as step classes are chosen
 STEP_COST_LANES = 128
+# the steps of h / m a class may take per step of h: two an octave, so few classes, and a lane takes at most a
+# third more steps than its own step needs
+SUBSTEPS = np.unique(np.concatenate([1 << np.arange(40), 3 << np.arange(39)]))
 
 
 def _step_classes(duration_s: float, steps: np.ndarray, save_every: int, tries: int = 32):
     """(n_steps, m) for per-lane steps: n_steps steps of h = duration_s / n_steps (a multiple of save_every,
     h at most the longest of `steps`), and for each lane the m steps of h / m it takes per step of h, the
-    fewest within its own step from 1, 2, 3, 4, 6, 8, 12, 16, ... (two an octave: few classes, at most a
-    third more steps than it needs). Of the first `tries` such n_steps, the one with the least work: each
-    class's steps times its lanes and the fixed cost of a step (so that a small batch runs in few classes)."""
+    fewest of SUBSTEPS within its own step. Of the first `tries` such n_steps, the one with the least work:
+    each class's steps times its lanes and the fixed cost of a step (so that a small batch runs in few
+    classes)."""
     candidates = _whole_steps(duration_s, steps.max(), save_every) + save_every * np.arange(tries)
     n_steps = int(candidates[np.argmin(_class_work(duration_s, steps, candidates))])
-    return n_steps, _substeps(duration_s, steps, n_steps)
-
-
-def _substeps(duration_s: float, steps: np.ndarray, n_steps: int) -> np.ndarray:
-    """Each lane's m for n_steps steps over the span, as in `_step_classes`."""
-    need = np.maximum(np.ceil(duration_s / n_steps / steps - 1e-9), 1).astype(np.int64)
-    octave = 1 << (np.frexp(need)[1] - 1)  # the power of two at or below need
-    return np.where(need <= octave, octave, np.where(2 * need <= 3 * octave, 3 * octave // 2, 2 * octave))
+    need = np.ceil(duration_s / n_steps / steps - 1e-9)
+    return n_steps, SUBSTEPS[np.searchsorted(SUBSTEPS, need)]
 
 
 def _class_work(duration_s: float, steps: np.ndarray, candidates: np.ndarray) -> np.ndarray:
     """For each candidate n_steps, n_steps times the sum over its classes of m (lanes + STEP_COST_LANES),
     counted from where the sorted steps cross each m's bound (not lane by lane)."""
-    top = int(np.ceil(duration_s / candidates.min() / steps.min())) + 1
-    octaves = 1 << np.arange(top.bit_length() + 1)
-    m = np.unique(np.concatenate([octaves, 3 * octaves[1:] // 2]))  # 1, 2, 3, 4, 6, 8, 12, ...
-    # lanes whose m is at most m[j]: those with steps at or above duration_s / n_steps / (m[j] + 1e-9)
-    sorted_steps = np.sort(steps)
-    bound = duration_s / candidates[:, None] / (m + 1e-9)
-    at_most = steps.size - np.searchsorted(sorted_steps, bound, side="left")
+    # lanes whose m is at most SUBSTEPS[j]: those with steps at or above duration_s / n_steps / (SUBSTEPS[j] + 1e-9)
+    bound = duration_s / candidates[:, None] / (SUBSTEPS + 1e-9)
+    at_most = steps.size - np.searchsorted(np.sort(steps), bound, side="left")
     lanes = np.diff(at_most, axis=1, prepend=0)
-    return candidates * np.sum(m * (lanes + STEP_COST_LANES * (lanes > 0)), axis=1)
+    return candidates * np.sum(SUBSTEPS * (lanes + STEP_COST_LANES * (lanes > 0)), axis=1)
 
 
 def _stopped_early(status, bad):
