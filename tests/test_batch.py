@@ -228,26 +228,31 @@ def test_per_lane_steps_meet_the_reference_with_far_fewer_steps_on_high_orbits(s
     np.testing.assert_allclose(np.asarray(traced), np.asarray(res.states), rtol=0, atol=0.01 * ONE_MM)
 
 
-def test_step_classes_are_the_least_work_counted_lane_by_lane():
-    # the class choice counts lanes per m from the sorted steps; here each lane's m is found one by one
-    from homa_jax.dynamics.batch import STEP_COST_LANES, _step_classes
-    rng = np.random.default_rng(3)
-    allowed = np.array([1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64])
-    for n, spread, span, save_every in ((1, 10, 3000.0, 1), (40, 3, 86400.0, 4), (1000, 30, 86400.0, 74)):
-        steps = 20.0 * np.exp(rng.uniform(0.0, np.log(spread), n))
-        n_steps, m = _step_classes(span, steps, save_every)
+def test_step_classes_are_the_least_work_of_every_grouping():
+    # each lane's steps per output: lanes grouped 16 needs an octave, then groups in classes of neighbouring
+    # needs, each taking the most its lanes need; here every grouping is tried, its work counted by the parts' plan
+    from itertools import combinations
 
-        def lane_by_lane(k):
-            h = span / k
-            m = np.array([allowed[np.argmax(h / allowed <= s * (1 + 1e-12))] for s in steps])
-            per_step, lanes = np.unique(m, return_counts=True)
-            return m, k * np.sum(per_step * (lanes + STEP_COST_LANES))
-        multiples = range(save_every, int(span / steps.max()) + 40 * save_every, save_every)
-        candidates = [k for k in multiples if span / k <= steps.max()][:32]
-        best = min(candidates, key=lambda k: lane_by_lane(k)[1])
-        assert n_steps == best and n_steps % save_every == 0
-        np.testing.assert_array_equal(m, lane_by_lane(best)[0])
-        assert np.all(span / n_steps / m <= steps * (1 + 1e-12))
+    from homa_jax.dynamics.batch import _part_plan, _step_classes
+    rng = np.random.default_rng(3)
+    for n, low, high in ((1, 30.0, 30.0), (40, 50.0, 120.0), (2000, 21.0, 30.0), (5000, 4.0, 6.0), (900, 25.0, 40.0)):
+        steps = np.exp(rng.uniform(np.log(low), np.log(high), n))
+        per_output = _step_classes(600.0, steps, "stormer12")
+        need = np.ceil(600.0 / steps - 1e-9).astype(int)
+        grain = 2 ** np.maximum(np.floor(np.log2(need)).astype(int) - 4, 0)
+        values, group, lanes = np.unique(-(-need // grain) * grain, return_inverse=True, return_counts=True)
+        top = np.array([need[group == g].max() for g in range(len(values))])
+        assert len(values) <= 13 and np.all(per_output >= need)
+
+        def work(cuts):  # classes of groups i..j-1 for consecutive cuts, each taking its greatest need
+            edges = [0, *cuts, len(values)]
+            return sum(top[j - 1] * _part_plan(int(lanes[i:j].sum()), "stormer12", 1)[1]
+                       for i, j in zip(edges, edges[1:]))
+        least = min(work(cuts) for k in range(len(values)) for cuts in combinations(range(1, len(values)), k))
+        classes, members = np.unique(per_output, return_counts=True)
+        assert sum(c * _part_plan(int(m), "stormer12", 1)[1] for c, m in zip(classes, members)) == least
+        # a class holds neighbouring counts: the lanes sorted by need are sorted by class
+        assert np.all(np.diff(per_output[np.argsort(need, kind="stable")]) >= 0)
 
 
 def test_per_lane_steps_are_checked():

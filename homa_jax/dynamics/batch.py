@@ -112,10 +112,10 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         duration_s: span (s), rounded up to whole steps (the last one shortened to end on it).
         model: a `ForceModel` (default: two-body about the Earth).
         step_s: the step (s), or the longest step each lane may take (N,): a mixed population (LEO to GEO,
-            say) then runs in classes of lanes with steps H / m, H at most the longest step_s and a whole
-            fraction of the span, m from 1, 2, 3, 4, 6, 8, 12, ... the fewest that keeps the lane within
-            its own step (H is chosen for the least work); the classes share one compiled program.
-        save_every: steps between outputs (steps of H where steps are per lane).
+            say) then runs in classes of lanes, each class a whole number of equal steps between outputs,
+            enough for every lane in it (lanes of similar steps share a class, chosen for the least work);
+            the classes share one compiled program.
+        save_every: steps between outputs (steps of the longest step_s where steps are per lane).
         min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
         params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
             coefficient per lane, say); the batch is differentiable with respect to them and to states0.
@@ -155,19 +155,20 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     if not (isinstance(save_every, int) and save_every >= 1):
         raise ValueError(f"save_every must be a positive integer, got {save_every}")
     n = y0.shape[0]
+    n_steps = _whole_steps(duration_s, float(steps.max()) if steps.size else duration_s, save_every)
+    n_out = n_steps // save_every
     if steps.ndim == 0 or n == 0:
-        n_steps = _whole_steps(duration_s, float(steps.max()) if steps.size else duration_s, save_every)
-        m = np.ones(n, int)
-    else:  # each lane's class: m steps of h / m per step of h
-        n_steps, m = _step_classes(duration_s, steps, save_every)
-    h = duration_s / n_steps
+        per_output = np.full(n, save_every)
+    else:  # each lane's class: its steps per output, shared with lanes of similar steps
+        per_output = _step_classes(duration_s / n_out, steps, scheme)
     r_min = model.central.radius if min_radius_km is None else float(min_radius_km)
     params = model.params_per_lane(params, y0.shape[:1])
     # keyed by the model's static part: a model that differs only in its tables (its epoch) reuses the program
-    key = (jax.tree_util.tree_structure(model), n_steps // save_every, r_min, scheme)
-    classes = [(np.float64(h / c), np.int32(save_every * c), np.flatnonzero(m == c)) for c in map(int, np.unique(m))]
+    key = (jax.tree_util.tree_structure(model), n_out, r_min, scheme)
+    classes = [(np.float64(duration_s / (n_out * c)), np.int32(c), np.flatnonzero(per_output == c))
+               for c in map(int, np.unique(per_output))]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        out = _run_classes_traced(_compiled(*key), model, classes or [(h, save_every, m)], y0, params, n)
+        out = _run_classes_traced(_compiled(*key), model, classes or [(duration_s / n_steps, save_every, per_output)], y0, params, n)
     else:  # a program of its own, where XLA takes compiler options
         out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads, scheme)
         if scheme != "rk8":
@@ -179,28 +180,36 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
 
 
 # From Python, a batch runs as parts of equal (padded) size, each one call of the same compiled program, side
-# by side in threads (XLA runs one such program on one core): a part per PART_LANES[scheme] lanes (rk8's
+# by side in threads (XLA runs one such program on one core): about a part per PART_LANES[scheme] lanes (rk8's
 # thirteen stages outgrow a core's cache sooner), but at least one per core while each keeps MIN_PART_LANES
 # (a step's fixed cost weighs on small parts), at most MAX_PARTS.
 PART_LANES, MIN_PART_LANES, MAX_PARTS = {"rk8": 256, "adams10": 512, "stormer12": 512}, 256, 16
+# a step's fixed cost (launching its kernels) in lanes' worth of arithmetic, per part
+STEP_COST_LANES = 128
 
 
-def _parts(lanes: int, scheme: str) -> int:
-    """How many parts a batch (or step class) of `lanes` lanes runs as: set by its size, the scheme and
-    this machine's cores."""
-    return min(MAX_PARTS, max(lanes // PART_LANES[scheme], min(cores(), lanes // MIN_PART_LANES), 1))
+@lru_cache(maxsize=4096)
+def _part_plan(lanes: int, scheme: str, cores: int) -> tuple[int, int]:
+    """(lanes per part, work per step) of a batch (or step class) of `lanes` lanes on `cores` cores: of the
+    part counts from the least above to twice it, the one whose padded parts (and their fixed costs) do the
+    least work per step, the fewest of equals."""
+    least = min(MAX_PARTS, max(lanes // PART_LANES[scheme], min(cores, lanes // MIN_PART_LANES), 1))
+    work = lambda size: -(-lanes // size) * (size + STEP_COST_LANES)
+    size = min((fine_bucket(-(-lanes // parts)) for parts in range(least, min(MAX_PARTS, 2 * least) + 1)),
+               key=lambda size: (work(size), -size))
+    return size, work(size)
 
 
 def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, scheme: str) -> BatchResult:
-    """run on n lanes from Python: each step class [(h, substeps, lanes)] split into `_parts` parts, each
+    """run on n lanes from Python: each step class [(h, substeps, lanes)] split into parts by `_part_plan`, each
     padded with copies of the class's last lane (so that batch sizes share a few compiled programs and a
     lane's arithmetic never depends on its place or on the threads); every part of every class on
     `threads` threads, joined on the host and cut to n lanes."""
     y0, params = np.asarray(y0), {k: np.asarray(v) for k, v in params.items()}
     counts, substeps = [len(lanes) for _, _, lanes in classes], [int(s) for _, s, _ in classes]
-    sizes = [fine_bucket(-(-c // _parts(c, scheme))) for c in counts]
+    sizes, work = zip(*(_part_plan(c, scheme, cores()) for c in counts))
+    sizes, work = list(sizes), [w * s for w, s in zip(work, substeps)]
     padded_to = lambda c, size: -(-c // size) * size
-    work = [padded_to(c, size) * s for c, size, s in zip(counts, sizes, substeps)]
     # the part size of the class with the most work also for the classes it pads by little (at most a tenth
     # more work in all): fewer programs to compile
     common, budget = sizes[int(np.argmax(work))], 0.1 * sum(work)
@@ -263,33 +272,27 @@ def _whole_steps(duration_s: float, step_s: float, save_every: int) -> int:
     return int(np.ceil(np.ceil(duration_s / step_s - 1e-9) / save_every)) * save_every
 
 
-# a step's fixed cost (launching its kernels) in lanes' worth of arithmetic, as step classes are chosen
-STEP_COST_LANES = 128
-# the steps of h / m a class may take per step of h: two an octave, so few classes, and a lane takes at most a
-# third more steps than its own step needs
-SUBSTEPS = np.unique(np.concatenate([1 << np.arange(40), 3 << np.arange(39)]))
-
-
-def _step_classes(duration_s: float, steps: np.ndarray, save_every: int, tries: int = 32):
-    """(n_steps, m) for per-lane steps: n_steps steps of h = duration_s / n_steps (a multiple of save_every,
-    h at most the longest of `steps`), and for each lane the m steps of h / m it takes per step of h, the
-    fewest of SUBSTEPS within its own step. Of the first `tries` such n_steps, the one with the least work:
-    each class's steps times its lanes and the fixed cost of a step (so that a small batch runs in few
-    classes)."""
-    candidates = _whole_steps(duration_s, steps.max(), save_every) + save_every * np.arange(tries)
-    n_steps = int(candidates[np.argmin(_class_work(duration_s, steps, candidates))])
-    need = np.ceil(duration_s / n_steps / steps - 1e-9)
-    return n_steps, SUBSTEPS[np.searchsorted(SUBSTEPS, need)]
-
-
-def _class_work(duration_s: float, steps: np.ndarray, candidates: np.ndarray) -> np.ndarray:
-    """For each candidate n_steps, n_steps times the sum over its classes of m (lanes + STEP_COST_LANES),
-    counted from where the sorted steps cross each m's bound (not lane by lane)."""
-    # lanes whose m is at most SUBSTEPS[j]: those with steps at or above duration_s / n_steps / (SUBSTEPS[j] + 1e-9)
-    bound = duration_s / candidates[:, None] / (SUBSTEPS + 1e-9)
-    at_most = steps.size - np.searchsorted(np.sort(steps), bound, side="left")
-    lanes = np.diff(at_most, axis=1, prepend=0)
-    return candidates * np.sum(SUBSTEPS * (lanes + STEP_COST_LANES * (lanes > 0)), axis=1)
+def _step_classes(interval_s: float, steps: np.ndarray, scheme: str) -> np.ndarray:
+    """Each lane's steps per output interval for per-lane steps: at least enough for its own step, and shared
+    with lanes of neighbouring needs in the classes of least work (each class's steps times the work per step
+    of its parts, `_part_plan` on one core, so that the classes are the same on any machine). Lanes are
+    grouped 16 needs an octave before classes are formed: a class takes the most that any of its lanes needs."""
+    need = np.maximum(np.ceil(interval_s / steps - 1e-9), 1).astype(np.int64)
+    grain = 1 << np.maximum(np.frexp(need)[1] - 5, 0)  # needs up to 32 each a group of their own
+    _, group, lanes = np.unique(-(-need // grain) * grain, return_inverse=True, return_counts=True)
+    top = np.zeros(len(lanes), np.int64)
+    np.maximum.at(top, group, need)  # each group's greatest need
+    below = np.concatenate([[0], np.cumsum(lanes)])  # lanes in the groups below each
+    # least[j]: the least work of groups 0..j-1 in classes; first[j]: the first group of the class that ends at j
+    least, first = np.zeros(len(top) + 1), np.zeros(len(top), int)
+    for j in range(len(top)):  # a class of groups i..j takes top[j] steps
+        work = least[:j + 1] + top[j] * np.array([_part_plan(int(c), scheme, 1)[1] for c in below[j + 1] - below[:j + 1]])
+        first[j] = np.argmin(work)
+        least[j + 1] = work[first[j]]
+    shared, j = np.empty_like(top), len(top) - 1
+    while j >= 0:
+        shared[first[j]:j + 1], j = top[j], first[j] - 1
+    return shared[group]
 
 
 def _stopped_early(status, bad):
