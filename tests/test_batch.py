@@ -68,6 +68,12 @@ def test_failing_lanes_are_flagged_and_do_not_touch_the_others(scheme):
     t_last = np.floor(float(res.event_t_s[8]) / 30.0) * 30.0
     frozen = np.asarray(res.states)[8, -1]
     np.testing.assert_allclose(frozen, np.asarray(hj.kepler(radial, t_last, MU)), rtol=0, atol=1e-6)
+    # a batch whose lanes all fall stops stepping once the last has fallen: the same outputs, frozen
+    falling = propagate_batch(np.stack([radial, radial * [1, 1, 1, 1.1, 1, 1]]), 6000.0, model, step_s=30.0,
+                              save_every=20, scheme=scheme)
+    assert list(np.asarray(falling.status)) == [IMPACT, IMPACT]
+    assert float(falling.event_t_s[0]) == pytest.approx(float(res.event_t_s[8]), abs=1e-9)
+    np.testing.assert_allclose(np.asarray(falling.states[0]), np.asarray(res.states[8]), rtol=0, atol=1e-9)
     if scheme != "rk8":  # launched upwards from just above the surface: its start, taken backwards, fails
         launch = np.array([hj.EARTH.radius + 5.0, 0.0, 0.0, 2.0, 7.0, 0.0])
         pair = np.stack([x0[0], launch])

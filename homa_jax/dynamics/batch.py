@@ -404,7 +404,9 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
-        carry = lax.fori_loop(0, substeps, lambda _, c: step(c, f, a, h), carry)
+        # until `substeps` steps are done or no lane flies on: a part whose lanes have all stopped costs no more
+        flying = lambda kc: (kc[0] < substeps) & jnp.any(kc[1][3] == OK)
+        _, carry = lax.while_loop(flying, lambda kc: (kc[0] + 1, step(kc[1], f, a, h)), (jnp.zeros_like(substeps), carry))
         return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
 
     def start(y, f, status, h):
