@@ -12,7 +12,7 @@ a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the 
 batch mode steps each lane on its own).
 J2 and mixed tables: every method's best over three rounds in which all of them run in turn (this
 machine's speed wanders by a third within minutes); then stormer12 and heyoka at the same time, each
-pinned to its own core.
+pinned to its own core, in three rounds with the cores swapped between them.
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only]
 (default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --pathological-only the batch with near-radial lanes alone,
@@ -150,27 +150,31 @@ def _pin(cpus):
             pass
 
 
-def side_by_side(x0, step, scheme, tol, repeat=10):
-    """(homa_jax seconds, heyoka seconds), each the best of `repeat` runs, at the same time: homa_jax
-    (threads=1) pinned to one core, heyoka's batch mode in a process pinned to the other."""
+def side_by_side(x0, step, scheme, tol, repeat=10, rounds=ROUNDS):
+    """(homa_jax seconds, heyoka seconds), each the best of `repeat` runs in each of `rounds` rounds, at the
+    same time: homa_jax (threads=1) pinned to one core, heyoka's batch mode in a process pinned to the other,
+    the two cores swapped between rounds (their speeds here swing apart for seconds at a time)."""
     import multiprocessing as mp
 
     cpus = sorted(os.sched_getaffinity(0))
     ctx = mp.get_context("spawn")
-    barrier, queue = ctx.Barrier(2), ctx.Queue()
-    peer = ctx.Process(target=_heyoka_part, args=(x0, tol, barrier, queue, 0, repeat, cpus[1]))
-    peer.start()
     run = homa_run(x0, step, scheme=scheme, threads=1)
     run()
-    _pin({cpus[0]})
-    try:
-        barrier.wait()
-        t = best_of(run, repeat)
-    finally:
-        _pin(set(cpus))
-    t_peer = queue.get()[2]
-    peer.join()
-    return t, t_peer
+    best = [np.inf, np.inf]
+    for r in range(rounds):
+        mine, theirs = cpus[r % 2], cpus[1 - r % 2]
+        barrier, queue = ctx.Barrier(2), ctx.Queue()
+        peer = ctx.Process(target=_heyoka_part, args=(x0, tol, barrier, queue, 0, repeat, theirs))
+        peer.start()
+        _pin({mine})
+        try:
+            barrier.wait()
+            best[0] = min(best[0], best_of(run, repeat))
+        finally:
+            _pin(set(cpus))
+        best[1] = min(best[1], queue.get()[2])
+        peer.join()
+    return tuple(best)
 
 
 def scipy_run(x0, rtol):
@@ -257,7 +261,7 @@ def mixed(n_large, leo_steps):
         uniform_miss = miss_mm(homa_batch(ref_x, step, scheme=scheme)[0], ref)
         print(f"{scheme}: {step:g} s on every lane misses by {uniform_miss:.2f} mm; per-lane steps from "
               f"{per_lane[scheme]:g} s by {misses[per_lane[scheme]]:.2f} mm")
-    rows = []
+    rows, pinned = [], []
     for n in (1024, n_large):
         x0 = mixed_population(n)
         methods = {}
@@ -271,12 +275,16 @@ def mixed(n_large, leo_steps):
         by_a = x0[np.argsort(np.asarray(hj.rv_to_coe(x0, MU))[:, 0])]
         methods.update(heyoka_methods(by_a, tol_hy))
         rows += [(n, label, t, c) for label, (t, c) in best_in_rounds(methods).items()]
+        t, t_peer = side_by_side(by_a, perigee_steps(by_a, per_lane["stormer12"]), "stormer12", tol_hy)
+        pinned.append(f"side by side at {n}, each pinned to its own core: homa_jax stormer12 per-lane steps "
+                      f"{n / t:,.0f} orbit-days/s, heyoka {n / t_peer:,.0f}: {t_peer / t:.2f}")
     print("\n| orbits | method | orbit-days/s | vs heyoka, same cores | compile (s) |\n|---|---|---:|---:|---:|")
     for n, label, t, c in rows:
         peer = next(u for m, lab, u, _ in rows if m == n and lab.startswith("heyoka")
                     and ("(1 process" in lab) == ("1 core" in label))
         ratio = "" if label.startswith("heyoka") else f"{peer / t:.2f}"
         print(f"| {n} | {label} | {n / t:,.0f} | {ratio} | {'' if c is None else f'{c:.1f}'} |")
+    print("\n".join(pinned))
 
 
 def heyoka_full_run(x0, tol, epoch_tt_s):
