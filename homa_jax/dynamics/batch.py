@@ -174,6 +174,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         if scheme != "rk8":
             out = _failed_starts_by_rk8(out, _compiled(*key[:3], "rk8", wide=True), model, classes, y0, params,
                                         n, threads, r_min)
+        out = BatchResult(*jax.device_put(tuple(out)))  # joined on the host, back in one transfer
     if strict:
         strict_check(out.status != OK, lambda bad: _stopped_early(np.asarray(out.status), bad))
     return out
@@ -204,7 +205,8 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, sch
     """run on n lanes from Python: each step class [(h, substeps, lanes)] split into parts by `_part_plan`, each
     padded with copies of the class's last lane (so that batch sizes share a few compiled programs and a
     lane's arithmetic never depends on its place or on the threads); every part of every class on
-    `threads` threads, joined on the host and cut to n lanes."""
+    `threads` threads, joined on the host (NumPy arrays, unless one part holds the whole batch) and cut to
+    n lanes."""
     y0, params = np.asarray(y0), {k: np.asarray(v) for k, v in params.items()}
     counts, substeps = [len(lanes) for _, _, lanes in classes], [int(s) for _, s, _ in classes]
     sizes, work = zip(*(_part_plan(c, scheme, cores()) for c in counts))
@@ -228,12 +230,12 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, sch
     outs = on_threads(part, parts, threads)
     if len(parts) == 1 and parts[0][3] == len(parts[0][2]) == n:  # nothing to join or cut
         return outs[0]
-    # joined on the host (slicing a device array would compile a program for every n), back in one transfer
+    # joined on the host: slicing a device array would compile a program for every n
     joined = [np.empty((n,) + outs[0][k].shape[1:], outs[0][k].dtype) for k in range(1, 4)]
     for (_, _, lanes, real), out in zip(parts, outs):
         for a, b in zip(joined, out[1:]):
             a[lanes[:real]] = np.asarray(b)[:real]
-    return BatchResult(outs[0].t_s, *jax.device_put(joined))
+    return BatchResult(outs[0].t_s, *joined)
 
 
 def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads, r_min: float) -> BatchResult:
@@ -251,7 +253,7 @@ def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads,
     joined = [np.array(a) for a in out[1:]]
     for a, b in zip(joined, again[1:]):
         a[failed] = np.asarray(b)[failed]
-    return BatchResult(out.t_s, *jax.device_put(joined))
+    return BatchResult(out.t_s, *joined)
 
 
 def _run_classes_traced(run, model, classes, y0, params, n: int) -> BatchResult:
