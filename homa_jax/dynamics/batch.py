@@ -168,7 +168,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
     classes = [(np.float64(duration_s / (n_out * c)), np.int32(c), np.flatnonzero(per_output == c))
                for c in map(int, np.unique(per_output))]
     if under_trace(y0, params) or n == 0:  # inside the caller's jit, grad or vmap: their shapes decide
-        out = _run_classes_traced(_compiled(*key), model, classes or [(duration_s / n_steps, save_every, per_output)], y0, params, n)
+        classes = classes or [(duration_s / n_steps, save_every, per_output)]
+        out = _run_classes_traced(_compiled(*key), model, classes, y0, params, n)
     else:  # a program of its own, where XLA takes compiler options
         out = _run_parts(_compiled(*key, wide=True), model, classes, y0, params, n, threads, scheme)
         if scheme != "rk8":
@@ -288,7 +289,8 @@ def _step_classes(interval_s: float, steps: np.ndarray, scheme: str) -> np.ndarr
     # least[j]: the least work of groups 0..j-1 in classes; first[j]: the first group of the class that ends at j
     least, first = np.zeros(len(top) + 1), np.zeros(len(top), int)
     for j in range(len(top)):  # a class of groups i..j takes top[j] steps
-        work = least[:j + 1] + top[j] * np.array([_part_plan(int(c), scheme, 1)[1] for c in below[j + 1] - below[:j + 1]])
+        per_step = [_part_plan(int(lanes_in), scheme, 1)[1] for lanes_in in below[j + 1] - below[:j + 1]]
+        work = least[:j + 1] + top[j] * np.array(per_step)
         first[j] = np.argmin(work)
         least[j + 1] = work[first[j]]
     shared, j = np.empty_like(top), len(top) - 1
@@ -408,7 +410,8 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     def chunk(carry, f, a, h, substeps):
         # until `substeps` steps are done or no lane flies on: a part whose lanes have all stopped costs no more
         flying = lambda kc: (kc[0] < substeps) & jnp.any(kc[1][3] == OK)
-        _, carry = lax.while_loop(flying, lambda kc: (kc[0] + 1, step(kc[1], f, a, h)), (jnp.zeros_like(substeps), carry))
+        _, carry = lax.while_loop(flying, lambda kc: (kc[0] + 1, step(kc[1], f, a, h)),
+                                  (jnp.zeros_like(substeps), carry))
         return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
 
     def start(y, f, status, h):
