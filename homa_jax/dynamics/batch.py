@@ -408,10 +408,13 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
-        # until `substeps` steps are done or no lane flies on: a part whose lanes have all stopped costs no more
+        # `substeps` steps, in blocks of 16 until no lane flies on: a part whose lanes have all stopped costs
+        # no more (a check per block, not per step, costs nothing measurable)
+        def block(kc):
+            k, c = kc
+            return k + 16, lax.fori_loop(0, jnp.minimum(16, substeps - k), lambda _, c: step(c, f, a, h), c)
         flying = lambda kc: (kc[0] < substeps) & jnp.any(kc[1][3] == OK)
-        _, carry = lax.while_loop(flying, lambda kc: (kc[0] + 1, step(kc[1], f, a, h)),
-                                  (jnp.zeros_like(substeps), carry))
+        _, carry = lax.while_loop(flying, block, (jnp.zeros_like(substeps), carry))
         return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
 
     def start(y, f, status, h):
