@@ -27,7 +27,8 @@ shortest period (72 s in LEO gives about 0.6 mm after a day, benchmarks/propagat
 Events stop a lane, not the batch: a lane whose radius drops below `min_radius_km` (default: the
 body's equatorial radius, i.e. impact) is frozen at its last state above it, with status IMPACT and
 the event time interpolated linearly in radius between the two steps; a lane whose state stops being
-finite is frozen with status NON_FINITE. Frozen lanes keep their last valid state in the outputs.
+finite is frozen with status NON_FINITE. Frozen lanes keep their last valid state in the outputs; a batch
+(or part) whose lanes have all stopped stops stepping.
 Fixed steps do not adapt to perigee passes: choose `step_s` for the most eccentric orbit of the batch
 (about 1/100 of its perigee-crossing time scale; `hj.propagate` is the adaptive alternative).
 
