@@ -409,12 +409,15 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
-        # `substeps` steps, in blocks of 16 until no lane flies on: a part whose lanes have all stopped costs
-        # no more (a check per block, not per step, costs nothing measurable)
-        def block(kc):
-            k, c = kc
-            return k + 16, lax.fori_loop(0, jnp.minimum(16, substeps - k), lambda _, c: step(c, f, a, h), c)
+        # `substeps` steps until no lane flies on: a part whose lanes have all stopped costs no more. The
+        # multistep schemes check once per block of 16 steps (free); RK8 once per step (nested loops halve
+        # its speed)
         flying = lambda kc: (kc[0] < substeps) & jnp.any(kc[1][3] == OK)
+        if adams or stormer:
+            block = lambda kc: (kc[0] + 16, lax.fori_loop(0, jnp.minimum(16, substeps - kc[0]),
+                                                          lambda _, c: step(c, f, a, h), kc[1]))
+        else:
+            block = lambda kc: (kc[0] + 1, step(kc[1], f, a, h))
         _, carry = lax.while_loop(flying, block, (jnp.zeros_like(substeps), carry))
         return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
 
