@@ -350,14 +350,16 @@ def full_model(n=1024):
 
 
 def pathological(steps):
-    """Each scheme (steps: scheme -> step) on 1,024 orbits of which 10 are near-radial, against a clean batch;
-    returns the pathological batch."""
-    bad = population(1024, radial=10)
+    """Each scheme (steps: scheme -> step) on 1,024 orbits of which 10 are near-radial, against a clean batch,
+    the two in turn in each of `ROUNDS` rounds (best of 5 calls a round); returns the pathological batch."""
+    bad, clean = population(1024, radial=10), population(1024)
     for scheme, h in steps.items():
-        _, t_clean, *_ = homa_batch(population(1024), h, scheme=scheme, repeat=3)
-        _, t_bad, res, _ = homa_batch(bad, h, scheme=scheme, repeat=3)
+        res = homa_run(bad, h, scheme=scheme)()
+        runs = {name: homa_run(x, h, scheme=scheme) for name, x in (("clean", clean), ("bad", bad))}
+        best = best_in_rounds({name: lambda run=run: (best_of(run, repeat=5), None) for name, run in runs.items()})
+        t_bad, t_clean = best["bad"][0], best["clean"][0]
         status = np.asarray(res.status)
-        print(f"pathological batch (10 near-radial lanes of 1024), {scheme}: {t_bad:.3f} s vs clean {t_clean:.3f} s "
+        print(f"pathological batch (10 near-radial lanes of 1024), {scheme}: {t_bad:.4f} s vs clean {t_clean:.4f} s "
               f"({t_bad / t_clean:.2f}x); lanes flagged impact: {int((status == hj.Status.IMPACT).sum())}, "
               f"non-finite: {int((status == hj.Status.NON_FINITE).sum())}")
     return bad
