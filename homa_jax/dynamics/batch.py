@@ -363,11 +363,12 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, v)], axis=split)
 
     def step(carry, f, a, h):
-        """One step of the whole population; carry = (t, i, y, status, event_t, history, r2_hit: the
+        """One step of the whole population, from t = i h; carry = (i, y, status, event_t, history, r2_hit: the
         squared radius below r_min of lanes that hit). The history is a ring (K, ...) that step i writes at
         slot i mod K, so nothing is shifted or copied: f for Adams; for Stormer, a with each lane's count of
         steps (a lane that stops leaves its slots as they were) and the initial velocities."""
-        t, i, y, status, event_t, history, r2_hit = carry
+        i, y, status, event_t, history, r2_hit = carry
+        t = i * h
         slot = jnp.mod(i, back)
         if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
             sums = jnp.tensordot(phase_weights(slot), history, axes=1)  # both sums in one pass over the ring
@@ -398,7 +399,7 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
             a_new = jnp.where(lane(on), a(t + h, y_new[0]), kept)
             history = (lax.dynamic_update_index_in_dim(ring, a_new, slot, 0), jnp.where(on, i + 1, steps), v0)
         y = jax.tree_util.tree_map(lambda new, old: jnp.where(lane(on), new, old), y_new, y)
-        return t + h, i + 1, y, status, event_t, history, r2_hit
+        return i + 1, y, status, event_t, history, r2_hit
 
     def impact_time(y, status, event_t, r2_hit, h):
         """The event time of lanes that hit while stepping: from the start of their last step (event_t), the
@@ -409,17 +410,18 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
-        # `substeps` steps until no lane flies on: a part whose lanes have all stopped costs no more. The
-        # multistep schemes check once per block of 16 steps (free); RK8 once per step (nested loops halve
-        # its speed)
-        flying = lambda kc: (kc[0] < substeps) & jnp.any(kc[1][3] == OK)
+        # `substeps` steps, or fewer once no lane flies on: a part whose lanes have all stopped costs no more.
+        # The multistep schemes check in blocks of 16 steps (free); RK8 each step (nested loops halve its speed)
+        end = carry[0] + substeps
+        flying = lambda c: (c[0] < end) & jnp.any(c[2] == OK)
         if adams or stormer:
-            block = lambda kc: (kc[0] + 16, lax.fori_loop(0, jnp.minimum(16, substeps - kc[0]),
-                                                          lambda _, c: step(c, f, a, h), kc[1]))
+            def block(c):
+                stop = jnp.minimum(c[0] + 16, end)
+                return lax.while_loop(lambda c: c[0] < stop, lambda c: step(c, f, a, h), c)
         else:
-            block = lambda kc: (kc[0] + 1, step(kc[1], f, a, h))
-        _, carry = lax.while_loop(flying, block, (jnp.zeros_like(substeps), carry))
-        return carry, (state(carry[2], carry[5], h) if stormer else carry[2])
+            block = lambda c: step(c, f, a, h)
+        carry = lax.while_loop(flying, block, carry)
+        return carry, (state(carry[1], carry[4], h) if stormer else carry[1])
 
     def start(y, f, status, h):
         """(history, y, status) for step 0: the back values f(t_0), f(t_-1), ... (Adams) or a(t_0), a(t_-1),
@@ -458,8 +460,8 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         status0 = jnp.where(radius(x0) < r_min, IMPACT, OK).astype(jnp.int32)
         history, y, status0 = start(x0, f, status0, h)
         event_t0 = jnp.where(status0 != OK, 0.0, jnp.inf)
-        carry0 = (jnp.zeros_like(h), jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
-        (_, _, y, status, event_t, _, r2_hit), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
+        carry0 = (jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
+        (_, y, status, event_t, _, r2_hit), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
                                                              length=n_out)
         event_t = impact_time(y, status, event_t, r2_hit, h)
         ys = jnp.concatenate([x0[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
