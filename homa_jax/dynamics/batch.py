@@ -191,6 +191,13 @@ PART_LANES, MIN_PART_LANES, MAX_PARTS = {"rk8": 256, "adams10": 512, "stormer12"
 STEP_COST_LANES = 128
 
 
+def _part_size(lanes: int) -> int:
+    """The padded size of a part of `lanes` lanes: `fine_bucket`, and 16 lanes more for a power of two from 512
+    up, whose rows (4 KiB and more) fall on the same cache sets and run 10-30 % slower."""
+    size = fine_bucket(lanes)
+    return size + 16 if size >= 512 and size & (size - 1) == 0 else size
+
+
 @lru_cache(maxsize=4096)
 def _part_plan(lanes: int, scheme: str, cores: int) -> tuple[int, int]:
     """(lanes per part, work per step) of a batch (or step class) of `lanes` lanes on `cores` cores: of the
@@ -198,7 +205,7 @@ def _part_plan(lanes: int, scheme: str, cores: int) -> tuple[int, int]:
     least work per step, the fewest of equals."""
     least = min(MAX_PARTS, max(lanes // PART_LANES[scheme], min(cores, lanes // MIN_PART_LANES), 1))
     work = lambda size: -(-lanes // size) * (size + STEP_COST_LANES)
-    size = min((fine_bucket(-(-lanes // parts)) for parts in range(least, min(MAX_PARTS, 2 * least) + 1)),
+    size = min((_part_size(-(-lanes // parts)) for parts in range(least, min(MAX_PARTS, 2 * least) + 1)),
                key=lambda size: (work(size), -size))
     return size, work(size)
 
