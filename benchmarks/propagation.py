@@ -354,8 +354,8 @@ def pathological(steps):
     the two in turn in each of `ROUNDS` rounds (best of 5 calls a round); returns the pathological batch."""
     bad, clean = population(1024, radial=10), population(1024)
     for scheme, h in steps.items():
-        res = homa_run(bad, h, scheme=scheme)()
         runs = {name: homa_run(x, h, scheme=scheme) for name, x in (("clean", clean), ("bad", bad))}
+        res = runs["bad"]()
         best = best_in_rounds({name: lambda run=run: (best_of(run, repeat=5), None) for name, run in runs.items()})
         t_bad, t_clean = best["bad"][0], best["clean"][0]
         status = np.asarray(res.status)
