@@ -192,10 +192,10 @@ STEP_COST_LANES = 128
 
 
 def _part_size(lanes: int) -> int:
-    """The padded size of a part of `lanes` lanes: `fine_bucket`, and 16 lanes more for a power of two from 512
-    up, whose rows (4 KiB and more) fall on the same cache sets and run 10-30 % slower."""
+    """The padded size of a part of `lanes` lanes: `fine_bucket`, and 16 lanes more for a multiple of 256 from 512
+    up, whose rows (a multiple of 2 KiB) fall on the same cache sets and run 10-60 % slower."""
     size = fine_bucket(lanes)
-    return size + 16 if size >= 512 and size & (size - 1) == 0 else size
+    return size + 16 if size >= 512 and size % 256 == 0 else size
 
 
 @lru_cache(maxsize=4096)
