@@ -58,6 +58,16 @@ def pad_lanes(a, lanes: int) -> np.ndarray:
     return np.concatenate([a, np.repeat(a[-1:], lanes - len(a), axis=0)]) if lanes > len(a) else a
 
 
+def host_array(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised NumPy array on 64-byte bounds, which `jax.device_put` takes as it is on the CPU (NumPy's
+    own large arrays sit on 16-byte bounds, and a copy of a large result costs as much as computing it)."""
+    dtype = np.dtype(dtype)
+    nbytes = int(np.prod(shape)) * dtype.itemsize
+    raw = np.empty(nbytes + 64, np.uint8)
+    start = -raw.ctypes.data % 64
+    return raw[start:start + nbytes].view(dtype).reshape(shape)
+
+
 def fine_bucket(n: int) -> int:
     """A padded batch size for work that grows with the lanes: the next of 1, 1.25, 1.5, 1.75 times a power
     of two (at most 25 % of lanes wasted, four shapes an octave), a power of two up to 32. Every size from

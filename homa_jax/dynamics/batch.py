@@ -51,7 +51,7 @@ from jax import lax
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
-from ..compiled import cores, fine_bucket, on_threads, pad_lanes, under_trace, wide_vector_options
+from ..compiled import cores, fine_bucket, host_array, on_threads, pad_lanes, under_trace, wide_vector_options
 from ..status import STATUS_NAMES as STATUS_NAMES, Status, lanes_text, strict_check
 from .forces import ForceModel, rows_acceleration, rows_vector_field
 from .rk8 import rk8_step, rk8_step_unrolled
@@ -237,10 +237,11 @@ def _run_parts(run, model, classes, y0, params, n: int, threads: int | None, sch
         h, substeps, lanes, _ = task
         return jax.block_until_ready(run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
     outs = on_threads(part, parts, threads)
-    if len(parts) == 1 and parts[0][3] == len(parts[0][2]) == n:  # nothing to join or cut
-        return outs[0]
+    if len(parts) == 1 and np.array_equal(parts[0][2][:n], np.arange(n)):  # the batch in order: nothing to join
+        out = outs[0]
+        return out if parts[0][3] == len(parts[0][2]) else BatchResult(out.t_s, *(np.asarray(a)[:n] for a in out[1:]))
     # joined on the host: slicing a device array would compile a program for every n
-    joined = [np.empty((n,) + outs[0][k].shape[1:], outs[0][k].dtype) for k in range(1, 4)]
+    joined = [host_array((n,) + outs[0][k].shape[1:], outs[0][k].dtype) for k in range(1, 4)]
     for (_, _, lanes, real), out in zip(parts, outs):
         for a, b in zip(joined, out[1:]):
             a[lanes[:real]] = np.asarray(b)[:real]
@@ -259,9 +260,10 @@ def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads,
         return out
     again = _run_parts(rk8, model, [(h, s, lanes[failed[lanes]]) for h, s, lanes in classes if failed[lanes].any()],
                        y0, params, n, threads, "rk8")
-    joined = [np.array(a) for a in out[1:]]
-    for a, b in zip(joined, again[1:]):
-        a[failed] = np.asarray(b)[failed]
+    joined = [host_array(np.shape(a), a.dtype) for a in out[1:]]
+    for a, b, c in zip(joined, out[1:], again[1:]):
+        a[:] = np.asarray(b)
+        a[failed] = np.asarray(c)[failed]
     return BatchResult(out.t_s, *joined)
 
 
@@ -328,6 +330,7 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     if stormer:  # the state between outputs is the pair (r, r - r(t - h)), the history a ring of a
         back = STORMER_ORDER
         first, second, vel = _stormer_weights(back)
+        vel_by_phase = jnp.asarray(np.stack([np.asarray(vel)[(p - 1 - np.arange(back)) % back] for p in range(back)]))
         vel = jnp.asarray(vel)
     else:  # the history is a ring of f
         back = ADAMS_ORDER
@@ -361,13 +364,20 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     def phase_weights(slot):  # (2, K): the predictor's and corrector's weights by ring slot, for step i
         return lax.dynamic_index_in_dim(by_phase, slot, 0, keepdims=False)  # where slot = i mod K
 
-    def state(y, history, h):
-        """Stormer: the state [r, v] at y = (r, r - r(t - h)), each lane's velocity from the ring as it was
-        after the lane's last step; the initial velocity of a lane that never stepped."""
+    def state(y, history, h, i):
+        """Stormer: the state [r, v] at y = (r, r - r(t - h)) after step i, each lane's velocity from the ring
+        as it was after the lane's last step; the initial velocity of a lane that never stepped. Lanes still
+        flying share one row of weights; a lane that stopped takes its own, computed only when there is one."""
         (r, d), (ring, steps, v0) = y, history
-        w = vel[jnp.mod(steps[None, :] - 1 - jnp.arange(back)[:, None], back)]  # (K, N): slot -> weight
-        v = d / h + h * jnp.sum(ring * (w[:, None, :] if lanes_last else w[:, :, None]), axis=0)
-        return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, v)], axis=split)
+        flying = jnp.tensordot(lax.dynamic_index_in_dim(vel_by_phase, jnp.mod(i, back), 0, keepdims=False), ring,
+                               axes=1)
+
+        def with_stopped():
+            w = vel[jnp.mod(steps[None, :] - 1 - jnp.arange(back)[:, None], back)]  # (K, N): slot -> weight
+            own = jnp.sum(ring * (w[:, None, :] if lanes_last else w[:, :, None]), axis=0)
+            return jnp.where(lane(steps == i), flying, own)
+        sums = lax.cond(jnp.all((steps == i) | (steps == 0)), lambda: flying, with_stopped)
+        return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, d / h + h * sums)], axis=split)
 
     def step(carry, f, a, h):
         """One step of the whole population, from t = i h; carry = (i, y, status, event_t, history, r2_hit: the
@@ -428,7 +438,7 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         else:
             block = lambda c: step(c, f, a, h)
         carry = lax.while_loop(flying, block, carry)
-        return carry, (state(carry[1], carry[4], h) if stormer else carry[1])
+        return carry, (state(carry[1], carry[4], h, carry[0]) if stormer else carry[1])
 
     def start(y, f, status, h):
         """(history, y, status) for step 0: the back values f(t_0), f(t_-1), ... (Adams) or a(t_0), a(t_-1),
@@ -468,11 +478,16 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         history, y, status0 = start(x0, f, status0, h)
         event_t0 = jnp.where(status0 != OK, 0.0, jnp.inf)
         carry0 = (jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
-        (_, y, status, event_t, _, r2_hit), ys = lax.scan(lambda c, _: chunk(c, f, a, h, substeps), carry0, None,
-                                                             length=n_out)
+        lanes_first = lambda x: x.T if lanes_last else x  # (N, 6)
+        # the outputs written in place into one array of the final layout: no stacking, transposing or copying
+        states0 = jnp.zeros((y0.shape[0], n_out + 1, 6), y0.dtype).at[:, 0].set(lanes_first(x0))
+
+        def output(k, c):
+            c, states = c
+            c, x = chunk(c, f, a, h, substeps)
+            return c, lax.dynamic_update_slice_in_dim(states, lanes_first(x)[:, None], k + 1, axis=1)
+        (_, y, status, event_t, _, r2_hit), states = lax.fori_loop(0, n_out, output, (carry0, states0))
         event_t = impact_time(y, status, event_t, r2_hit, h)
-        ys = jnp.concatenate([x0[None], ys], axis=0)  # (K, 6, N) or (K, N, 6)
-        states = jnp.transpose(ys, (2, 0, 1)) if lanes_last else jnp.swapaxes(ys, 0, 1)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
     return jax.jit(run, compiler_options=wide_vector_options() if wide else None)
