@@ -7,16 +7,19 @@ order 10 and Stormer-Cowell order 12), on both cores and on one, heyoka's batch 
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
 lanes (near-radial, falling into the Earth) against a clean one, the compiled memory of homa_jax's batch,
 a 20x20 + Sun + Moon model on 1,024 orbits against heyoka's own model of those terms (`full_model`), and
+outputs at every step of stormer12 against heyoka's `propagate_grid` on the same times (`dense`), and
 a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the high orbits:
 `propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
 batch mode steps each lane on its own).
 J2 and mixed tables: every method's best over three rounds in which all of them run in turn (this
 machine's speed wanders by a third within minutes); then stormer12 and heyoka at the same time, each
 pinned to its own core, in three rounds with the cores swapped between them.
-Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only]
+Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only |
+--dense-only]
 (default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --pathological-only the batch with near-radial lanes alone,
---full-only the 20x20 + Sun + Moon model alone, each scheme at its step for 1 mm)
+--full-only the 20x20 + Sun + Moon model alone, each scheme at its step for 1 mm, --dense-only the outputs at every
+step alone)
 """
 import os
 import sys
@@ -79,9 +82,8 @@ def j2_rhs(t, s):
     return [s[3], s[4], s[5], g * x, g * y, -MU / r3 * (1 + k * (3 - 5 * z2)) * z]
 
 
-def heyoka_run(x0, tol, barrier=None, repeat=1):
-    """(final states, best seconds of `repeat` runs) of heyoka's batch mode; the clock starts after the
-    integrator is built (and, with a barrier, once every process has built its own)."""
+def j2_system():
+    """heyoka's equations of two-body + J2 motion, with homa_jax's constants."""
     import heyoka as hy
 
     x, y, z, vx, vy, vz = hy.make_vars("x", "y", "z", "vx", "vy", "vz")
@@ -90,8 +92,13 @@ def heyoka_run(x0, tol, barrier=None, repeat=1):
     z2 = z * z / r2
     r3 = r2 * hy.sqrt(r2)
     g = -MU / r3 * (1.0 + k * (1.0 - 5.0 * z2))
-    sys_ = [(x, vx), (y, vy), (z, vz), (vx, g * x), (vy, g * y), (vz, -MU / r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z)]
-    return heyoka_batches(sys_, x0, tol, barrier, repeat)
+    return [(x, vx), (y, vy), (z, vz), (vx, g * x), (vy, g * y), (vz, -MU / r3 * (1.0 + k * (3.0 - 5.0 * z2)) * z)]
+
+
+def heyoka_run(x0, tol, barrier=None, repeat=1):
+    """(final states, best seconds of `repeat` runs) of heyoka's batch mode; the clock starts after the
+    integrator is built (and, with a barrier, once every process has built its own)."""
+    return heyoka_batches(j2_system(), x0, tol, barrier, repeat)
 
 
 def heyoka_batches(sys_, x0, tol, barrier=None, repeat=1, **options):
@@ -365,7 +372,56 @@ def pathological(steps):
     return bad
 
 
-def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pathological_only=False):
+def dense(step, tol_hy, n=1024):
+    """An output at every step of stormer12 (1 mm after a day at `step`) on n LEO orbits, against heyoka's
+    `propagate_grid` at tol_hy on the same times, in turn in `ROUNDS` rounds; each one's largest miss over the
+    grid against heyoka at tol 1e-15 on 64 of the orbits."""
+    import heyoka as hy
+
+    x0 = population(n)
+    grid = step * np.arange(int(np.ceil(DAY / step - 1e-9)) + 1)
+    b = hy.recommended_simd_size()
+
+    def heyoka_grid(x, tol):
+        ta = hy.taylor_adaptive_batch(j2_system(), np.ascontiguousarray(x[:b].T), tol=tol)
+        out = np.empty((len(x), len(grid), 6))
+
+        def run():
+            for i in range(0, len(x), b):
+                ta.set_time(np.zeros(b))
+                ta.state[:] = x[i:i + b].T
+                out[i:i + b] = np.transpose(ta.propagate_grid(np.ascontiguousarray(np.repeat(grid[:, None], b, 1)))[-1],
+                                            (2, 0, 1))
+            return out
+        return run
+
+    def homa(threads):
+        return lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, hj.ForceModel(gravity="J2"), step_s=step,
+                                                                scheme="stormer12", threads=threads))
+    compile_s = {}
+    for threads in (None, 1):
+        t = time.perf_counter()
+        homa(threads)()
+        compile_s[threads] = time.perf_counter() - t
+    ref = heyoka_grid(x0[:64], 1e-15)()[:, :, :3]
+    peer = heyoka_grid(x0, tol_hy)
+    miss = {name: np.max(np.abs(states[:64, :, :3] - ref)) * 1e6
+            for name, states in (("homa_jax", np.asarray(homa(1)().states)), ("heyoka", peer()))}
+    best = best_in_rounds({"homa_jax stormer12 (both cores)": lambda: (best_of(homa(None), repeat=2), None),
+                           "homa_jax stormer12 (1 core)": lambda: (best_of(homa(1), repeat=2), None),
+                           f"heyoka propagate_grid, tol {tol_hy:g} (1 process)": lambda: (best_of(peer), None)})
+    print(f"\noutputs at every step ({len(grid)} per orbit, {step:g} s apart), {n} LEO orbits, J2, one day; largest "
+          f"miss over the grid against heyoka at 1e-15 (64 orbits): homa_jax {miss['homa_jax']:.2f} mm, heyoka "
+          f"{miss['heyoka']:.2f} mm\n\n| method | orbit-days/s | compile (s) |\n|---|---:|---:|")
+    for label, (t, _) in best.items():
+        c = max(compile_s[None if "both" in label else 1] - t, 0.0) if label.startswith("homa") else None
+        print(f"| {label} | {n / t:,.0f} | {'' if c is None else f'{c:.1f}'} |")
+    one, other = best["homa_jax stormer12 (1 core)"][0], next(t for k, (t, _) in best.items() if k.startswith("heyoka"))
+    print(f"homa_jax stormer12 1 core / heyoka 1 process, every step written: {other / one:.2f}")
+
+
+def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pathological_only=False,
+         dense_only=False):
     print(f"# {machine()}")
     if full_only:
         return full_model()
@@ -375,10 +431,12 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
     multi = multistep_steps(ref_x, ref)
     if mixed_only:
         return mixed(n_large, multi)
+    tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
+    if dense_only:
+        return dense(multi["stormer12"], tol_hy)
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
     if pathological_only:
         return pathological({"rk8": step, **multi})
-    tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     tol_sp = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(scipy_run(ref_x[:8], t)[0], ref[:8]) <= 1.0)
     tol_dx = max(t for t in (1e-11, 1e-12, 1e-13) if miss_mm(diffrax_vmap(ref_x, t)[0], ref) <= 1.0)
     print(f"settings for <= 1 mm after one day: homa_jax rk8 step {step:.0f} s, "
@@ -422,6 +480,7 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
     if table_only:
         return
 
+    dense(multi["stormer12"], tol_hy)
     bad = pathological({"rk8": step, **multi})
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
@@ -449,4 +508,5 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
 if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
     main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv,
-         full_only="--full-only" in sys.argv, pathological_only="--pathological-only" in sys.argv)
+         full_only="--full-only" in sys.argv, pathological_only="--pathological-only" in sys.argv,
+         dense_only="--dense-only" in sys.argv)
