@@ -138,7 +138,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
             lanes and their status (from Python). Under jit, strict=True is a `jax.experimental.checkify` check.
     """
     model = ForceModel() if model is None else model
-    y0 = f64(states0)
+    y0 = f64(states0) if under_trace(states0) else np.asarray(states0, dtype=np.float64)  # NumPy from Python
     if y0.ndim != 2 or y0.shape[-1] != 6:
         raise ValueError(f"states0 must have shape (N, 6), got {y0.shape}")
     steps = np.asarray(step_s, dtype=float)
@@ -252,10 +252,10 @@ def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads,
     """out with the lanes whose multistep start failed (NON_FINITE at t = 0 from a finite state above r_min:
     the start backwards in time went below r_min, as on a lane that has just risen from the surface) flown
     again by RK8, with their own step classes."""
-    y0 = np.asarray(y0)
     status, event_t = np.asarray(out.status), np.asarray(out.event_t_s)
-    failed = ((status == NON_FINITE) & (event_t == 0.0) & np.all(np.isfinite(y0), axis=1)
-              & (np.linalg.norm(y0[:, :3], axis=1) >= r_min))
+    failed = (status == NON_FINITE) & (event_t == 0.0)
+    if failed.any():
+        failed &= np.all(np.isfinite(y0), axis=1) & (np.linalg.norm(y0[:, :3], axis=1) >= r_min)
     if not failed.any():
         return out
     again = _run_parts(rk8, model, [(h, s, lanes[failed[lanes]]) for h, s, lanes in classes if failed[lanes].any()],
