@@ -447,22 +447,17 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         if not (adams or stormer):
             return (), y, status
 
-        def back_step(carry, j):
-            yb, bad = carry
-            yb = rk8(f, -(j - 1) * h, yb, -h)
-            return (yb, bad | ~all_finite(yb) | (radius(yb) < r_min)), f(-j * h, yb)
+        def back_step(carry, j):  # each step's f at its end is the next one's first stage
+            yb, fb, bad = carry
+            yb = rk8(f, -(j - 1) * h, yb, -h, fb)
+            fb = f(-j * h, yb)
+            return (yb, fb, bad | ~all_finite(yb) | (radius(yb) < r_min)), (fb, halves(yb)[0])
 
-        carry, history = (y, jnp.zeros_like(status, dtype=bool)), [f(0.0, y)]
-        if adams:
-            for j in range(1, back):
-                carry, fj = back_step(carry, j)
-                history.append(fj)
-        else:  # the first step gives r(t_-1); the others in a loop (one RK8 step to compile and differentiate)
-            carry, fj = back_step(carry, 1)
-            r_back = halves(carry[0])[0]
-            carry, rest = lax.scan(back_step, carry, jnp.arange(2, back))
-            history += [fj] + list(rest)
-        status = jnp.where(carry[1] & (status == OK), NON_FINITE, status)
+        f0 = f(0.0, y)
+        carry, (rest, r_back) = lax.scan(back_step, (y, f0, jnp.zeros_like(status, dtype=bool)), jnp.arange(1, back))
+        history = [f0] + list(rest)
+        r_back = r_back[0]
+        status = jnp.where(carry[2] & (status == OK), NON_FINITE, status)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
         if adams:
             return jnp.stack(history[::-1]), y, status
@@ -479,14 +474,21 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         event_t0 = jnp.where(status0 != OK, 0.0, jnp.inf)
         carry0 = (jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
         lanes_first = lambda x: x.T if lanes_last else x  # (N, 6)
-        # the outputs written in place into one array of the final layout: no stacking, transposing or copying
-        states0 = jnp.zeros((y0.shape[0], n_out + 1, 6), y0.dtype).at[:, 0].set(lanes_first(x0))
+        if adams or stormer:  # each output written in place into one array of the final layout
 
-        def output(k, c):
-            c, states = c
-            c, x = chunk(c, f, a, h, substeps)
-            return c, lax.dynamic_update_slice_in_dim(states, lanes_first(x)[:, None], k + 1, axis=1)
-        (_, y, status, event_t, _, r2_hit), states = lax.fori_loop(0, n_out, output, (carry0, states0))
+            def output(k, c):
+                c, states = c
+                c, x = chunk(c, f, a, h, substeps)
+                return c, lax.dynamic_update_slice_in_dim(states, lanes_first(x)[:, None], k + 1, axis=1)
+            states0 = jnp.zeros((y0.shape[0], n_out + 1, 6), y0.dtype).at[:, 0].set(lanes_first(x0))
+            (_, y, status, event_t, _, r2_hit), states = lax.fori_loop(0, n_out, output, (carry0, states0))
+        else:  # stacked: with that array in its loop, XLA places RK8's stages where they run at half the speed
+
+            def output(c, _):
+                c, x = chunk(c, f, a, h, substeps)
+                return c, lanes_first(x)
+            (_, y, status, event_t, _, r2_hit), ys = lax.scan(output, carry0, None, length=n_out)
+            states = jnp.swapaxes(jnp.concatenate([lanes_first(x0)[None], ys], axis=0), 0, 1)  # (N, K, 6)
         event_t = impact_time(y, status, event_t, r2_hit, h)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
