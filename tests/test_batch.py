@@ -203,6 +203,29 @@ def test_a_large_batch_runs_in_parts_on_threads_with_the_same_result_for_any_num
         propagate_batch(x0[:2], 600.0, model, threads=0)
 
 
+@pytest.mark.parametrize("scheme, step_s", [("rk8", 60.0), ("adams10", 40.0), ("stormer12", 60.0)])
+def test_outputs_at_every_step_are_the_states_of_those_steps(scheme, step_s):
+    # each output lands in its own slot of the result: every step's state is Kepler's at that time, and every
+    # tenth is the state that outputs every tenth step give (a lane that stopped included)
+    radial = np.array([7000.0, 0.0, 0.0, -1.0, 0.3, 0.0])  # falls into the Earth within the hour
+    x0 = np.concatenate([leo_population(5, seed=4), radial[None]])
+    model = hj.ForceModel()
+    every = propagate_batch(x0, 3600.0, model, step_s=step_s, scheme=scheme)
+    tenth = propagate_batch(x0, 3600.0, model, step_s=step_s, save_every=10, scheme=scheme)
+    t = np.asarray(every.t_s)
+    assert every.states.shape == (6, len(t), 6) and len(t) == int(3600.0 / step_s) + 1
+    np.testing.assert_allclose(np.asarray(every.states)[:5], np.asarray(hj.kepler(x0[:5, None], t, MU)),
+                               rtol=0, atol=ONE_MM)
+    np.testing.assert_allclose(np.asarray(every.states)[:, ::10], np.asarray(tenth.states), rtol=0, atol=1e-9)
+    assert list(np.asarray(every.status)) == [OK] * 5 + [IMPACT]
+
+
+def test_host_arrays_sit_on_64_byte_bounds():
+    for shape, dtype in (((3,), np.int32), ((1000, 7, 6), np.float64), ((5, 3), np.float32)):
+        a = hj.compiled.host_array(shape, dtype)
+        assert a.shape == shape and a.dtype == dtype and a.flags.writeable and a.ctypes.data % 64 == 0
+
+
 def mixed_population(n, seed=0):
     """LEO, MEO (GPS-like) and GEO lanes, interleaved."""
     rng = np.random.default_rng(seed)
