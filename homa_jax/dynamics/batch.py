@@ -330,16 +330,18 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     if stormer:  # the state between outputs is the pair (r, r - r(t - h)), the history a ring of a
         back = STORMER_ORDER
         first, second, vel = _stormer_weights(back)
-        vel_by_phase = jnp.asarray(np.stack([np.asarray(vel)[(p - 1 - np.arange(back)) % back] for p in range(back)]))
-        vel = jnp.asarray(vel)
     else:  # the history is a ring of f
         back = ADAMS_ORDER
         first, second = _adams_weights(back)
     c0 = second[0]
     weights = np.stack([first, second[1:] + [0.0]])  # predictor and corrector, newest first
-    # for step i, weights[:, age of slot k] in column k (the slot of age j is i - 1 - j mod K): a table by
-    # i mod K, sliced whole each step, where XLA's fast small matrix product takes it
-    by_phase = jnp.asarray(np.stack([weights[:, (p - 1 - np.arange(back)) % back] for p in range(back)]))
+    # for step i, w[..., age of slot k] in column k (the slot of age j is i - 1 - j mod K): a table by i mod K,
+    # sliced whole each step, where XLA's fast small matrix product takes it
+    by_phase_of = lambda w: jnp.asarray(np.stack([np.asarray(w)[..., (p - 1 - np.arange(back)) % back]
+                                                  for p in range(back)]))
+    by_phase = by_phase_of(weights)
+    if stormer:
+        vel_by_phase, vel = by_phase_of(vel), jnp.asarray(vel)
     split = 0 if lanes_last else -1  # the axis of the state's components
 
     def halves(y):  # (position, velocity) of a state
