@@ -105,22 +105,34 @@ def heyoka_batches(sys_, x0, tol, barrier=None, repeat=1, **options):
     """(final states after a day, best seconds of `repeat` runs) of heyoka's `taylor_adaptive_batch` for the
     system sys_, the population in SIMD batches; the clock starts once the integrator is built (and the
     barrier passed)."""
+    run, out = heyoka_runner(sys_, x0, tol, **options)
+    if barrier is not None:
+        barrier.wait()
+    return out, best_of(run, repeat)
+
+
+def heyoka_runner(sys_, x0, tol, grid=None, **options):
+    """(run, out) for heyoka's `taylor_adaptive_batch` on the system sys_, built once: run() propagates x0 in
+    SIMD batches (the last padded with its last orbit) for a day, or over the times of `grid`, into out:
+    the final states (N, 6), or the states at those times (N, len(grid), 6)."""
     import heyoka as hy
 
     b = hy.recommended_simd_size()
     xs = np.concatenate([x0, np.repeat(x0[-1:], (-len(x0)) % b, 0)])
     ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol, **options)
-    out = np.empty_like(xs)
-    if barrier is not None:
-        barrier.wait()
+    states = np.empty((len(xs),) + (() if grid is None else (len(grid),)) + (6,))
+    times = None if grid is None else np.ascontiguousarray(np.repeat(grid[:, None], b, 1))
 
     def run():
         for i in range(0, len(xs), b):
             ta.set_time(np.zeros(b))
             ta.state[:] = xs[i:i + b].T
-            ta.propagate_until(np.full(b, DAY))
-            out[i:i + b] = ta.state.T
-    return out[:len(x0)], best_of(run, repeat)
+            if grid is None:
+                ta.propagate_until(np.full(b, DAY))
+                states[i:i + b] = ta.state.T
+            else:
+                states[i:i + b] = np.transpose(ta.propagate_grid(times)[-1], (2, 0, 1))
+    return run, states[:len(x0)]
 
 
 def _heyoka_part(x0, tol, barrier, queue, i, repeat, cpu=None):
@@ -376,25 +388,8 @@ def dense(step, tol_hy, n=1024):
     """An output at every step of stormer12 (1 mm after a day at `step`) on n LEO orbits, against heyoka's
     `propagate_grid` at tol_hy on the same times, in turn in `ROUNDS` rounds; each one's largest miss over the
     grid against heyoka at tol 1e-15 on 64 of the orbits."""
-    import heyoka as hy
-
     x0 = population(n)
     grid = step * np.arange(int(np.ceil(DAY / step - 1e-9)) + 1)
-    b = hy.recommended_simd_size()
-
-    def heyoka_grid(x, tol):
-        ta = hy.taylor_adaptive_batch(j2_system(), np.ascontiguousarray(x[:b].T), tol=tol)
-        out = np.empty((len(x), len(grid), 6))
-
-        def run():
-            for i in range(0, len(x), b):
-                ta.set_time(np.zeros(b))
-                ta.state[:] = x[i:i + b].T
-                out[i:i + b] = np.transpose(ta.propagate_grid(np.ascontiguousarray(np.repeat(grid[:, None], b, 1)))[-1],
-                                            (2, 0, 1))
-            return out
-        return run
-
     def homa(threads):
         return lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, hj.ForceModel(gravity="J2"), step_s=step,
                                                                 scheme="stormer12", threads=threads))
@@ -403,10 +398,12 @@ def dense(step, tol_hy, n=1024):
         t = time.perf_counter()
         homa(threads)()
         compile_s[threads] = time.perf_counter() - t
-    ref = heyoka_grid(x0[:64], 1e-15)()[:, :, :3]
-    peer = heyoka_grid(x0, tol_hy)
-    miss = {name: np.max(np.abs(states[:64, :, :3] - ref)) * 1e6
-            for name, states in (("homa_jax", np.asarray(homa(1)().states)), ("heyoka", peer()))}
+    run_ref, ref = heyoka_runner(j2_system(), x0[:64], 1e-15, grid)
+    run_ref()
+    peer, peer_states = heyoka_runner(j2_system(), x0, tol_hy, grid)
+    peer()
+    miss = {name: np.max(np.abs(states[:64, :, :3] - ref[:, :, :3])) * 1e6
+            for name, states in (("homa_jax", np.asarray(homa(1)().states)), ("heyoka", peer_states))}
     best = best_in_rounds({"homa_jax stormer12 (both cores)": lambda: (best_of(homa(None), repeat=2), None),
                            "homa_jax stormer12 (1 core)": lambda: (best_of(homa(1), repeat=2), None),
                            f"heyoka propagate_grid, tol {tol_hy:g} (1 process)": lambda: (best_of(peer), None)})
