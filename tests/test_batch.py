@@ -109,6 +109,52 @@ def test_state_transition_matrix_through_the_batch_matches_kepler(scheme):
         np.testing.assert_allclose(np.asarray(jac[i, :, i, :]), np.asarray(stms[i]), rtol=1e-7, atol=1e-9)
 
 
+@pytest.mark.parametrize("scheme", ["rk8", "adams10", "stormer12"])
+def test_reverse_mode_through_the_batch_gives_each_lanes_kepler_gradient(scheme):
+    # jax.grad of a scalar of the whole batch, the lanes in two classes of steps (a GEO lane takes longer
+    # steps): lane i's gradient is w_i . (its state transition matrix), Kepler's, whatever its class
+    x0 = np.concatenate([leo_population(3, seed=6), np.asarray(hj.coe_to_rv([42164.0, 0.001, 0.1, 0, 0, 1], MU))[None]])
+    steps = np.array([30.0, 30.0, 30.0, 240.0])
+    w = np.random.default_rng(2).normal(size=(4, 6))
+
+    def loss(x):
+        final = propagate_batch(x, 3000.0, hj.ForceModel(), step_s=steps, save_every=25, scheme=scheme).states[:, -1]
+        return jnp.sum(w * final)
+
+    grad = np.asarray(jax.jit(jax.grad(loss))(jnp.asarray(x0)))
+    stms = np.asarray(jax.jit(jax.vmap(jax.jacfwd(lambda x: hj.kepler(x, 3000.0, MU))))(jnp.asarray(x0)))
+    np.testing.assert_allclose(grad, np.einsum("ni,nij->nj", w, stms), rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(grad, np.asarray(jax.grad(loss)(jnp.asarray(x0))), rtol=1e-12)  # not jitted
+
+
+def test_reverse_mode_with_respect_to_per_lane_and_shared_coefficients_matches_the_propagator():
+    # d/dB of a scalar of the batch, one ballistic coefficient per lane, against each lane's reverse-mode
+    # derivative through `propagate` (itself checked against central differences above); a coefficient shared
+    # by all lanes gets the sum of theirs; the model's own tables are not differentiable
+    coe = np.array([[6778.0, 0.001, 0.9, 0.3, 0.5, 0.1], [6800.0, 0.002, 0.2, 1.3, 0.5, 2.0],
+                    [6900.0, 0.0, 1.6, 0.0, 0.0, 4.0]])
+    x0 = np.asarray(hj.coe_to_rv(coe, MU))
+    model = hj.ForceModel(drag=hj.Drag(0.01, density="exponential"), epoch="2024-01-01T00:00:00Z")
+    w = np.random.default_rng(3).normal(size=(3, 6))
+
+    def loss(b, m=model):
+        out = propagate_batch(x0, 5400.0, m, step_s=60.0, save_every=90, scheme="adams10",
+                              params={"cd_area_over_mass_m2_kg": b})
+        return jnp.sum(w * out.states[:, -1])
+
+    def lane_final(x, b):
+        return hj.propagate(x, np.array([0.0, 5400.0]), model, params={"cd_area_over_mass_m2_kg": b}, step_s=60.0)[-1]
+
+    b0 = jnp.array([0.005, 0.01, 0.02])
+    jac = np.asarray(jax.jit(jax.vmap(jax.jacrev(lane_final, argnums=1)))(jnp.asarray(x0), b0))  # (3, 6)
+    per_lane = np.asarray(jax.grad(loss)(b0))
+    np.testing.assert_allclose(per_lane, np.sum(w * jac, axis=1), rtol=1e-6)
+    shared, at_shared = float(jax.grad(loss)(0.01)), np.asarray(jax.grad(loss)(jnp.full(3, 0.01)))
+    assert shared == pytest.approx(at_shared.sum(), rel=1e-12)
+    with pytest.raises(ValueError, match="not the model's tables"):
+        jax.grad(lambda m: loss(b0, m))(model)
+
+
 def test_adaptive_propagation_with_an_impact_event_reports_each_lane():
     from homa_jax import propagate_with_events
 

@@ -37,17 +37,23 @@ that batch sizes share a few compiled programs, and a large batch runs as parts 
 of the same program, on one thread per core (`threads=`): the parts depend on the batch size (and the step
 classes) and the machine's cores alone, so the result is the same for any number of threads. Under the
 caller's jit, grad or vmap the batch is one program of the caller's shapes.
+
+Derivatives with respect to states0 and params, in forward and reverse mode (`jax.jacfwd`, `jax.grad`): a lane
+depends on its own inputs alone, so one forward sweep per component of a lane's inputs (6, and one per
+differentiated parameter) gives every lane's Jacobian at once, and a gradient or a tangent of the whole
+batch is a product with those (the stepping loops, whose trip counts are traced, are never run backwards).
 """
 from __future__ import annotations
 
 from fractions import Fraction
-from functools import lru_cache
+from functools import lru_cache, partial
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
+from jax.custom_derivatives import SymbolicZero
 from jaxtyping import ArrayLike, Float
 
 from .._array import f64
@@ -119,7 +125,8 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         save_every: steps between outputs (steps of the longest step_s where steps are per lane).
         min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
         params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
-            coefficient per lane, say); the batch is differentiable with respect to them and to states0.
+            coefficient per lane, say); the batch is differentiable with respect to them and to states0,
+            in forward and reverse mode (not with respect to the model's tables: a ValueError).
         scheme: "rk8" (self-starting, any step), "adams10" (two force evaluations per step, faster at LEO
             accuracies) or "stormer12" (two evaluations per longer step, for accelerations of the position
             alone); mind the multistep schemes' step limits, see the module docstring and BENCHMARKS.md.
@@ -268,16 +275,53 @@ def _failed_starts_by_rk8(out, rk8, model, classes, y0, params, n: int, threads,
 
 
 def _run_classes_traced(run, model, classes, y0, params, n: int) -> BatchResult:
-    """run under the caller's trace: one call per step class, its lanes gathered and scattered back."""
-    if len(classes) == 1:
-        h, substeps, _ = classes[0]
-        return run(y0, params, h, substeps, model)
-    outs = [(lanes, run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
-            for h, substeps, lanes in classes]
-    joined = [jnp.zeros((n,) + outs[0][1][k].shape[1:], outs[0][1][k].dtype) for k in range(1, 4)]
-    for lanes, out in outs:
-        joined = [a.at[lanes].set(b) for a, b in zip(joined, out[1:])]
-    return BatchResult(outs[0][1].t_s, *joined)
+    """run under the caller's trace: one call per step class, its lanes gathered and scattered back;
+    differentiated lane by lane (`_by_lanes`)."""
+    def by_classes(y0, params, model):
+        if len(classes) == 1:
+            h, substeps, _ = classes[0]
+            return run(y0, params, h, substeps, model)
+        outs = [(lanes, run(y0[lanes], {k: v[lanes] for k, v in params.items()}, h, substeps, model))
+                for h, substeps, lanes in classes]
+        joined = [jnp.zeros((n,) + outs[0][1][k].shape[1:], outs[0][1][k].dtype) for k in range(1, 4)]
+        for lanes, out in outs:
+            joined = [a.at[lanes].set(b) for a, b in zip(joined, out[1:])]
+        return BatchResult(outs[0][1].t_s, *joined)
+    return _by_lanes(by_classes, y0, params, model)
+
+
+@partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _by_lanes(fn, y0, params, model) -> BatchResult:
+    """fn(y0, params, model), a batch whose lane i depends on y0[i] and params[k][i] alone, differentiated
+    from each lane's Jacobian (see the module's docstring)."""
+    return fn(y0, params, model)
+
+
+def _by_lanes_jvp(fn, primals, tangents):
+    (y0, params, model), (dy0, dparams, dmodel) = primals, tangents
+    is_zero = lambda t: isinstance(t, SymbolicZero)
+    if not all(map(is_zero, jax.tree_util.tree_leaves(dmodel, is_leaf=is_zero))):
+        raise ValueError("propagate_batch is differentiable with respect to states0 and params, not the "
+                         "model's tables (pass a varying quantity as a traced parameter in params)")
+    zero_params = {k: jnp.zeros_like(v) for k, v in params.items()}
+    basis, along = [], []  # per-lane input directions, and each tangent's component along them (N,)
+    if not is_zero(dy0):
+        basis += [(jnp.zeros_like(y0).at[:, k].set(1.0), zero_params) for k in range(6)]
+        along += [dy0[:, k] for k in range(6)]
+    for k, dv in dparams.items():
+        if not is_zero(dv):
+            basis.append((jnp.zeros_like(y0), {**zero_params, k: jnp.ones_like(params[k])}))
+            along.append(dv)
+    directions = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *basis)
+    out, jac = jax.vmap(lambda d: jax.jvp(lambda y, p: fn(y, p, model), (y0, params), d),
+                        out_axes=(None, 0))(directions)
+    c = jnp.stack(along)
+    per_lane = lambda j: jnp.einsum("dn...,dn->n...", j, c)
+    return out, BatchResult(jnp.zeros_like(out.t_s), per_lane(jac.states),
+                            np.zeros(out.status.shape, jax.dtypes.float0), per_lane(jac.event_t_s))
+
+
+_by_lanes.defjvp(_by_lanes_jvp, symbolic_zeros=True)
 
 
 def _whole_steps(duration_s: float, step_s: float, save_every: int) -> int:
@@ -339,9 +383,10 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     # sliced whole each step, where XLA's fast small matrix product takes it
     by_phase_of = lambda w: jnp.asarray(np.stack([np.asarray(w)[..., (p - 1 - np.arange(back)) % back]
                                                   for p in range(back)]))
-    by_phase = by_phase_of(weights)
-    if stormer:
-        vel_by_phase, vel = by_phase_of(vel), jnp.asarray(vel)
+    with jax.ensure_compile_time_eval():  # constants, not the tracers of a caller's jit that builds this first
+        by_phase = by_phase_of(weights)
+        if stormer:
+            vel_by_phase, vel = by_phase_of(vel), jnp.asarray(vel)
     split = 0 if lanes_last else -1  # the axis of the state's components
 
     def halves(y):  # (position, velocity) of a state
