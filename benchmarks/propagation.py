@@ -7,7 +7,8 @@ order 10 and Stormer-Cowell order 12), on both cores and on one, heyoka's batch 
 day against a tight reference (heyoka at tol 1e-15 on 64 orbits). Also: a batch with pathological
 lanes (near-radial, falling into the Earth) against a clean one, the compiled memory of homa_jax's batch,
 a 20x20 + Sun + Moon model on 1,024 orbits against heyoka's own model of those terms (`full_model`), and
-outputs at every step of stormer12 against heyoka's `propagate_grid` on the same times (`dense`), and
+outputs at every step of stormer12 against heyoka's `propagate_grid` on the same times (`dense`), each orbit's
+state transition matrix and a gradient through the batch against heyoka's variational equations (`gradients`), and
 a mixed LEO/MEO/GEO population, where one step sized for LEO wastes work on the high orbits:
 `propagate_batch` with that step, and with a step per lane (classes of steps), against heyoka (whose
 batch mode steps each lane on its own).
@@ -15,11 +16,11 @@ J2 and mixed tables: every method's best over three rounds in which all of them 
 machine's speed wanders by a third within minutes); then stormer12 and heyoka at the same time, each
 pinned to its own core, in three rounds with the cores swapped between them.
 Run: python benchmarks/propagation.py [N_LARGE] [--table-only | --mixed-only | --full-only | --pathological-only |
---dense-only]
+--dense-only | --gradients-only]
 (default 10000; --table-only stops after the J2 throughput table, --mixed-only runs the mixed population alone,
 --pathological-only the batch with near-radial lanes alone,
 --full-only the 20x20 + Sun + Moon model alone, each scheme at its step for 1 mm, --dense-only the outputs at every
-step alone)
+step alone, --gradients-only the state transition matrices and gradients alone)
 """
 import os
 import sys
@@ -417,8 +418,77 @@ def dense(step, tol_hy, n=1024):
     print(f"homa_jax stormer12 1 core / heyoka 1 process, every step written: {other / one:.2f}")
 
 
+def gradients(step, tol_hy, n=1024):
+    """Derivatives of the final states after a day on n LEO orbits (J2): each orbit's state transition matrix
+    (6x6) and the gradient of a scalar of the whole batch (`jax.grad`), from stormer12 under `jax.jit` (one
+    program, one core), against heyoka's variational equations of order 1 in batch mode (one process) at
+    tol_hy, in turn in `ROUNDS` rounds; each one's largest relative error in those matrices against heyoka at
+    tol 1e-15 on 64 of the orbits."""
+    import heyoka as hy
+    import jax.numpy as jnp
+
+    x0 = population(n)
+    model = hj.ForceModel(gravity="J2")
+    every = int(np.ceil(DAY / step - 1e-9))  # one output, at the end
+
+    def final(x):
+        return hj.propagate_batch(x, DAY, model, step_s=step, save_every=every, scheme="stormer12").states[:, -1]
+
+    basis = jnp.broadcast_to(jnp.eye(6)[:, None, :], (6, n, 6))  # component k of every lane
+    w = np.random.default_rng(0).normal(size=(n, 6))
+    programs = {"propagation": jax.jit(final),
+                "STMs": jax.jit(lambda x: jnp.moveaxis(jax.vmap(lambda t: jax.jvp(final, (x,), (t,))[1])(basis), 0, -1)),
+                "gradient": jax.jit(jax.grad(lambda x: jnp.sum(w * final(x))))}
+    compile_s, outs = {}, {}
+    for name, program in programs.items():
+        t = time.perf_counter()
+        outs[name] = np.asarray(program(x0))
+        compile_s[name] = time.perf_counter() - t
+
+    b = hy.recommended_simd_size()
+    xs = np.concatenate([x0, np.repeat(x0[-1:], (-n) % b, 0)])
+
+    def heyoka_stms(tol, m):
+        ta = hy.taylor_adaptive_batch(hy.var_ode_sys(j2_system(), hy.var_args.vars, order=1),
+                                      np.ascontiguousarray(xs[:b].T), tol=tol)
+        identity = np.repeat(np.eye(6).reshape(36, 1), b, 1)
+        stms = np.empty((-(-m // b) * b, 6, 6))
+
+        def run():
+            for i in range(0, len(stms), b):
+                ta.set_time(np.zeros(b))
+                ta.state[:6], ta.state[6:] = xs[i:i + b].T, identity
+                ta.propagate_until(np.full(b, DAY))
+                stms[i:i + b] = np.transpose(ta.state[6:].reshape(6, 6, b), (2, 0, 1))
+        return run, stms
+    run_ref, ref = heyoka_stms(1e-15, 64)
+    run_ref()
+    peer, peer_stms = heyoka_stms(tol_hy, n)
+    peer()
+    error = lambda a: np.max(np.linalg.norm(a[:64] - ref[:64], axis=(1, 2)) / np.linalg.norm(ref[:64], axis=(1, 2)))
+    timed = {f"homa_jax stormer12, {name} (jit, 1 core)": (lambda p=p: (best_of(lambda: jax.block_until_ready(p(x0)),
+                                                                               repeat=2), None))
+             for name, p in programs.items()}
+    timed[f"heyoka variational equations, tol {tol_hy:g} (1 process)"] = lambda: (best_of(peer), None)
+    best = best_in_rounds(timed)
+    # the gradient is w . (each lane's matrix): the two derivatives of homa_jax agree
+    grad_vs_stms = np.max(np.abs(outs["gradient"] - np.einsum("ni,nij->nj", w, outs["STMs"])))
+    print(f"\nderivatives after one day, {n} LEO orbits, J2, stormer12 {step:g} s: largest relative error of the "
+          f"state transition matrices against heyoka's at 1e-15 (64 orbits): homa_jax {error(outs['STMs']):.2g}, "
+          f"heyoka {error(peer_stms):.2g}; gradient against w . STM: {grad_vs_stms:.2g}\n\n"
+          "| method | orbit-days/s | compile (s) |\n|---|---:|---:|")
+    for label, (t, _) in best.items():
+        c = next((compile_s[k] - t for k in compile_s if f", {k} " in label), None)
+        print(f"| {label} | {n / t:,.0f} | {'' if c is None else f'{max(c, 0.0):.1f}'} |")
+    seconds = {k.split(", ")[1].split(" (")[0]: t for k, (t, _) in best.items()}
+    hy_t = next(t for k, (t, _) in best.items() if k.startswith("heyoka"))
+    print(f"homa_jax STMs / heyoka variational, per core: {hy_t / seconds['STMs']:.2f}; gradient: "
+          f"{hy_t / seconds['gradient']:.2f}; STMs cost {seconds['STMs'] / seconds['propagation']:.1f}x the "
+          f"propagation, the gradient {seconds['gradient'] / seconds['propagation']:.1f}x")
+
+
 def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pathological_only=False,
-         dense_only=False):
+         dense_only=False, gradients_only=False):
     print(f"# {machine()}")
     if full_only:
         return full_model()
@@ -431,6 +501,8 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
     tol_hy = max(t for t in (1e-10, 1e-11, 1e-12, 1e-13) if miss_mm(heyoka_run(ref_x, t)[0], ref) <= 1.0)
     if dense_only:
         return dense(multi["stormer12"], tol_hy)
+    if gradients_only:
+        return gradients(multi["stormer12"], tol_hy)
     step = max(s for s in (60.0, 80.0, 90.0, 100.0) if miss_mm(homa_batch(ref_x, s)[0], ref) <= 1.0)
     if pathological_only:
         return pathological({"rk8": step, **multi})
@@ -478,6 +550,7 @@ def main(n_large=10_000, table_only=False, mixed_only=False, full_only=False, pa
         return
 
     dense(multi["stormer12"], tol_hy)
+    gradients(multi["stormer12"], tol_hy)
     bad = pathological({"rk8": step, **multi})
     t = time.perf_counter()
     diffrax_vmap(population(64), tol_dx)
@@ -506,4 +579,4 @@ if __name__ == "__main__":
     numbers = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
     main(*numbers[:1], table_only="--table-only" in sys.argv, mixed_only="--mixed-only" in sys.argv,
          full_only="--full-only" in sys.argv, pathological_only="--pathological-only" in sys.argv,
-         dense_only="--dense-only" in sys.argv)
+         dense_only="--dense-only" in sys.argv, gradients_only="--gradients-only" in sys.argv)
