@@ -50,6 +50,7 @@ nav:
       - 07 Rendezvous, HOMA Table 1: examples/07_rendezvous_table1.md
       - 08 Drag sensitivity: examples/08_drag_sensitivity.md
       - 09 Rendezvous in J2: examples/09_rendezvous_perturbed.md
+      - 10 Covariance of a population: examples/10_population_covariance.md
   - API reference:
       - Elements, anomalies, bodies: api/elements.md
       - Time and frames: api/time_frames.md

@@ -7,7 +7,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 # the rendezvous examples run the optimiser for minutes: 07 and 09 run in their quick modes in
 # test_rendezvous_table1, where they share the compiled search
-SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("0[1-68]_*.py"))
+SCRIPTS = sorted(p.name for p in (ROOT / "examples").glob("[01][0-9]_*.py") if p.name[:2] not in ("07", "09"))
 
 
 @pytest.mark.parametrize("script", SCRIPTS)
