@@ -386,7 +386,7 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
     with jax.ensure_compile_time_eval():  # constants, not the tracers of a caller's jit that builds this first
         by_phase = by_phase_of(weights)
         if stormer:
-            vel_by_phase = by_phase_of(vel)
+            vel_by_phase, vel = by_phase_of(vel), jnp.asarray(vel)
     split = 0 if lanes_last else -1  # the axis of the state's components
 
     def halves(y):  # (position, velocity) of a state
@@ -412,90 +412,80 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         return lax.dynamic_index_in_dim(by_phase, slot, 0, keepdims=False)  # where slot = i mod K
 
     def state(y, history, h, i):
-        """The state [r, v] (the outputs' layout) after step i: y itself, or for Stormer, from y = (r, r - r(t - h))
-        and the ring of back values."""
-        if not stormer:
-            return y
-        (r, d), ring = y, history
-        sums = jnp.tensordot(lax.dynamic_index_in_dim(vel_by_phase, jnp.mod(i, back), 0, keepdims=False), ring, axes=1)
-        return jnp.concatenate([r, d / h + h * sums], axis=split)
+        """Stormer: the state [r, v] at y = (r, r - r(t - h)) after step i, each lane's velocity from the ring
+        as it was after the lane's last step; the initial velocity of a lane that never stepped. Lanes still
+        flying share one row of weights; a lane that stopped takes its own, computed only when there is one."""
+        (r, d), (ring, steps, v0) = y, history
+        flying = jnp.tensordot(lax.dynamic_index_in_dim(vel_by_phase, jnp.mod(i, back), 0, keepdims=False), ring,
+                               axes=1)
 
-    def advance(i, y, history, f, a, h):
-        """(y, history) after step i of every lane, from t = i h: no lane held back (a stopped lane's own values
-        go on as they will; its outputs are kept apart). The history is a ring (K, ...) that step i writes at
-        slot i mod K, so nothing is shifted or copied: f for Adams, a for Stormer."""
-        t = i * h
-        if not (adams or stormer):
-            return rk8(f, t, y, h), history
-        slot = jnp.mod(i, back)
-        sums = jnp.tensordot(phase_weights(slot), history, axes=1)  # both sums in one pass over the ring
-        if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
-            y_new = y + h * (c0 * f(t + h, y + h * sums[0]) + sums[1])
-            return y_new, lax.dynamic_update_index_in_dim(history, f(t + h, y_new), slot, 0)
-        # PECE on the second difference of r: predict (Stormer), evaluate, correct (Cowell), evaluate
-        r, d = y
-        d_new = d + h * h * (c0 * a(t + h, r + (d + h * h * sums[0])) + sums[1])
-        return (r + d_new, d_new), lax.dynamic_update_index_in_dim(history, a(t + h, r + d_new), slot, 0)
-
-    def stops(y_new, status):
-        """(hit, blown, squared radius) per lane after a step to y_new: lanes still flying that went below r_min
-        or stopped being finite (sums of squares, not norms: no square root per lane and step)."""
-        r2 = squared_norm(position(y_new))
-        finite = jnp.isfinite(r2)
-        if not stormer:  # Stormer's r finite makes d finite
-            finite &= jnp.isfinite(squared_norm(halves(y_new)[1]))
-        active = status == OK
-        return active & finite & (r2 < r_min * r_min), active & ~finite, r2
+        def with_stopped():
+            w = vel[jnp.mod(steps[None, :] - 1 - jnp.arange(back)[:, None], back)]  # (K, N): slot -> weight
+            own = jnp.sum(ring * (w[:, None, :] if lanes_last else w[:, :, None]), axis=0)
+            return jnp.where(lane(steps == i), flying, own)
+        sums = lax.cond(jnp.all((steps == i) | (steps == 0)), lambda: flying, with_stopped)
+        return jnp.concatenate([r, jnp.where(lane(steps == 0), v0, d / h + h * sums)], axis=split)
 
     def step(carry, f, a, h):
-        """One step with its events; carry = (i, y, status, event_t, history, r2_hit: the squared radius below
-        r_min of lanes that hit, frozen: each stopped lane's last state before its event, outputs' layout)."""
-        i, y, status, event_t, history, r2_hit, frozen = carry
-        y_new, history_new = advance(i, y, history, f, a, h)
-        hit, blown, r2 = stops(y_new, status)
-        stopping = hit | blown
-        frozen = lax.cond(jnp.any(stopping), lambda: jnp.where(lane(stopping), state(y, history, h, i), frozen),
-                          lambda: frozen)
-        event_t = jnp.where(stopping, i * h, event_t)  # the step's start; `impact_time` adds the fraction
-        r2_hit = jnp.where(hit, r2, r2_hit)
+        """One step of the whole population, from t = i h; carry = (i, y, status, event_t, history, r2_hit: the
+        squared radius below r_min of lanes that hit). The history is a ring (K, ...) that step i writes at
+        slot i mod K, so nothing is shifted or copied: f for Adams; for Stormer, a with each lane's count of
+        steps (a lane that stops leaves its slots as they were) and the initial velocities."""
+        i, y, status, event_t, history, r2_hit = carry
+        t = i * h
+        slot = jnp.mod(i, back)
+        if adams:  # PECE: predict (Bashforth), evaluate, correct (Moulton), evaluate
+            sums = jnp.tensordot(phase_weights(slot), history, axes=1)  # both sums in one pass over the ring
+            y_new = y + h * (c0 * f(t + h, y + h * sums[0]) + sums[1])
+        elif stormer:  # PECE on the second difference of r: predict (Stormer), evaluate, correct (Cowell), evaluate
+            (r, d), (ring, steps, v0) = y, history
+            sums = jnp.tensordot(phase_weights(slot), ring, axes=1)
+            d_new = d + h * h * (c0 * a(t + h, r + (d + h * h * sums[0])) + sums[1])
+            y_new = (r + d_new, d_new)
+        else:
+            y_new = rk8(f, t, y, h)
+        # sums of squares, not norms: no square root per lane and step (Stormer's r finite makes d finite)
+        r2_new = squared_norm(position(y_new))
+        finite = jnp.isfinite(r2_new)
+        if not stormer:
+            finite &= jnp.isfinite(squared_norm(halves(y_new)[1]))
+        active = status == OK
+        hit = active & finite & (r2_new < r_min * r_min)
+        blown = active & ~finite
+        event_t = jnp.where(hit | blown, t, event_t)  # the step's start; `impact_time` adds the fraction
+        r2_hit = jnp.where(hit, r2_new, r2_hit)
         status = jnp.where(hit, IMPACT, jnp.where(blown, NON_FINITE, status))
-        return i + 1, y_new, status, event_t, history_new, r2_hit, frozen
+        on = status == OK
+        if adams:
+            history = lax.dynamic_update_index_in_dim(history, f(t + h, y_new), slot, 0)
+        elif stormer:
+            kept = lax.dynamic_index_in_dim(ring, slot, 0, keepdims=False)  # a lane that stops keeps its slot
+            a_new = jnp.where(lane(on), a(t + h, y_new[0]), kept)
+            history = (lax.dynamic_update_index_in_dim(ring, a_new, slot, 0), jnp.where(on, i + 1, steps), v0)
+        y = jax.tree_util.tree_map(lambda new, old: jnp.where(lane(on), new, old), y_new, y)
+        return i + 1, y, status, event_t, history, r2_hit
 
-    def impact_time(frozen, status, event_t, r2_hit, h):
+    def impact_time(y, status, event_t, r2_hit, h):
         """The event time of lanes that hit while stepping: from the start of their last step (event_t), the
         fraction of it linear in radius between the frozen state above r_min and the state below it."""
         stepped = (status == IMPACT) & (r2_hit >= 0.0)
-        r_old, r_new = radius(frozen), jnp.sqrt(jnp.where(stepped, r2_hit, 1.0))
+        r_old, r_new = radius(y), jnp.sqrt(jnp.where(stepped, r2_hit, 1.0))
         frac = jnp.clip((r_old - r_min) / jnp.where(r_old > r_new, r_old - r_new, 1.0), 0.0, 1.0)
         return jnp.where(stepped, event_t + frac * h, event_t)
 
     def chunk(carry, f, a, h, substeps):
-        """`substeps` steps, or fewer once no lane flies on: a part whose lanes have all stopped costs no more;
-        then the output, each stopped lane's frozen state. The multistep schemes go in blocks of 16 steps
-        without events, checked once a block; where a lane stopped in it, the block is stepped again with its
-        events (the same states). RK8, whose step is long, takes its events at each step."""
+        # `substeps` steps, or fewer once no lane flies on: a part whose lanes have all stopped costs no more.
+        # The multistep schemes check in blocks of 16 steps (free); RK8 each step (nested loops halve its speed)
         end = carry[0] + substeps
         flying = lambda c: (c[0] < end) & jnp.any(c[2] == OK)
         if adams or stormer:
             def block(c):
                 stop = jnp.minimum(c[0] + 16, end)
-                i, y, status, event_t, history, r2_hit, frozen = c
-
-                def plain(s):
-                    i, y, history, stopped = s
-                    y, history = advance(i, y, history, f, a, h)
-                    hit, blown, _ = stops(y, status)
-                    return i + 1, y, history, stopped | hit | blown
-                i, y, history, stopped = lax.while_loop(lambda s: s[0] < stop, plain,
-                                                        (i, y, history, jnp.zeros_like(status, dtype=bool)))
-                return lax.cond(jnp.any(stopped),
-                                lambda: lax.while_loop(lambda c: c[0] < stop, lambda c: step(c, f, a, h), c),
-                                lambda: (i, y, status, event_t, history, r2_hit, frozen))
+                return lax.while_loop(lambda c: c[0] < stop, lambda c: step(c, f, a, h), c)
         else:
             block = lambda c: step(c, f, a, h)
         carry = lax.while_loop(flying, block, carry)
-        i, y, status, _, history, _, frozen = carry
-        return carry, jnp.where(lane(status != OK), frozen, state(y, history, h, i))
+        return carry, (state(carry[1], carry[4], h, carry[0]) if stormer else carry[1])
 
     def start(y, f, status, h):
         """(history, y, status) for step 0: the back values f(t_0), f(t_-1), ... (Adams) or a(t_0), a(t_-1),
@@ -513,12 +503,13 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         f0 = f(0.0, y)
         carry, (rest, r_back) = lax.scan(back_step, (y, f0, jnp.zeros_like(status, dtype=bool)), jnp.arange(1, back))
         history = [f0] + list(rest)
+        r_back = r_back[0]
         status = jnp.where(carry[2] & (status == OK), NON_FINITE, status)
         # ring order for step i = 0: f(t_-j) in slot -1 - j mod K
         if adams:
             return jnp.stack(history[::-1]), y, status
-        r = halves(y)[0]
-        return jnp.stack([halves(fj)[1] for fj in history[::-1]]), (r, r - r_back[0]), status
+        (r, v), ring = halves(y), jnp.stack([halves(fj)[1] for fj in history[::-1]])
+        return (ring, jnp.zeros_like(status), v), (r, r - r_back), status
 
     def run(y0, params, h, substeps, model):
         f = fast if lanes_last else (lambda t, y: model.vector_field(t, y, params))
@@ -528,7 +519,7 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
         status0 = jnp.where(radius(x0) < r_min, IMPACT, OK).astype(jnp.int32)
         history, y, status0 = start(x0, f, status0, h)
         event_t0 = jnp.where(status0 != OK, 0.0, jnp.inf)
-        carry0 = (jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0), x0)
+        carry0 = (jnp.asarray(0), y, status0, event_t0, history, jnp.full_like(event_t0, -1.0))
         lanes_first = lambda x: x.T if lanes_last else x  # (N, 6)
         if adams or stormer:  # each output written in place into one array of the final layout
 
@@ -537,15 +528,15 @@ def _compiled(structure, n_out, r_min, scheme, wide=False):
                 c, x = chunk(c, f, a, h, substeps)
                 return c, lax.dynamic_update_slice_in_dim(states, lanes_first(x)[:, None], k + 1, axis=1)
             states0 = jnp.zeros((y0.shape[0], n_out + 1, 6), y0.dtype).at[:, 0].set(lanes_first(x0))
-            (_, _, status, event_t, _, r2_hit, frozen), states = lax.fori_loop(0, n_out, output, (carry0, states0))
+            (_, y, status, event_t, _, r2_hit), states = lax.fori_loop(0, n_out, output, (carry0, states0))
         else:  # stacked: with that array in its loop, XLA places RK8's stages where they run at half the speed
 
             def output(c, _):
                 c, x = chunk(c, f, a, h, substeps)
                 return c, lanes_first(x)
-            (_, _, status, event_t, _, r2_hit, frozen), ys = lax.scan(output, carry0, None, length=n_out)
+            (_, y, status, event_t, _, r2_hit), ys = lax.scan(output, carry0, None, length=n_out)
             states = jnp.swapaxes(jnp.concatenate([lanes_first(x0)[None], ys], axis=0), 0, 1)  # (N, K, 6)
-        event_t = impact_time(frozen, status, event_t, r2_hit, h)
+        event_t = impact_time(y, status, event_t, r2_hit, h)
         return BatchResult(h * substeps * jnp.arange(n_out + 1), states, status, event_t)
 
     return jax.jit(run, compiler_options=wide_vector_options() if wide else None)
