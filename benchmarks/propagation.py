@@ -436,8 +436,8 @@ def gradients(step, tol_hy, n=1024):
 
     basis = jnp.broadcast_to(jnp.eye(6)[:, None, :], (6, n, 6))  # component k of every lane
     w = np.random.default_rng(0).normal(size=(n, 6))
-    programs = {"propagation": jax.jit(final),
-                "STMs": jax.jit(lambda x: jnp.moveaxis(jax.vmap(lambda t: jax.jvp(final, (x,), (t,))[1])(basis), 0, -1)),
+    stms = lambda x: jnp.moveaxis(jax.vmap(lambda t: jax.jvp(final, (x,), (t,))[1])(basis), 0, -1)  # (n, 6, 6)
+    programs = {"propagation": jax.jit(final), "STMs": jax.jit(stms),
                 "gradient": jax.jit(jax.grad(lambda x: jnp.sum(w * final(x))))}
     compile_s, outs = {}, {}
     for name, program in programs.items():
@@ -466,24 +466,24 @@ def gradients(step, tol_hy, n=1024):
     peer, peer_stms = heyoka_stms(tol_hy, n)
     peer()
     error = lambda a: np.max(np.linalg.norm(a[:64] - ref[:64], axis=(1, 2)) / np.linalg.norm(ref[:64], axis=(1, 2)))
-    timed = {f"homa_jax stormer12, {name} (jit, 1 core)": (lambda p=p: (best_of(lambda: jax.block_until_ready(p(x0)),
-                                                                               repeat=2), None))
+    labels = {name: f"homa_jax stormer12, {name} (jit, 1 core)" for name in programs}
+    peer_label = f"heyoka variational equations, tol {tol_hy:g} (1 process)"
+    timed = {labels[name]: (lambda p=p: (best_of(lambda: jax.block_until_ready(p(x0)), repeat=2), None))
              for name, p in programs.items()}
-    timed[f"heyoka variational equations, tol {tol_hy:g} (1 process)"] = lambda: (best_of(peer), None)
+    timed[peer_label] = lambda: (best_of(peer), None)
     best = best_in_rounds(timed)
+    seconds, peer_s = {name: best[label][0] for name, label in labels.items()}, best[peer_label][0]
     # the gradient is w . (each lane's matrix): the two derivatives of homa_jax agree
     grad_vs_stms = np.max(np.abs(outs["gradient"] - np.einsum("ni,nij->nj", w, outs["STMs"])))
     print(f"\nderivatives after one day, {n} LEO orbits, J2, stormer12 {step:g} s: largest relative error of the "
           f"state transition matrices against heyoka's at 1e-15 (64 orbits): homa_jax {error(outs['STMs']):.2g}, "
           f"heyoka {error(peer_stms):.2g}; gradient against w . STM: {grad_vs_stms:.2g}\n\n"
           "| method | orbit-days/s | compile (s) |\n|---|---:|---:|")
-    for label, (t, _) in best.items():
-        c = next((compile_s[k] - t for k in compile_s if f", {k} " in label), None)
-        print(f"| {label} | {n / t:,.0f} | {'' if c is None else f'{max(c, 0.0):.1f}'} |")
-    seconds = {k.split(", ")[1].split(" (")[0]: t for k, (t, _) in best.items()}
-    hy_t = next(t for k, (t, _) in best.items() if k.startswith("heyoka"))
-    print(f"homa_jax STMs / heyoka variational, per core: {hy_t / seconds['STMs']:.2f}; gradient: "
-          f"{hy_t / seconds['gradient']:.2f}; STMs cost {seconds['STMs'] / seconds['propagation']:.1f}x the "
+    for name, label in labels.items():
+        print(f"| {label} | {n / seconds[name]:,.0f} | {max(compile_s[name] - seconds[name], 0.0):.1f} |")
+    print(f"| {peer_label} | {n / peer_s:,.0f} | |")
+    print(f"homa_jax STMs / heyoka variational, per core: {peer_s / seconds['STMs']:.2f}; gradient: "
+          f"{peer_s / seconds['gradient']:.2f}; STMs cost {seconds['STMs'] / seconds['propagation']:.1f}x the "
           f"propagation, the gradient {seconds['gradient'] / seconds['propagation']:.1f}x")
 
 
