@@ -130,15 +130,15 @@ def test_reverse_mode_through_the_batch_gives_each_lanes_kepler_gradient(scheme)
 def test_reverse_mode_with_respect_to_per_lane_and_shared_coefficients_matches_the_propagator():
     # d/dB of a scalar of the batch, one ballistic coefficient per lane, against each lane's reverse-mode
     # derivative through `propagate` (itself checked against central differences above); a coefficient shared
-    # by all lanes gets the sum of theirs; the model's own tables are not differentiable
+    # by all lanes gets the sum of theirs
     coe = np.array([[6778.0, 0.001, 0.9, 0.3, 0.5, 0.1], [6800.0, 0.002, 0.2, 1.3, 0.5, 2.0],
                     [6900.0, 0.0, 1.6, 0.0, 0.0, 4.0]])
     x0 = np.asarray(hj.coe_to_rv(coe, MU))
     model = hj.ForceModel(drag=hj.Drag(0.01, density="exponential"), epoch="2024-01-01T00:00:00Z")
     w = np.random.default_rng(3).normal(size=(3, 6))
 
-    def loss(b, m=model):
-        out = propagate_batch(x0, 5400.0, m, step_s=60.0, save_every=90, scheme="adams10",
+    def loss(b):
+        out = propagate_batch(x0, 5400.0, model, step_s=60.0, save_every=90, scheme="adams10",
                               params={"cd_area_over_mass_m2_kg": b})
         return jnp.sum(w * out.states[:, -1])
 
@@ -151,8 +151,27 @@ def test_reverse_mode_with_respect_to_per_lane_and_shared_coefficients_matches_t
     np.testing.assert_allclose(per_lane, np.sum(w * jac, axis=1), rtol=1e-6)
     shared, at_shared = float(jax.grad(loss)(0.01)), np.asarray(jax.grad(loss)(jnp.full(3, 0.01)))
     assert shared == pytest.approx(at_shared.sum(), rel=1e-12)
-    with pytest.raises(ValueError, match="not the model's tables"):
-        jax.grad(lambda m: loss(b0, m))(model)
+
+
+def test_forward_mode_with_respect_to_the_models_tables_matches_differences():
+    # a model's tables are arguments too: d(final state)/d(C20) of a (2, 0) field by jax.jvp, against
+    # central differences of batches run from Python with that coefficient moved
+    x0 = leo_population(2, seed=8)
+    model = hj.ForceModel(gravity=(2, 0), table_span_days=(-0.1, 0.2))
+    leaves, tree = jax.tree_util.tree_flatten(model)
+    c = leaves[0]  # the field's C coefficients (3, 1)
+    bump = np.zeros_like(c)
+    bump[2, 0] = 1.0
+
+    def final(c_new, scheme):
+        m = jax.tree_util.tree_unflatten(tree, [c_new, *leaves[1:]])
+        return propagate_batch(x0, 3000.0, m, step_s=30.0, save_every=100, scheme=scheme).states[:, -1]
+
+    h = 1e-6 * abs(c[2, 0])
+    for scheme in ("rk8", "adams10"):
+        tangent = np.asarray(jax.jvp(lambda c_: final(c_, scheme), (c,), (bump,))[1])
+        fd = (np.asarray(final(c + h * bump, scheme)) - np.asarray(final(c - h * bump, scheme))) / (2 * h)
+        np.testing.assert_allclose(tangent, fd, rtol=1e-6, atol=1e-6 * np.abs(fd).max())
 
 
 def test_adaptive_propagation_with_an_impact_event_reports_each_lane():

@@ -42,6 +42,7 @@ Derivatives with respect to states0 and params, in forward and reverse mode (`ja
 depends on its own inputs alone, so one forward sweep per component of a lane's inputs (6, and one per
 differentiated parameter) gives every lane's Jacobian at once, and a gradient or a tangent of the whole
 batch is a product with those (the stepping loops, whose trip counts are traced, are never run backwards).
+The model's tables (a field's coefficients, say), shared by every lane, take forward mode only.
 """
 from __future__ import annotations
 
@@ -126,7 +127,7 @@ def propagate_batch(states0: Float[ArrayLike, "N 6"], duration_s: float, model: 
         min_radius_km: radius below which a lane stops with status IMPACT (default: the body's radius).
         params: traced surface parameters as in `hj.propagate`, a scalar or (N,) each (one ballistic
             coefficient per lane, say); the batch is differentiable with respect to them and to states0,
-            in forward and reverse mode (not with respect to the model's tables: a ValueError).
+            in forward and reverse mode (with respect to the model's tables, forward mode only).
         scheme: "rk8" (self-starting, any step), "adams10" (two force evaluations per step, faster at LEO
             accuracies) or "stormer12" (two evaluations per longer step, for accelerations of the position
             alone); mind the multistep schemes' step limits, see the module docstring and BENCHMARKS.md.
@@ -300,9 +301,13 @@ def _by_lanes(fn, y0, params, model) -> BatchResult:
 def _by_lanes_jvp(fn, primals, tangents):
     (y0, params, model), (dy0, dparams, dmodel) = primals, tangents
     is_zero = lambda t: isinstance(t, SymbolicZero)
+    along_model = None
     if not all(map(is_zero, jax.tree_util.tree_leaves(dmodel, is_leaf=is_zero))):
-        raise ValueError("propagate_batch is differentiable with respect to states0 and params, not the "
-                         "model's tables (pass a varying quantity as a traced parameter in params)")
+        # the model's tables are shared by every lane: their tangent goes through the loops as it is (forward
+        # mode only; reverse mode with respect to them stops at the loops)
+        dmodel = jax.tree_util.tree_map(lambda t, m: jnp.zeros_like(m) if is_zero(t) else t, dmodel, model,
+                                        is_leaf=is_zero)
+        _, along_model = jax.jvp(lambda m: fn(y0, params, m), (model,), (dmodel,))
     zero_params = {k: jnp.zeros_like(v) for k, v in params.items()}
     basis, along = [], []  # per-lane input directions, and each tangent's component along them (N,)
     if not is_zero(dy0):
@@ -312,13 +317,19 @@ def _by_lanes_jvp(fn, primals, tangents):
         if not is_zero(dv):
             basis.append((jnp.zeros_like(y0), {**zero_params, k: jnp.ones_like(params[k])}))
             along.append(dv)
-    directions = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *basis)
-    out, jac = jax.vmap(lambda d: jax.jvp(lambda y, p: fn(y, p, model), (y0, params), d),
-                        out_axes=(None, 0))(directions)
-    c = jnp.stack(along)
-    per_lane = lambda j: jnp.einsum("dn...,dn->n...", j, c)
-    return out, BatchResult(jnp.zeros_like(out.t_s), per_lane(jac.states),
-                            np.zeros(out.status.shape, jax.dtypes.float0), per_lane(jac.event_t_s))
+    if basis:
+        directions = jax.tree_util.tree_map(lambda *a: jnp.stack(a), *basis)
+        out, jac = jax.vmap(lambda d: jax.jvp(lambda y, p: fn(y, p, model), (y0, params), d),
+                            out_axes=(None, 0))(directions)
+        c = jnp.stack(along)
+        states_t, event_t = (jnp.einsum("dn...,dn->n...", j, c) for j in (jac.states, jac.event_t_s))
+    else:
+        out = fn(y0, params, model)
+        states_t, event_t = jnp.zeros_like(out.states), jnp.zeros_like(out.event_t_s)
+    if along_model is not None:
+        states_t, event_t = states_t + along_model.states, event_t + along_model.event_t_s
+    return out, BatchResult(jnp.zeros_like(out.t_s), states_t, np.zeros(out.status.shape, jax.dtypes.float0),
+                            event_t)
 
 
 _by_lanes.defjvp(_by_lanes_jvp, symbolic_zeros=True)
