@@ -301,13 +301,13 @@ def _by_lanes(fn, y0, params, model) -> BatchResult:
 def _by_lanes_jvp(fn, primals, tangents):
     (y0, params, model), (dy0, dparams, dmodel) = primals, tangents
     is_zero = lambda t: isinstance(t, SymbolicZero)
-    along_model = None
+    along_model = None  # JAX asks for this rule only where some tangent is not zero
     if not all(map(is_zero, jax.tree_util.tree_leaves(dmodel, is_leaf=is_zero))):
         # the model's tables are shared by every lane: their tangent goes through the loops as it is (forward
         # mode only; reverse mode with respect to them stops at the loops)
         dmodel = jax.tree_util.tree_map(lambda t, m: jnp.zeros_like(m) if is_zero(t) else t, dmodel, model,
                                         is_leaf=is_zero)
-        _, along_model = jax.jvp(lambda m: fn(y0, params, m), (model,), (dmodel,))
+        out, along_model = jax.jvp(lambda m: fn(y0, params, m), (model,), (dmodel,))
     zero_params = {k: jnp.zeros_like(v) for k, v in params.items()}
     basis, along = [], []  # per-lane input directions, and each tangent's component along them (N,)
     if not is_zero(dy0):
@@ -323,8 +323,7 @@ def _by_lanes_jvp(fn, primals, tangents):
                             out_axes=(None, 0))(directions)
         c = jnp.stack(along)
         states_t, event_t = (jnp.einsum("dn...,dn->n...", j, c) for j in (jac.states, jac.event_t_s))
-    else:
-        out = fn(y0, params, model)
+    else:  # the model's tangent alone
         states_t, event_t = jnp.zeros_like(out.states), jnp.zeros_like(out.event_t_s)
     if along_model is not None:
         states_t, event_t = states_t + along_model.states, event_t + along_model.event_t_s
