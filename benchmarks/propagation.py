@@ -115,24 +115,30 @@ def heyoka_batches(sys_, x0, tol, barrier=None, repeat=1, **options):
 def heyoka_runner(sys_, x0, tol, grid=None, **options):
     """(run, out) for heyoka's `taylor_adaptive_batch` on the system sys_, built once: run() propagates x0 in
     SIMD batches (the last padded with its last orbit) for a day, or over the times of `grid`, into out:
-    the final states (N, 6), or the states at those times (N, len(grid), 6)."""
+    the final states (N, 6), or the states at those times (N, len(grid), 6). For variational equations of
+    order 1 (`hy.var_ode_sys`), each orbit's sensitivities start at the identity, and out holds the state
+    transition matrices after a day (N, 6, 6)."""
     import heyoka as hy
 
     b = hy.recommended_simd_size()
     xs = np.concatenate([x0, np.repeat(x0[-1:], (-len(x0)) % b, 0)])
     ta = hy.taylor_adaptive_batch(sys_, np.ascontiguousarray(xs[:b].T), tol=tol, **options)
-    states = np.empty((len(xs),) + (() if grid is None else (len(grid),)) + (6,))
+    variational = ta.state.shape[0] > 6
+    identity = np.repeat(np.eye(6).reshape(36, 1), b, 1)
+    states = np.empty((len(xs),) + (() if grid is None else (len(grid),)) + ((6, 6) if variational else (6,)))
     times = None if grid is None else np.ascontiguousarray(np.repeat(grid[:, None], b, 1))
 
     def run():
         for i in range(0, len(xs), b):
             ta.set_time(np.zeros(b))
-            ta.state[:] = xs[i:i + b].T
-            if grid is None:
-                ta.propagate_until(np.full(b, DAY))
-                states[i:i + b] = ta.state.T
-            else:
+            ta.state[:6] = xs[i:i + b].T
+            if variational:
+                ta.state[6:] = identity
+            if grid is not None:
                 states[i:i + b] = np.transpose(ta.propagate_grid(times)[-1], (2, 0, 1))
+                continue
+            ta.propagate_until(np.full(b, DAY))
+            states[i:i + b] = np.transpose(ta.state[6:].reshape(6, 6, b), (2, 0, 1)) if variational else ta.state.T
     return run, states[:len(x0)]
 
 
@@ -445,25 +451,10 @@ def gradients(step, tol_hy, n=1024):
         outs[name] = np.asarray(program(x0))
         compile_s[name] = time.perf_counter() - t
 
-    b = hy.recommended_simd_size()
-    xs = np.concatenate([x0, np.repeat(x0[-1:], (-n) % b, 0)])
-
-    def heyoka_stms(tol, m):
-        ta = hy.taylor_adaptive_batch(hy.var_ode_sys(j2_system(), hy.var_args.vars, order=1),
-                                      np.ascontiguousarray(xs[:b].T), tol=tol)
-        identity = np.repeat(np.eye(6).reshape(36, 1), b, 1)
-        stms = np.empty((-(-m // b) * b, 6, 6))
-
-        def run():
-            for i in range(0, len(stms), b):
-                ta.set_time(np.zeros(b))
-                ta.state[:6], ta.state[6:] = xs[i:i + b].T, identity
-                ta.propagate_until(np.full(b, DAY))
-                stms[i:i + b] = np.transpose(ta.state[6:].reshape(6, 6, b), (2, 0, 1))
-        return run, stms
-    run_ref, ref = heyoka_stms(1e-15, 64)
+    variational = hy.var_ode_sys(j2_system(), hy.var_args.vars, order=1)
+    run_ref, ref = heyoka_runner(variational, x0[:64], 1e-15)
     run_ref()
-    peer, peer_stms = heyoka_stms(tol_hy, n)
+    peer, peer_stms = heyoka_runner(variational, x0, tol_hy)
     peer()
     error = lambda a: np.max(np.linalg.norm(a[:64] - ref[:64], axis=(1, 2)) / np.linalg.norm(ref[:64], axis=(1, 2)))
     labels = {name: f"homa_jax stormer12, {name} (jit, 1 core)" for name in programs}
