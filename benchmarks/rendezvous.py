@@ -5,8 +5,10 @@ Run: python benchmarks/rendezvous.py [--vs-pygmo S]   or   python benchmarks/ren
 the first seed compiles, with no persistent cache), then pygmo's SADE (pop 60) on the same decision vector
 and penalised fitness written with pykep's `propagate_lagrangian` and `lambert_problem` (radius >= r_min
 along every arc, as homa_jax's), in a subprocess (pykep can abort at exit): once for the wall time of
-homa_jax's first run, compilation included, and homa_jax once more at pygmo's evaluation count. Prints
-best / median / worst total delta-v and feasibility, and how much sooner homa_jax reached pygmo's best.
+homa_jax's first run, compilation included, and homa_jax once more at pygmo's evaluation count; then pygmo
+at the evaluation count of homa_jax's default run (the seeds side by side, each timed by its CPU time: about
+25 min of one core each). Prints best / median / worst total delta-v and feasibility, and how much sooner
+homa_jax reached pygmo's best, also per core (homa_jax's wall times the cores it used, pygmo one core).
 --seeds N: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed quality).
 Rough estimates for this transfer: 4.8-5.2 km/s.
 """
@@ -16,14 +18,17 @@ import json
 import os
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def pygmo_child(seconds: float, seed: int):
-    """SADE (pop 60) on the same problem, fitness in NumPy with pykep, for `seconds` of wall time."""
+def pygmo_child(budget: str, amount: float, seed: int):
+    """SADE (pop 60) on the same problem, fitness in NumPy with pykep, for `amount` seconds of wall time
+    (budget "wall") or `amount` fitness evaluations (budget "evaluations"; its times are then the process's
+    CPU time, one core's work however many processes share the cores)."""
     import pygmo as pg
     import pykep as pk
 
@@ -104,17 +109,18 @@ def pygmo_child(seconds: float, seed: int):
         def get_bounds(self):
             return (lo.tolist(), hi.tolist())
 
-    t0 = time.perf_counter()
+    clock = time.perf_counter if budget == "wall" else time.process_time
+    t0 = clock()
     pop = pg.population(pg.problem(Udp()), size=60, seed=seed)
     algo = pg.algorithm(pg.sade(gen=10, seed=seed))
     evals, history = 60, []
-    while time.perf_counter() - t0 < seconds:
+    while (clock() - t0 if budget == "wall" else evals) < amount:
         pop = algo.evolve(pop)
         evals += 10 * 60
-        history.append((time.perf_counter() - t0, float(pop.champion_f[0])))
+        history.append((clock() - t0, float(pop.champion_f[0])))
     total, excess, short = parts(np.asarray(pop.champion_x))
     print(json.dumps({"best": float(pop.champion_f[0]), "total_dv": total, "feasible": bool(excess == 0 and short == 0),
-                      "evals": evals, "seconds": time.perf_counter() - t0, "history": history}))
+                      "evals": evals, "seconds": clock() - t0, "history": history}))
 
 
 def evaluation_rates(problem, population):
@@ -164,6 +170,22 @@ def reached_after(history, value):
     return next((t for *_, best, t in history if best <= value + 1e-12), None)
 
 
+def homa_reached(row, value):
+    """Seconds until homa_jax's run reached `value`: its first progress report at or below it, else its whole
+    wall time where only the final refinement got there, else None."""
+    t = reached_after(row["homa"].history, value)
+    return t if t is not None or row["homa"].total_dv > value + 1e-12 else row["wall"]
+
+
+def sooner_cells(homa_s, pygmo_s) -> str:
+    """Table cells: both times, pygmo's over homa_jax's, and that per core (homa_jax ran on all of them)."""
+    from homa_jax.compiled import cores
+
+    if homa_s is None or pygmo_s is None:
+        return f"{'-' if homa_s is None else f'{homa_s:.1f}'} | {'-' if pygmo_s is None else f'{pygmo_s:.1f}'} | - | -"
+    return f"{homa_s:.1f} | {pygmo_s:.1f} | {pygmo_s / homa_s:.1f}x | {pygmo_s / (homa_s * cores()):.1f}x"
+
+
 def vs_pygmo(n_seeds: int):
     from _common import child_json
     from homa_jax.optimize.scenario import load_scenario
@@ -172,7 +194,7 @@ def vs_pygmo(n_seeds: int):
     rows = [dict(seed=seed, homa=result, wall=wall) for seed, (result, wall) in enumerate(default_runs(n_seeds))]
     budget = rows[0]["wall"]  # the first run's wall time, its compilation included
     for row in rows:
-        row["pygmo"] = pg = child_json(__file__, "--pygmo-child", budget, row["seed"])
+        row["pygmo"] = pg = child_json(__file__, "--pygmo-child", "wall", budget, row["seed"])
         if "error" in pg:
             raise SystemExit(f"pygmo side failed: {pg['error']}")
         print(f"pygmo seed {row['seed']}: {pg['total_dv']:.4f} km/s, feasible {pg['feasible']}, {pg['evals']:,} "
@@ -183,23 +205,38 @@ def vs_pygmo(n_seeds: int):
               flush=True)
         hist = [(b, t) for t, b in pg["history"]]
         row["pygmo_reached_s"] = reached_after(hist, pg["best"])
-        row["homa_reached_s"] = reached_after(row["homa"].history, pg["total_dv"]) if pg["feasible"] else None
+        row["homa_reached_s"] = homa_reached(row, pg["total_dv"]) if pg["feasible"] else None
 
     print(f"\n| seed | homa_jax, defaults | wall (s) | pygmo SADE + pykep, same wall | its evaluations | homa_jax at "
-          f"pygmo's evaluations | homa_jax reached pygmo's best after (s) | pygmo reached it after (s) | sooner |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+          f"pygmo's evaluations | homa_jax reached pygmo's best after (s) | pygmo reached it after (s) | sooner | "
+          f"per core |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         h, pg, small = r["homa"], r["pygmo"], r["homa_equal_evals"]
-        ratio = (f"{r['pygmo_reached_s'] / r['homa_reached_s']:.1f}x"
-                 if r["homa_reached_s"] and r["pygmo_reached_s"] else "-")
-        homa_reached = f"{r['homa_reached_s']:.1f}" if r["homa_reached_s"] is not None else "-"
-        pygmo_reached = f"{r['pygmo_reached_s']:.1f}" if r["pygmo_reached_s"] is not None else "-"
         print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | {dv_cell(pg['total_dv'], pg['feasible'])} | "
-              f"{pg['evals']:,} | {dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | {homa_reached} | "
-              f"{pygmo_reached} | {ratio} |")
+              f"{pg['evals']:,} | {dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | "
+              f"{sooner_cells(r['homa_reached_s'], r['pygmo_reached_s'])} |")
+
+    # pygmo at the evaluation count of homa_jax's default run: the seeds side by side, each timed by its CPU
+    # time (one core's work), against homa_jax's wall on all the cores it used
+    with ThreadPoolExecutor(len(rows)) as pool:
+        runs = list(pool.map(lambda r: child_json(__file__, "--pygmo-child", "evaluations", r["homa"].evaluations,
+                                                  r["seed"]), rows))
+    print(f"\n| seed | homa_jax, defaults (its evaluations) | pygmo SADE + pykep, same evaluations | its CPU time (s) | "
+          f"homa_jax reached pygmo's best after (s) | pygmo reached it after (CPU s) | sooner | per core |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for r, pg in zip(rows, runs):
+        if "error" in pg:
+            raise SystemExit(f"pygmo side failed: {pg['error']}")
+        r["pygmo_long"], h = pg, r["homa"]
+        homa_s = homa_reached(r, pg["total_dv"]) if pg["feasible"] else None
+        pygmo_s = reached_after([(b, t) for t, b in pg["history"]], pg["best"])
+        print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} ({h.evaluations:,}) | "
+              f"{dv_cell(pg['total_dv'], pg['feasible'])} | {pg['seconds']:.0f} | {sooner_cells(homa_s, pygmo_s)} |")
     for name, values in (("homa_jax, defaults", [r["homa"].total_dv for r in rows]),
                          ("pygmo, same wall", [r["pygmo"]["total_dv"] for r in rows]),
-                         ("homa_jax, pygmo's evaluations", [r["homa_equal_evals"].total_dv for r in rows])):
+                         ("homa_jax, pygmo's evaluations", [r["homa_equal_evals"].total_dv for r in rows]),
+                         ("pygmo, homa_jax's evaluations", [r["pygmo_long"]["total_dv"] for r in rows])):
         print(f"{name}: best {min(values):.3f}, median {np.median(values):.3f}, worst {max(values):.3f} km/s")
     rate, grad = evaluation_rates(problem, opt["population"])
     print(f"homa_jax population fitness: {rate:,.0f} plans/s in one call of {opt['population']} (one core); "
@@ -240,7 +277,7 @@ def seed_table(n_seeds: int):
 def main():
     if "--pygmo-child" in sys.argv:
         i = sys.argv.index("--pygmo-child")
-        pygmo_child(float(sys.argv[i + 1]), int(sys.argv[i + 2]))
+        pygmo_child(sys.argv[i + 1], float(sys.argv[i + 2]), int(sys.argv[i + 3]))
         return
     from _common import machine
 

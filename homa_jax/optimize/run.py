@@ -241,6 +241,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
     refine_top = max(1, min(refine_top, population))
     search = replace(problem, dynamics="two-body", epoch=DEFAULT_EPOCH)  # one compiled search for any model and epoch
+    if progress and not resume:
+        print("compiling the search (about half a minute the first time; compiled programs are cached for later "
+              "runs)...", file=sys.stderr, flush=True)
+    t_start = time.perf_counter()  # tracing and compilation count in the run's times
     init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
         search, population, refine_top, tuple(devices), memetic_steps)
 
@@ -250,16 +254,12 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
                     slsqp_starts=slsqp_starts)
     identity = _identity(problem, {k: settings[k] for k in _SEARCH_SETTINGS})
     history, evaluations = [], 0
-    t_start = time.perf_counter()
     if resume:
         if ckpt is None or not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
         state, history, evaluations = _load_checkpoint(ckpt, identity, problem.name)
         state = shard(state)
     else:
-        if progress:
-            print("compiling the search (about half a minute the first time; compiled programs are cached for later "
-                  "runs)...", file=sys.stderr, flush=True)
         state = init(jax.random.key(seed))
         evaluations = population
     pace_from, reported = None, -1  # (generation, seconds) of the first report; the last tenth printed
