@@ -207,9 +207,8 @@ def vs_pygmo(n_seeds: int):
         row["pygmo_reached_s"] = reached_after(hist, pg["best"])
         row["homa_reached_s"] = homa_reached(row, pg["total_dv"]) if pg["feasible"] else None
 
-    print(f"\n| seed | homa_jax, defaults | wall (s) | pygmo SADE + pykep, same wall | its evaluations | homa_jax at "
-          f"pygmo's evaluations | homa_jax reached pygmo's best after (s) | pygmo reached it after (s) | sooner | "
-          f"per core |")
+    print(f"\n| seed | homa_jax, defaults | wall (s) | pygmo, same wall | its evaluations | homa_jax at pygmo's "
+          f"evaluations | homa_jax reached pygmo's best (s) | pygmo reached it (s) | sooner | per core |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         h, pg, small = r["homa"], r["pygmo"], r["homa_equal_evals"]
@@ -222,8 +221,8 @@ def vs_pygmo(n_seeds: int):
     with ThreadPoolExecutor(len(rows)) as pool:
         runs = list(pool.map(lambda r: child_json(__file__, "--pygmo-child", "evaluations", r["homa"].evaluations,
                                                   r["seed"]), rows))
-    print(f"\n| seed | homa_jax, defaults (its evaluations) | pygmo SADE + pykep, same evaluations | its CPU time (s) | "
-          f"homa_jax reached pygmo's best after (s) | pygmo reached it after (CPU s) | sooner | per core |")
+    print(f"\n| seed | homa_jax, defaults (its evaluations) | pygmo, same evaluations | its CPU time (s) | "
+          f"homa_jax reached pygmo's best (s) | pygmo reached it (CPU s) | sooner | per core |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r, pg in zip(rows, runs):
         if "error" in pg:
