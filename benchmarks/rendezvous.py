@@ -1,15 +1,16 @@
 """Benchmark: the HOMA Table 1 rendezvous, homa_jax against pykep + pygmo on the same formulation.
 
-Run: python benchmarks/rendezvous.py [--vs-pygmo S]   or   python benchmarks/rendezvous.py --seeds N
+Run: python benchmarks/rendezvous.py [--vs-pygmo S]   or   python benchmarks/rendezvous.py --seeds N [...]
 --vs-pygmo S (the default, S = 3): for seeds 0..S-1, homa_jax's default run (`homa rendezvous`'s settings;
 the first seed compiles, with no persistent cache), then pygmo's SADE (pop 60) on the same decision vector
 and penalised fitness written with pykep's `propagate_lagrangian` and `lambert_problem` (radius >= r_min
 along every arc, as homa_jax's), in a subprocess (pykep can abort at exit): once for the wall time of
 homa_jax's first run, compilation included, and homa_jax once more at pygmo's evaluation count; then pygmo
-at the evaluation count of homa_jax's default run (the seeds side by side, each timed by its CPU time: about
-25 min of one core each). Prints best / median / worst total delta-v and feasibility, and how much sooner
-homa_jax reached pygmo's best, also per core (homa_jax's wall times the cores it used, pygmo one core).
---seeds N: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed quality).
+at the evaluation count of homa_jax's default run (the seeds side by side, each timed by its CPU time: about 27
+min of one core each, 47 min in all on 2 cores). Prints best / median / worst total delta-v and feasibility,
+and how much sooner homa_jax reached pygmo's best, also per core (homa_jax's wall times its cores).
+--seeds N [SETTING=VALUE ...]: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed
+quality), with integer [optimizer] settings changed, e.g. `--seeds 10 memetic_steps=1000 chunk=40`.
 Rough estimates for this transfer: 4.8-5.2 km/s.
 """
 import _common  # noqa: F401  (first: keeps benchmarks/sgp4.py from shadowing the sgp4 package)
@@ -212,7 +213,8 @@ def vs_pygmo(n_seeds: int):
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     for r in rows:
         h, pg, small = r["homa"], r["pygmo"], r["homa_equal_evals"]
-        print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | {dv_cell(pg['total_dv'], pg['feasible'])} | "
+        print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | "
+              f"{dv_cell(pg['total_dv'], pg['feasible'])} | "
               f"{pg['evals']:,} | {dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | "
               f"{sooner_cells(r['homa_reached_s'], r['pygmo_reached_s'])} |")
 
@@ -246,9 +248,9 @@ def dv_cell(dv, feasible) -> str:
     return f"{dv:.3f}" + ("" if feasible else " (infeasible)")
 
 
-def default_runs(n_seeds: int) -> list:
-    """The default Table 1 run (`homa rendezvous`'s settings) for seeds 0..n_seeds-1 in one process (the first
-    compiles): [(result, wall seconds)], each printed as it ends."""
+def default_runs(n_seeds: int, overrides: dict | None = None) -> list:
+    """The default Table 1 run (`homa rendezvous`'s settings, with `overrides` of its [optimizer] settings) for
+    seeds 0..n_seeds-1 in one process (the first compiles): [(result, wall seconds)], each printed as it ends."""
     import homa_jax as hj
     from homa_jax.optimize.scenario import load_scenario
 
@@ -256,21 +258,25 @@ def default_runs(n_seeds: int) -> list:
     runs = []
     for seed in range(n_seeds):
         t = time.perf_counter()
-        result = hj.optimize.rendezvous(problem, **{**opt, "seed": seed}, progress=False)
+        result = hj.optimize.rendezvous(problem, **{**opt, **(overrides or {}), "seed": seed}, progress=False)
         runs.append((result, time.perf_counter() - t))
         print(f"seed {seed}: {result.total_dv:.4f} km/s, feasible {result.feasible}, {result.seconds:.1f} s "
               f"({runs[-1][1]:.1f} s with verification)", flush=True)
     return runs
 
 
-def seed_table(n_seeds: int):
+def seed_table(n_seeds: int, overrides: dict):
     """`default_runs` as a table: total delta-v and feasibility of each seed, then best / median / worst."""
-    results = [result for result, _ in default_runs(n_seeds)]
+    runs = default_runs(n_seeds, overrides)
+    results = [result for result, _ in runs]
     dv = np.array([r.total_dv for r in results])
-    print(f"\n| seed | {' | '.join(str(k) for k in range(n_seeds))} | best | median | worst |")
+    print(f"\n| settings | {' | '.join(str(k) for k in range(n_seeds))} | best | median | worst |")
     print(f"|---|{'---:|' * (n_seeds + 3)}")
-    print(f"| total delta-v, km/s | {' | '.join(dv_cell(r.total_dv, r.feasible) for r in results)} | "
+    label = " ".join(f"{k}={v}" for k, v in overrides.items()) or "defaults"
+    print(f"| {label} | {' | '.join(dv_cell(r.total_dv, r.feasible) for r in results)} | "
           f"{dv.min():.3f} | {np.median(dv):.3f} | {dv.max():.3f} |")
+    print(f"total delta-v in km/s; evaluations {results[0].evaluations:,}; wall (s) "
+          f"{', '.join(f'{wall:.1f}' for _, wall in runs)}")
 
 
 def main():
@@ -282,7 +288,8 @@ def main():
 
     print(f"machine: {machine()}")
     if "--seeds" in sys.argv:
-        seed_table(int(sys.argv[sys.argv.index("--seeds") + 1]))
+        overrides = {k: int(v) for k, v in (a.split("=") for a in sys.argv[sys.argv.index("--seeds") + 2:])}
+        seed_table(int(sys.argv[sys.argv.index("--seeds") + 1]), overrides)
     else:
         vs_pygmo(int(sys.argv[sys.argv.index("--vs-pygmo") + 1]) if "--vs-pygmo" in sys.argv else 3)
 
