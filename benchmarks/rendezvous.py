@@ -214,8 +214,8 @@ def vs_pygmo(n_seeds: int):
     for r in rows:
         h, pg, small = r["homa"], r["pygmo"], r["homa_equal_evals"]
         print(f"| {r['seed']} | {dv_cell(h.total_dv, h.feasible)} | {r['wall']:.1f} | "
-              f"{dv_cell(pg['total_dv'], pg['feasible'])} | "
-              f"{pg['evals']:,} | {dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | "
+              f"{dv_cell(pg['total_dv'], pg['feasible'])} | {pg['evals']:,} | "
+              f"{dv_cell(small.total_dv, small.feasible)} ({small.evaluations:,}) | "
               f"{sooner_cells(r['homa_reached_s'], r['pygmo_reached_s'])} |")
 
     # pygmo at the evaluation count of homa_jax's default run: the seeds side by side, each timed by its CPU
