@@ -212,13 +212,16 @@ def scipy_run(x0, rtol):
     return out, time.perf_counter() - t0
 
 
-def homa_run(x0, step, model=None, scheme="rk8", threads=None):
-    """A call that propagates x0 for a day with `propagate_batch` and blocks until done; step is one number
-    or one per lane, and only the final state is saved."""
-    model = model or hj.ForceModel(gravity="J2")
+def day_batch(x0, step, model, scheme="rk8", threads=None):
+    """`propagate_batch` of x0 for a day, only the final state saved; step is one number or one per lane."""
     save_every = int(np.ceil(DAY / np.max(step) - 1e-9))
-    return lambda: jax.block_until_ready(hj.propagate_batch(x0, DAY, model, step_s=step, save_every=save_every,
-                                                            scheme=scheme, threads=threads))
+    return hj.propagate_batch(x0, DAY, model, step_s=step, save_every=save_every, scheme=scheme, threads=threads)
+
+
+def homa_run(x0, step, model=None, scheme="rk8", threads=None):
+    """A call that propagates x0 for a day (`day_batch`, J2 by default) and blocks until done."""
+    model = model or hj.ForceModel(gravity="J2")
+    return lambda: jax.block_until_ready(day_batch(x0, step, model, scheme, threads))
 
 
 def homa_batch(x0, step, model=None, scheme="rk8", repeat=2, threads=None):
@@ -435,10 +438,9 @@ def gradients(step, tol_hy, n=1024):
 
     x0 = population(n)
     model = hj.ForceModel(gravity="J2")
-    every = int(np.ceil(DAY / step - 1e-9))  # one output, at the end
 
     def final(x):
-        return hj.propagate_batch(x, DAY, model, step_s=step, save_every=every, scheme="stormer12").states[:, -1]
+        return day_batch(x, step, model, "stormer12").states[:, -1]
 
     basis = jnp.broadcast_to(jnp.eye(6)[:, None, :], (6, n, 6))  # component k of every lane
     w = np.random.default_rng(0).normal(size=(n, 6))

@@ -182,8 +182,9 @@ def sooner_cells(homa_s, pygmo_s) -> str:
     """Table cells: both times, pygmo's over homa_jax's, and that per core (homa_jax ran on all of them)."""
     from homa_jax.compiled import cores
 
+    seconds = lambda t: "-" if t is None else f"{t:.1f}"
     if homa_s is None or pygmo_s is None:
-        return f"{'-' if homa_s is None else f'{homa_s:.1f}'} | {'-' if pygmo_s is None else f'{pygmo_s:.1f}'} | - | -"
+        return f"{seconds(homa_s)} | {seconds(pygmo_s)} | - | -"
     return f"{homa_s:.1f} | {pygmo_s:.1f} | {pygmo_s / homa_s:.1f}x | {pygmo_s / (homa_s * cores()):.1f}x"
 
 
