@@ -37,7 +37,7 @@ def small_problem():
 
 
 # the small problem's runs share one set of compiled programs (same population, elite and memetic steps)
-SMALL_RUN = dict(population=64, refine_top=4, memetic_steps=20, chunk=5, progress=False)
+SMALL_RUN = dict(population=64, refine_top=4, memetic_steps=20, chunk=5, slsqp_every=2, progress=False)
 
 
 def test_small_problem_is_solved_and_verified():
@@ -63,6 +63,26 @@ def test_slsqp_takes_the_refined_plan_to_a_stationary_point_of_the_total_dv():
     assert polished.feasible and polished.total_dv < adam.total_dv - 1e-4
     assert gradient_norm(np.asarray(adam.x)) > 1e-3
     assert gradient_norm(np.asarray(polished.x)) < 1e-4
+
+
+def test_slsqp_starts_in_lock_step_end_where_each_alone_does():
+    # one batched evaluation serves every start still going; a run's results must not depend on the others
+    from homa_jax.optimize.local import slsqp, slsqp_lockstep
+    from homa_jax.optimize.run import _compiled
+
+    problem = small_problem()
+    _, _, _, _, _, _, _, values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"],
+                                                          tuple(jax.devices()), SMALL_RUN["memetic_steps"])
+    lo, hi = problem.bounds()
+    x0s = np.random.default_rng(3).uniform(lo, hi, (3, problem.dimension))
+    together = slsqp_lockstep(values_and_gradients, x0s, lo, hi, problem.dv_max_km_s, max_iterations=30)
+    one = lambda x: tuple(a[0] for a in values_and_gradients(x[None]))
+    alone = [slsqp(one, x0, lo, hi, problem.dv_max_km_s, max_iterations=30) for x0 in x0s]
+    assert len({n for *_, n in together}) > 1  # the runs took different numbers of steps
+    for (x, values, n), (x_alone, values_alone, n_alone) in zip(together, alone):
+        np.testing.assert_array_equal(x, x_alone)
+        np.testing.assert_array_equal(values, values_alone)
+        assert n == n_alone
 
 
 def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
@@ -168,6 +188,10 @@ def test_same_seed_same_result_and_resume_continues_exactly(tmp_path, capsys):
             rendezvous(problem, generations=20, checkpoint=tmp_path / name, resume=True, **kw)
     with pytest.raises(ValueError, match="population must be at least 20"):
         rendezvous(problem, generations=20, **{**kw, "population": 10})
+    with pytest.raises(ValueError, match="chunk .* must be at least 1, got 0"):
+        rendezvous(problem, generations=20, **{**kw, "chunk": 0})
+    with pytest.raises(ValueError, match="slsqp_every must be non-negative"):
+        rendezvous(problem, generations=20, **{**kw, "slsqp_every": -1})
 
 
 def test_ctrl_c_at_any_moment_leaves_a_chunk_boundary_that_resumes_to_the_uninterrupted_plan(tmp_path):

@@ -1,32 +1,29 @@
-"""Constrained local optimisation of finished candidates: SLSQP (scipy) on the total delta-v.
+"""Constrained local optimisation of candidates: SLSQP (scipy) on the total delta-v, for the elite during
+the search (every few chunks) and for the refined candidates at its end.
 
 The search and its Adam refinement minimise a penalised delta-v, whose kinks at the limits hold a plan
 short of the nearest constrained optimum: the cheapest plans burn at the impulse limit. SLSQP treats the
 limits as constraints instead: minimise the total delta-v subject to |dv| <= dv_max on the two burns of
 the final Lambert arc (the free burns are inside the limit by construction) and no arc below r_min,
 within the bounds of the decision vector. Values and gradients come from the optimiser's compiled
-refinement program (`GRADIENT_ROWS`), so this stage compiles nothing of its own.
+refinement program (`GRADIENT_ROWS`), so this stage compiles nothing of its own. Several starts run in
+lock step (`slsqp_lockstep`), so that one call of that program serves all of them.
 """
 from __future__ import annotations
+
+import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import jax
 import numpy as np
 from scipy.optimize import minimize
 
-from ..compiled import on_threads
+from ..compiled import cores, on_threads
 from .plan import cheapest_first, within_limits
 
 # the quantities whose gradients the refinement program returns, by row of its weights
 GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
 MAX_ITERATIONS = 200
-
-
-def gradient_weights(lanes: int) -> np.ndarray:
-    """Weights (lanes, 5) that ask the refinement program for the gradients of total delta-v, both final
-    burns and the radius violation in lanes 0-3 (lanes holding the same candidate), nothing in the rest."""
-    w = np.zeros((lanes, len(GRADIENT_ROWS)))
-    w[np.arange(4), np.arange(1, 5)] = 1.0
-    return w
 
 
 def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
@@ -53,17 +50,73 @@ def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int =
     return x, at(x)[0], int(out.nfev + out.njev)
 
 
+class _Lockstep:
+    """Gathers the points asked for by several SLSQP runs (one thread each) into one batched evaluation
+    of all of them, once every run still going has asked (a finished run's row holds its last point), so
+    that the batches, and so the results, do not depend on the threads' timing."""
+
+    def __init__(self, evaluate, x0s):
+        self.evaluate, self.points = evaluate, np.array(x0s, float)
+        self.going, self.asked, self.answers, self.failed = set(range(len(x0s))), set(), {}, None
+        self.cond = threading.Condition()
+
+    def ask(self, run: int, x):
+        with self.cond:
+            self.points[run] = x
+            self.asked.add(run)
+            self._maybe_evaluate()
+            self.cond.wait_for(lambda: run in self.answers or self.failed is not None)
+            if self.failed is not None:
+                raise RuntimeError("the lock-step evaluation failed") from self.failed
+            return self.answers.pop(run)
+
+    def finished(self, run: int):
+        with self.cond:
+            self.going.discard(run)
+            self._maybe_evaluate()
+
+    def _maybe_evaluate(self):
+        if not self.asked or self.asked != self.going:
+            return
+        try:
+            values, gradients = self.evaluate(self.points.copy())
+            self.answers.update({r: (values[r], gradients[r]) for r in self.asked})
+        except Exception as exc:  # every waiting run raises, none waits for ever
+            self.failed = exc
+        self.asked.clear()
+        self.cond.notify_all()
+
+
+def slsqp_lockstep(values_and_gradients, x0s, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
+    """`slsqp` from each row of x0s (K, D), the K runs in lock step, one thread each:
+    values_and_gradients(xs (K, D)) -> (values (K, 5), gradients (K, 4, D)) evaluates a point of every run in
+    one call. Returns [(x, values, evaluations)] by start."""
+    batch = _Lockstep(values_and_gradients, x0s)
+
+    def run(k):
+        try:
+            return slsqp(lambda x: batch.ask(k, x), x0s[k], lo, hi, dv_max, max_iterations)
+        finally:
+            batch.finished(k)
+
+    with ThreadPoolExecutor(len(x0s)) as pool:  # its own threads: the runs wait on each other
+        return list(pool.map(run, range(len(x0s))))
+
+
 def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
     """The `starts` cheapest of the candidates xs (K, D) (by their plans, those within every limit first),
-    each replaced by its SLSQP optimum (`slsqp`) where that is cheaper and within every limit, on
-    one thread per core. Returns (xs, evaluations)."""
+    each replaced by its SLSQP optimum where that is cheaper and within every limit: the starts in lock
+    step (`slsqp_lockstep`), in one group per core. Returns (xs, evaluations)."""
     plans = jax.tree_util.tree_map(np.asarray, plans)
     order = cheapest_first(problem, plans)[:starts]
     lo, hi = problem.bounds()
-    runs = on_threads(lambda i: slsqp(values_and_gradients, xs[i], lo, hi, problem.dv_max_km_s), order)
+    groups = [order[g::cores()] for g in range(min(cores(), len(order)))]
+    runs = on_threads(lambda group: slsqp_lockstep(values_and_gradients, xs[group], lo, hi, problem.dv_max_km_s),
+                      groups)
     xs = xs.copy()
-    for i, (x, values, _) in zip(order, runs):  # values: fitness, total, final burns, radius violation / 1000 km
-        over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
-        if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
-            xs[i] = x
-    return xs, sum(n for *_, n in runs)
+    for group, group_runs in zip(groups, runs):
+        for i, (x, values, _) in zip(group, group_runs):  # values: fitness, total, final burns, radius violation / 1000 km
+            over = max(0.0, values[2] - problem.dv_max_km_s) + max(0.0, values[3] - problem.dv_max_km_s)
+            if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
+                xs[i] = x
+    return xs, sum(n for group_runs in runs for *_, n in group_runs)

@@ -14,11 +14,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ..compiled import on_threads, quick_compile_options, stored_program
+from ..compiled import on_threads, pad_lanes, quick_compile_options, stored_program
 from ..dynamics.forces import ForceModel
 from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
-from .local import GRADIENT_ROWS, gradient_weights, polish_with_slsqp
+from .local import GRADIENT_ROWS, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
 from .plan import RendezvousResult, cheapest_first, dynamics_name, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
@@ -34,14 +34,15 @@ class SearchSettings:
     """The optimiser's settings and their defaults, one home for `rendezvous()`, scenario files and the CLI."""
 
     population: int = 4096     # candidates per generation
-    generations: int = 600     # generations of differential evolution
+    generations: int = 300     # generations of differential evolution
     seed: int = 0              # random seed
     refine_top: int = 32       # best candidates refined by gradients at the end
     refine_steps: int = 2000   # Adam steps of the final refinement
     memetic_steps: int = 100   # Adam steps on the elite after every chunk
     chunk: int = 20            # generations per compiled call (and per checkpoint)
     model_steps: int = 20      # Adam steps of the stage in the force model
-    slsqp_starts: int = 4      # cheapest refined candidates polished by SLSQP with the limits as constraints
+    slsqp_starts: int = 8      # cheapest candidates polished by SLSQP, the limits as constraints
+    slsqp_every: int = 3       # chunks between those polishes of the elite during the search (0: at the end only)
 
 
 SEARCH_DEFAULTS = SearchSettings()
@@ -55,7 +56,7 @@ def _population_sharding(devices):
 
 
 # settings that shape the search between checkpoints: a resume must use the same ones to continue exactly
-_SEARCH_SETTINGS = ("population", "refine_top", "memetic_steps", "chunk", "seed")
+_SEARCH_SETTINGS = ("population", "refine_top", "memetic_steps", "chunk", "seed", "slsqp_starts", "slsqp_every")
 
 
 def _identity(problem: RendezvousProblem, settings: dict) -> dict:
@@ -167,19 +168,23 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         xr, plans = join(parts)
         return jax.device_put(xr, sh_rep), jax.device_put(plans, sh_rep)
 
-    rows = gradient_weights(max(part, 4))
     no_steps = jnp.asarray(0, jnp.int64)
 
-    def values_and_gradients(x):
-        """`local.GRADIENT_ROWS` at one candidate x (D,), and the gradients of rows 1-4 (4, D), from the
-        refinement program without steps (its lanes hold copies of x, each asked for one gradient)."""
-        lanes = jax.device_put(np.broadcast_to(x, (part, len(x))), devices[0])  # as the elite's: same program
-        values, gradients = None, []
-        for first in range(0, 4, part):
-            _, _, v, g = polish_part(lanes, no_steps, jnp.asarray(rows[first : first + part]))
-            values = np.asarray(v)[0] if values is None else values
-            gradients.append(np.asarray(g)[: 4 - first])
-        return values, np.concatenate(gradients)[:4]
+    def values_and_gradients(xs):
+        """`local.GRADIENT_ROWS` at candidates xs (K, D), and the gradients of rows 1-4 (K, 4, D), from the
+        refinement program without steps: its lanes hold copies of the candidates, each asked for one
+        gradient (lane 4k + j: candidate k, row j + 1), as few calls as its lanes allow."""
+        xs = np.asarray(xs)
+        pairs = [(k, row) for k in range(len(xs)) for row in range(1, 5)]
+        values, gradients = np.empty((len(xs), len(GRADIENT_ROWS))), np.empty((len(xs), 4, xs.shape[1]))
+        for first in range(0, len(pairs), part):
+            k, row = np.asarray(pairs[first : first + part]).T
+            weights = np.zeros((part, len(GRADIENT_ROWS)))
+            weights[np.arange(len(k)), row] = 1.0
+            lanes = jax.device_put(pad_lanes(xs[k], part), devices[0])  # as the elite's: the same program
+            _, _, v, g = polish_part(lanes, no_steps, jnp.asarray(weights))
+            values[k], gradients[k, row - 1] = np.asarray(v)[: len(k)], np.asarray(g)[: len(k)]
+        return values, gradients
 
     @jax.jit
     def insert(state, elite, x, f):
@@ -196,10 +201,19 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         x, plans = polish_on_one_device(state.population[best], memetic_steps)
         return insert(state, best, x, plans.fitness)
 
+    def polish_elite(state, starts):
+        """The cheapest `starts` of the elite polished by SLSQP (`local.polish_with_slsqp`) and put back where
+        better; returns (state, evaluations)."""
+        best = elite(state)
+        x, plans = polish_on_one_device(state.population[best], 0)
+        xs, n = polish_with_slsqp(problem, values_and_gradients, np.asarray(x), plans, starts)
+        x, plans = polish_on_one_device(jnp.asarray(xs), 0)
+        return insert(state, best, x, plans.fitness), n + 2 * refine_top
+
     def shard(state):
         return jax.device_put(state, sh_state)
 
-    return init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients
+    return init, advance, memetic, polish_elite, polish_on_one_device, shard, elite, values_and_gradients
 
 
 def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.population,
@@ -207,6 +221,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
                refine_top: int = SEARCH_DEFAULTS.refine_top, refine_steps: int = SEARCH_DEFAULTS.refine_steps,
                memetic_steps: int = SEARCH_DEFAULTS.memetic_steps, chunk: int = SEARCH_DEFAULTS.chunk,
                model_steps: int = SEARCH_DEFAULTS.model_steps, slsqp_starts: int = SEARCH_DEFAULTS.slsqp_starts,
+               slsqp_every: int = SEARCH_DEFAULTS.slsqp_every,
                checkpoint: str | Path | None = None, resume: bool = False, progress: bool = True,
                devices=None) -> RendezvousResult:
     """Optimise an N-impulse rendezvous.
@@ -216,10 +231,12 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     threads, as do the elite's refinements, since XLA runs a CPU program on one core). After every chunk
     the `refine_top` best candidates take `memetic_steps` Adam steps on the penalised total delta-v
     through the implicit Lambert gradients and go back into the population when better (a memetic search:
-    gradients sharpen the elite, evolution keeps exploring). At the end the `refine_top` best distinct
-    candidates are refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP
-    with the impulse and radius limits as constraints (`local.slsqp`: the penalty's kinks stop Adam short
-    of the constrained optimum), and the cheapest plan that passes independent verification is returned.
+    gradients sharpen the elite, evolution keeps exploring). Every `slsqp_every` chunks the `slsqp_starts`
+    cheapest of the elite are polished by SLSQP with the impulse and radius limits as constraints
+    (`local.slsqp`: the penalty's kinks stop Adam short of the constrained optimum) and go back too, so
+    that evolution works from local optima. At the end the `refine_top` best distinct candidates are
+    refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP, and the cheapest
+    plan that passes independent verification is returned.
     For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage:
     `model_steps` Adam steps on the same decision vector with every arc flown in the model and the final
     arc shot to the target there (`perturbed.evaluate_plan_in_model`); for a model with tabulated terms
@@ -234,8 +251,11 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     if population < MIN_POPULATION:
         raise ValueError(f"population must be at least {MIN_POPULATION} (each mutation draws from the best 10 %, "
                          f"at least two candidates), got {population}; the Table 1 default is 4096")
-    if min(generations, refine_steps, memetic_steps, model_steps, slsqp_starts) < 0:
-        raise ValueError("generations, refine_steps, memetic_steps, model_steps and slsqp_starts must be non-negative")
+    if min(generations, refine_steps, memetic_steps, model_steps, slsqp_starts, slsqp_every) < 0:
+        raise ValueError("generations, refine_steps, memetic_steps, model_steps, slsqp_starts and slsqp_every must be "
+                         "non-negative")
+    if chunk < 1:
+        raise ValueError(f"chunk (generations per compiled call) must be at least 1, got {chunk}")
     devices = list(devices) if devices is not None else jax.devices()
     if population % len(devices):
         raise ValueError(f"population {population} must be a multiple of the {len(devices)} devices it is sharded on")
@@ -245,13 +265,13 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         print("compiling the search (about half a minute the first time; compiled programs are cached for later "
               "runs)...", file=sys.stderr, flush=True)
     t_start = time.perf_counter()  # tracing and compilation count in the run's times
-    init, advance, memetic, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
+    init, advance, memetic, polish_elite, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
         search, population, refine_top, tuple(devices), memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
                     refine_steps=refine_steps, memetic_steps=memetic_steps, chunk=chunk, model_steps=model_steps,
-                    slsqp_starts=slsqp_starts)
+                    slsqp_starts=slsqp_starts, slsqp_every=slsqp_every)
     identity = _identity(problem, {k: settings[k] for k in _SEARCH_SETTINGS})
     history, evaluations = [], 0
     if resume:
@@ -269,10 +289,14 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
             # the state is replaced only once a whole chunk (generations and memetic step) is done, so that an
             # interrupt anywhere saves a chunk boundary, from which a resume continues exactly
             nxt = advance(state, n)
+            spent = n * population
             if memetic_steps > 0:
                 nxt = memetic(nxt)
-            state = nxt
-            evaluations += n * population + ((memetic_steps + 2) * refine_top if memetic_steps > 0 else 0)
+                spent += (memetic_steps + 2) * refine_top
+            if slsqp_every > 0 and slsqp_starts > 0 and (int(nxt.generation) // chunk) % slsqp_every == 0:
+                nxt, n_evaluations = polish_elite(nxt, slsqp_starts)
+                spent += n_evaluations
+            state, evaluations = nxt, evaluations + spent
             best = float(jnp.min(state.fitness))
             history.append((int(state.generation), best, time.perf_counter() - t_start))
             if progress:
