@@ -24,6 +24,7 @@ from .plan import cheapest_first, within_limits
 # the quantities whose gradients the refinement program returns, by row of its weights
 GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
 MAX_ITERATIONS = 200
+SEARCH_ITERATIONS = 50  # the elite's polish during the search: near its optimum is near enough there
 
 
 def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
@@ -103,7 +104,7 @@ def slsqp_lockstep(values_and_gradients, x0s, lo, hi, dv_max: float, max_iterati
         return list(pool.map(run, range(len(x0s))))
 
 
-def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
+def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int, max_iterations: int = MAX_ITERATIONS):
     """The `starts` cheapest of the candidates xs (K, D) (by their plans, those within every limit first),
     each replaced by its SLSQP optimum where that is cheaper and within every limit: the starts in lock
     step (`slsqp_lockstep`), in one group per core. Returns (xs, evaluations)."""
@@ -111,8 +112,8 @@ def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int):
     order = cheapest_first(problem, plans)[:starts]
     lo, hi = problem.bounds()
     groups = [order[g::cores()] for g in range(min(cores(), len(order)))]
-    runs = on_threads(lambda group: slsqp_lockstep(values_and_gradients, xs[group], lo, hi, problem.dv_max_km_s),
-                      groups)
+    runs = on_threads(lambda group: slsqp_lockstep(values_and_gradients, xs[group], lo, hi, problem.dv_max_km_s,
+                                                   max_iterations), groups)
     xs = xs.copy()
     for group, group_runs in zip(groups, runs):
         for i, (x, values, _) in zip(group, group_runs):  # values: fitness, total, final burns, radius violation / 1000 km

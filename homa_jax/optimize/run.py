@@ -18,7 +18,7 @@ from ..compiled import on_threads, pad_lanes, quick_compile_options, stored_prog
 from ..dynamics.forces import ForceModel
 from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
-from .local import GRADIENT_ROWS, polish_with_slsqp
+from .local import GRADIENT_ROWS, SEARCH_ITERATIONS, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
 from .plan import RendezvousResult, cheapest_first, dynamics_name, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
@@ -206,7 +206,7 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         better; returns (state, evaluations)."""
         best = elite(state)
         x, plans = polish_on_one_device(state.population[best], 0)
-        xs, n = polish_with_slsqp(problem, values_and_gradients, np.asarray(x), plans, starts)
+        xs, n = polish_with_slsqp(problem, values_and_gradients, np.asarray(x), plans, starts, SEARCH_ITERATIONS)
         x, plans = polish_on_one_device(jnp.asarray(xs), 0)
         return insert(state, best, x, plans.fitness), n + 2 * refine_top
 
@@ -286,8 +286,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     try:
         while int(state.generation) < generations:
             n = min(chunk, generations - int(state.generation))
-            # the state is replaced only once a whole chunk (generations and memetic step) is done, so that an
-            # interrupt anywhere saves a chunk boundary, from which a resume continues exactly
+            # the state is replaced only once a whole chunk (generations, memetic step, SLSQP) is done, so that
+            # an interrupt anywhere saves a chunk boundary, from which a resume continues exactly
             nxt = advance(state, n)
             spent = n * population
             if memetic_steps > 0:
