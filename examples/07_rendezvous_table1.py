@@ -3,8 +3,8 @@ a = 30000 km, e = 0.1 orbit, impulse limit 1 km/s, final time <= 131,700 s; from
 
 Prints the paper's Table 2 for this solution, verifies it independently (apply the burns, coast with
 `hj.kepler`), shows d(total dv)/d(impulse times), and writes plan.json / plan.csv and Figs. 11-15.
-Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS | --quick]   (default out/07_rendezvous, 600)
---quick: 120 generations of 1,024 candidates, 16 refined (about a fifth of the default run; the tests use it).
+Run: python examples/07_rendezvous_table1.py [OUT_DIR] [GENERATIONS | --quick]   (default out/07_rendezvous, 300)
+--quick: 120 generations of 1,024 candidates, 16 refined (the tests use it).
 """
 import sys
 from pathlib import Path

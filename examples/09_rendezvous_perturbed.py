@@ -5,7 +5,7 @@ The optimiser searches in two-body dynamics, then refines its best candidates wi
 fixed-step RK8 flights in the model (the final arc shot to the target by `hj.lambert_perturbed`), and
 verifies the result with an adaptive Dopri8 integration. Also checks the plan with scipy's DOP853.
 Run: python examples/09_rendezvous_perturbed.py [OUT_DIR] [GENERATIONS | --quick] [MODEL]   (out/09_rendezvous_j2,
-600, j2). --quick: the search of example 07's quick mode (120 generations of 1,024, 16 refined; the tests run it).
+300, j2). --quick: the search of example 07's quick mode (120 generations of 1,024, 16 refined; the tests run it).
 """
 import sys
 from pathlib import Path
