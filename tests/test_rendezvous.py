@@ -71,8 +71,8 @@ def test_slsqp_starts_in_lock_step_end_where_each_alone_does():
     from homa_jax.optimize.run import _compiled
 
     problem = small_problem()
-    _, _, _, _, _, _, _, values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"],
-                                                          tuple(jax.devices()), SMALL_RUN["memetic_steps"])
+    values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"], tuple(jax.devices()),
+                                     SMALL_RUN["memetic_steps"]).values_and_gradients
     lo, hi = problem.bounds()
     x0s = np.random.default_rng(3).uniform(lo, hi, (3, problem.dimension))
     together = slsqp_lockstep(values_and_gradients, x0s, lo, hi, problem.dv_max_km_s, max_iterations=30)

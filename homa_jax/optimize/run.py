@@ -9,6 +9,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache, partial
 from pathlib import Path
+from typing import Callable, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -18,7 +19,7 @@ from ..compiled import on_threads, pad_lanes, quick_compile_options, stored_prog
 from ..dynamics.forces import ForceModel
 from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
-from .local import GRADIENT_ROWS, SEARCH_ITERATIONS, polish_with_slsqp
+from .local import GRADIENT_ROWS, MAX_ITERATIONS, SEARCH_ITERATIONS, polish_with_slsqp
 from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
 from .plan import RendezvousResult, cheapest_first, dynamics_name, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
@@ -95,8 +96,22 @@ def _load_checkpoint(path: Path, identity: dict, name: str):
     return state, history, evaluations
 
 
+class _SearchPrograms(NamedTuple):
+    """What `_compiled` builds for a run (see there)."""
+
+    init: Callable
+    advance: Callable
+    memetic: Callable
+    polish_elite: Callable
+    polish_on_one_device: Callable
+    slsqp_polish: Callable
+    shard: Callable
+    elite: Callable
+    values_and_gradients: Callable
+
+
 @lru_cache(maxsize=8)
-def _compiled(problem, population, refine_top, devices, memetic_steps):
+def _compiled(problem, population, refine_top, devices, memetic_steps) -> _SearchPrograms:
     """The jitted pieces of a run, built once per (problem, sizes, devices): later runs in the same
     process (a resume, a benchmark's second run, tests) reuse their compiled programs. Two programs hold
     the problem: the fitness of half the population (the first population and every generation) and the
@@ -201,19 +216,26 @@ def _compiled(problem, population, refine_top, devices, memetic_steps):
         x, plans = polish_on_one_device(state.population[best], memetic_steps)
         return insert(state, best, x, plans.fitness)
 
+    def slsqp_polish(x, plans, starts, max_iterations):
+        """Candidates x (K, D), whose plans are given, after `local.polish_with_slsqp`, with their plans
+        evaluated again; returns (x, plans, evaluations)."""
+        xs, n = polish_with_slsqp(problem, values_and_gradients, np.asarray(x), plans, starts, max_iterations)
+        x, plans = polish_on_one_device(jnp.asarray(xs), 0)
+        return x, plans, n + len(xs)
+
     def polish_elite(state, starts):
-        """The cheapest `starts` of the elite polished by SLSQP (`local.polish_with_slsqp`) and put back where
-        better; returns (state, evaluations)."""
+        """The cheapest `starts` of the elite polished by SLSQP and put back where better; returns (state,
+        evaluations)."""
         best = elite(state)
         x, plans = polish_on_one_device(state.population[best], 0)
-        xs, n = polish_with_slsqp(problem, values_and_gradients, np.asarray(x), plans, starts, SEARCH_ITERATIONS)
-        x, plans = polish_on_one_device(jnp.asarray(xs), 0)
-        return insert(state, best, x, plans.fitness), n + 2 * refine_top
+        x, plans, n = slsqp_polish(x, plans, starts, SEARCH_ITERATIONS)
+        return insert(state, best, x, plans.fitness), n + refine_top
 
     def shard(state):
         return jax.device_put(state, sh_state)
 
-    return init, advance, memetic, polish_elite, polish_on_one_device, shard, elite, values_and_gradients
+    return _SearchPrograms(init, advance, memetic, polish_elite, polish_on_one_device, slsqp_polish, shard, elite,
+                           values_and_gradients)
 
 
 def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.population,
@@ -265,8 +287,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         print("compiling the search (about half a minute the first time; compiled programs are cached for later "
               "runs)...", file=sys.stderr, flush=True)
     t_start = time.perf_counter()  # tracing and compilation count in the run's times
-    init, advance, memetic, polish_elite, polish_on_one_device, shard, elite, values_and_gradients = _compiled(
-        search, population, refine_top, tuple(devices), memetic_steps)
+    programs = _compiled(search, population, refine_top, tuple(devices), memetic_steps)
 
     ckpt = Path(checkpoint) if checkpoint is not None else None
     settings = dict(population=population, generations=generations, seed=seed, refine_top=refine_top,
@@ -278,9 +299,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         if ckpt is None or not ckpt.exists():
             raise FileNotFoundError(f"--resume: no checkpoint at {ckpt}")
         state, history, evaluations = _load_checkpoint(ckpt, identity, problem.name)
-        state = shard(state)
+        state = programs.shard(state)
     else:
-        state = init(jax.random.key(seed))
+        state = programs.init(jax.random.key(seed))
         evaluations = population
     pace_from, reported = None, -1  # (generation, seconds) of the first report; the last tenth printed
     try:
@@ -288,13 +309,13 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
             n = min(chunk, generations - int(state.generation))
             # the state is replaced only once a whole chunk (generations, memetic step, SLSQP) is done, so that
             # an interrupt anywhere saves a chunk boundary, from which a resume continues exactly
-            nxt = advance(state, n)
+            nxt = programs.advance(state, n)
             spent = n * population
             if memetic_steps > 0:
-                nxt = memetic(nxt)
+                nxt = programs.memetic(nxt)
                 spent += (memetic_steps + 2) * refine_top
             if slsqp_every > 0 and slsqp_starts > 0 and (int(nxt.generation) // chunk) % slsqp_every == 0:
-                nxt, n_evaluations = polish_elite(nxt, slsqp_starts)
+                nxt, n_evaluations = programs.polish_elite(nxt, slsqp_starts)
                 spent += n_evaluations
             state, evaluations = nxt, evaluations + spent
             best = float(jnp.min(state.fitness))
@@ -303,8 +324,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
                 elapsed = time.perf_counter() - t_start
                 pace_from = pace_from or (int(state.generation), elapsed)
                 # the elite's plans from the refinement's program, evaluated without steps: no program of its own
-                plan = jax.tree_util.tree_map(lambda a: np.asarray(a)[0],
-                                              polish_on_one_device(state.population[elite(state)], 0)[1])
+                elite_plans = programs.polish_on_one_device(state.population[programs.elite(state)], 0)[1]
+                plan = jax.tree_util.tree_map(lambda a: np.asarray(a)[0], elite_plans)
                 reported = _progress(int(state.generation), generations, search, plan, elapsed, pace_from, reported)
             if ckpt is not None:
                 _save_checkpoint(ckpt, state, history, evaluations, identity, problem.name)
@@ -324,12 +345,11 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     _, first = np.unique(np.round(fit[order], 9), return_index=True)
     distinct = order[np.sort(first)]
     picks = np.concatenate([distinct, np.setdiff1d(order, distinct, assume_unique=True)])[:refine_top]
-    xr, plans = polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
+    xr, plans = programs.polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
     if slsqp_starts > 0:
-        xr, n_evaluations = polish_with_slsqp(search, values_and_gradients, np.asarray(xr), plans, slsqp_starts)
-        xr, plans = polish_on_one_device(jnp.asarray(xr), 0)
-        evaluations += n_evaluations + len(picks)
+        xr, plans, n_evaluations = programs.slsqp_polish(xr, plans, slsqp_starts, MAX_ITERATIONS)
+        evaluations += n_evaluations
     best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
