@@ -278,6 +278,8 @@ def seed_table(n_seeds: int, overrides: dict):
           f"{dv.min():.3f} | {np.median(dv):.3f} | {dv.max():.3f} |")
     print(f"total delta-v in km/s; evaluations {results[0].evaluations:,}; wall (s) "
           f"{', '.join(f'{wall:.1f}' for _, wall in runs)}")
+    print(f"burns flown (of {results[0].problem.impulses}; the others removed): "
+          f"{', '.join(str(int(r.flown.sum())) for r in results)}")
 
 
 def main():

@@ -205,7 +205,8 @@ def _oem_xml(header, comments, metas, segments) -> str:
 def write_opm_maneuvers(path: str | Path, epoch: str | tuple[float, float], state0: ArrayLike, times: ArrayLike,
                         dv: ArrayLike, object_name: str = "homa_jax object",
                         object_id: str = "UNKNOWN", mass_kg: float = 1000.0, center: str = "EARTH",
-                        originator: str = "homa_jax", comments: Sequence[str] = ()) -> Path:
+                        originator: str = "homa_jax", comments: Sequence[str] = (),
+                        numbers: Sequence[int] | None = None) -> Path:
     """Write an OPM 2.0 (KVN) with the initial GCRF state and one impulsive maneuver per burn.
 
     Args:
@@ -214,6 +215,7 @@ def write_opm_maneuvers(path: str | Path, epoch: str | tuple[float, float], stat
         times: (K,) burn times, SI seconds from the epoch.
         dv: (K, 3) impulses in GCRF (km/s); each is written with zero duration and zero mass change.
         mass_kg: the spacecraft mass the standard asks for with maneuvers (not used by homa_jax).
+        numbers: (K,) the impulses' numbers in their comments (default 1..K).
     """
     state0 = np.asarray(state0, float)
     times, dv = np.asarray(times, float), np.asarray(dv, float)
@@ -223,6 +225,9 @@ def write_opm_maneuvers(path: str | Path, epoch: str | tuple[float, float], stat
         raise ValueError(f"times (K,) and dv (K, 3) must be finite and match, got {times.shape} and {dv.shape}")
     if not mass_kg > 0:
         raise ValueError(f"mass_kg must be positive, got {mass_kg}")
+    numbers = np.arange(1, times.size + 1) if numbers is None else np.asarray(numbers)
+    if numbers.shape != times.shape:
+        raise ValueError(f"numbers must have one entry per burn ({times.size}), got shape {numbers.shape}")
     epochs = _utc_strings(epoch, np.concatenate([[0.0], times]))
     lines = [f"CCSDS_OPM_VERS = {OPM_VERSION}"] + [f"COMMENT {c}" for c in comments]
     lines += [f"CREATION_DATE = {_now()}",
@@ -232,8 +237,8 @@ def write_opm_maneuvers(path: str | Path, epoch: str | tuple[float, float], stat
     lines += [f"{k} = {v:.16e}" for k, v in zip(_STATE_KEYS, state0)]
     lines += ["", f"MASS = {mass_kg:.3f}", "SOLAR_RAD_AREA = 0.0", "SOLAR_RAD_COEFF = 0.0", "DRAG_AREA = 0.0",
               "DRAG_COEFF = 0.0"]
-    for k, (e, d) in enumerate(zip(epochs[1:], dv)):
-        lines += ["", f"COMMENT impulse {k + 1}, |dv| = {np.linalg.norm(d):.6f} km/s",
+    for k, e, d in zip(numbers, epochs[1:], dv):
+        lines += ["", f"COMMENT impulse {k}, |dv| = {np.linalg.norm(d):.6f} km/s",
                   f"MAN_EPOCH_IGNITION = {e}", "MAN_DURATION = 0.0", "MAN_DELTA_MASS = 0.0",
                   "MAN_REF_FRAME = GCRF"]
         lines += [f"MAN_DV_{i + 1} = {v:.16e}" for i, v in enumerate(d)]

@@ -154,9 +154,9 @@ def _cpu_options(options: dict) -> dict | None:
 @lru_cache(maxsize=None)
 def quick_compile_options() -> dict | None:
     """XLA options that compile a gradient refinement (a loop of small vector steps) in about two thirds of
-    the default's time, for a program that runs as fast: the older code generator of fused loops on the
-    CPU. None on other backends, or where this XLA lacks the option."""
-    return _cpu_options({"xla_cpu_use_fusion_emitters": False})
+    the default's time, for a program that runs as fast: the older code generator of fused loops on the CPU,
+    and LLVM's lighter optimisation level. None on other backends, or where this XLA lacks the options."""
+    return _cpu_options({"xla_cpu_use_fusion_emitters": False, "xla_backend_optimization_level": 1})
 
 
 @lru_cache(maxsize=None)

@@ -85,6 +85,53 @@ def test_slsqp_starts_in_lock_step_end_where_each_alone_does():
         assert n == n_alone
 
 
+def test_a_small_free_burn_is_removed_and_what_is_left_is_a_stationary_plan_of_one_burn_fewer():
+    # the small problem's only free burn cut to 0.5 m/s, then removed: the burns left must make the optimum
+    # (a stationary point: no limit binds) of the same transfer posed with two impulses
+    from homa_jax.optimize.local import without_small_burns
+    from homa_jax.optimize.run import _compiled
+
+    problem = small_problem()
+    values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"], tuple(jax.devices()),
+                                     SMALL_RUN["memetic_steps"]).values_and_gradients
+    x = np.array(rendezvous(problem, generations=40, seed=1, refine_steps=300, **SMALL_RUN).x)
+    burn = problem.free_burn_columns(0)
+    x[burn] *= 5e-4 / np.linalg.norm(x[burn])
+    dv_norm = np.asarray(evaluate(problem, x).dv_norm)
+    assert without_small_burns(problem, values_and_gradients, x, dv_norm * 1e3) is None  # none small: nothing done
+    x_removed, values, _ = without_small_burns(problem, values_and_gradients, x, dv_norm)
+    assert np.all(x_removed[burn] == 0.0)
+    plan = jax.tree_util.tree_map(np.asarray, evaluate(problem, x_removed))
+    assert plan.dv_norm[0] == 0.0 and plan.total_dv < dv_norm.sum()
+    np.testing.assert_allclose(plan.total_dv, values[1], rtol=1e-12)  # SLSQP's, from the refinement's program
+    two = dataclasses.replace(problem, impulses=2)
+    x2 = np.asarray(two.encode(plan.times[1:], np.zeros((0, 3))))
+    np.testing.assert_allclose(float(evaluate(two, x2).total_dv), plan.total_dv, rtol=1e-12)
+    h = 1e-7
+    gradient = [(float(evaluate(two, x2 + e).total_dv) - float(evaluate(two, x2 - e).total_dv)) / (2 * h)
+                for e in h * np.eye(len(x2))]
+    assert np.linalg.norm(gradient) < 1e-4, gradient
+
+
+def test_removed_burns_stay_removed_in_later_refinements():
+    from homa_jax.optimize.refine import refine
+
+    problem = small_problem()
+    lo, hi = problem.bounds()
+    x = np.tile(lo + 0.75 * (hi - lo), (2, 1))
+    x[0, problem.free_burn_columns(0)] = 0.0  # row 0 has its burn removed, row 1 a burn of zero along one axis only
+    x[1, problem.free_burn_columns(0).start] = 0.0
+    lo, hi = problem.bounds_keeping_removed(x)
+    plain_lo, plain_hi = problem.bounds()
+    assert np.all(lo[0, problem.free_burn_columns(0)] == 0.0) and np.all(hi[0, problem.free_burn_columns(0)] == 0.0)
+    np.testing.assert_array_equal(lo[1], plain_lo)
+    np.testing.assert_array_equal(hi[1], plain_hi)
+    # Adam pulls every coordinate towards 0.3; the removed burn's must stay exactly at zero
+    xr, _ = jax.jit(refine, static_argnums=0)(lambda xi: jnp.sum((xi - 0.3) ** 2), jnp.asarray(x), lo, hi, 200)
+    xr = np.asarray(xr)
+    assert np.all(xr[0, problem.free_burn_columns(0)] == 0.0) and np.all(xr[1, problem.free_burn_columns(0)] > 0.1)
+
+
 def test_a_stored_program_is_traced_once_and_a_damaged_one_again(tmp_path):
     # the optimiser's two programs live on disk beside the XLA cache, so that a later run does not trace them
     from homa_jax.compiled import stored_program
@@ -407,7 +454,10 @@ def test_j2_plan_of_the_small_problem_meets_the_target_when_flown_by_scipy():
     f = lambda t_: float(total_dv_of_times(problem, t_, free))
     h = 1e-2
     fd = np.array([(f(result.times + h * e) - f(result.times - h * e)) / (2 * h) for e in np.eye(problem.impulses)])
-    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(g).max())
+    # near the optimum some derivatives are ~1e-8, where the differences carry the rounding of f (a few 1e-14
+    # km/s through the flights and the shooting, measured here) divided by h
+    noise = max(abs(f(result.times + d) - f(result.times)) for d in (1e-9, -1e-9, 2e-9, -2e-9))
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=max(1e-7 * np.abs(g).max(), 2 * noise / h))
 
 
 def test_a_model_with_tabulated_terms_takes_its_gradient_steps_in_its_zonal_part_and_holds_in_itself(caplog):

@@ -135,3 +135,24 @@ def test_plan_ephemerides_in_ccsds_xml_hold_the_same_states(report):
         np.testing.assert_array_equal(hj.ccsds.read_oem(a).states, hj.ccsds.read_oem(b).states)
     with pytest.raises(ValueError, match="oem_format must be one of"):
         write_ephemerides(result, report.parent / "bad", oem_format="json")
+
+
+def test_a_removed_burn_is_said_so_and_is_no_maneuver(tmp_path):
+    # the Lambert plan with a third, zero burn half way along its arc: a plan of two burns flown
+    from homa_jax.optimize.report import format_table, read_plan, write_ephemerides, write_plan, write_report
+
+    plan = _lambert_plan(tmp_path)
+    first, last = plan["impulses"]
+    plan["impulses"] = [first, {"t_s": 3000.0, "dv_km_s": [0.0, 0.0, 0.0]}, last]
+    (tmp_path / "plan.json").write_text(json.dumps(plan))
+    result = read_plan(tmp_path / "plan.json")
+    assert result.feasible and list(result.flown) == [True, False, True]
+    assert "      2      3000.0" in format_table(result) and "2 of 3 burns flown (removed, not needed: 2)" in \
+        format_table(result)
+    write_plan(result, tmp_path / "out")
+    assert [i["removed"] for i in json.loads((tmp_path / "out" / "plan.json").read_text())["impulses"]] == \
+        [False, True, False]
+    opm = write_ephemerides(result, tmp_path / "out")[-1].read_text()
+    assert opm.count("MAN_EPOCH_IGNITION") == 2 and "COMMENT impulse 1," in opm and "COMMENT impulse 3," in opm
+    report = write_report(result, tmp_path / "out").read_text()
+    assert "2 of 3 burns flown" in report and re.search(r'<tr data-t="3000.0">.*?removed', report, re.S)

@@ -1,5 +1,5 @@
 """Constrained local optimisation of candidates: SLSQP (scipy) on the total delta-v, for the elite during
-the search (every few chunks) and for the refined candidates at its end.
+the search (every few chunks) and for the refined candidates at its end, and the removal of small burns.
 
 The search and its Adam refinement minimise a penalised delta-v, whose kinks at the limits hold a plan
 short of the nearest constrained optimum: the cheapest plans burn at the impulse limit. SLSQP treats the
@@ -8,6 +8,11 @@ the final Lambert arc (the free burns are inside the limit by construction) and 
 within the bounds of the decision vector. Values and gradients come from the optimiser's compiled
 refinement program (`GRADIENT_ROWS`), so this stage compiles nothing of its own. Several starts run in
 lock step (`slsqp_lockstep`), so that one call of that program serves all of them.
+
+A plan may need fewer burns than it has: SLSQP, a method for smooth problems, stops next to the kink of
+|dv| at zero and leaves tiny burns. `without_small_burns` removes the free burns below 1 m/s (pins them
+at zero) and optimises the rest again; the optimiser keeps that plan where it costs no more, and a
+removed burn is said so in every output (`RendezvousResult.flown`) and is no maneuver in the OPM.
 """
 from __future__ import annotations
 
@@ -25,6 +30,7 @@ from .plan import cheapest_first, within_limits
 GRADIENT_ROWS = ("fitness", "total_dv", "dv_penultimate", "dv_last", "radius_violation_1000km")
 MAX_ITERATIONS = 200
 SEARCH_ITERATIONS = 50  # the elite's polish during the search: near its optimum is near enough there
+SMALL_BURN_KM_S = 1e-3  # free burns below 1 m/s are tried without (`without_small_burns`)
 
 
 def slsqp(values_and_gradients, x0, lo, hi, dv_max: float, max_iterations: int = MAX_ITERATIONS):
@@ -121,3 +127,22 @@ def polish_with_slsqp(problem, values_and_gradients, xs, plans, starts: int, max
             if values[1] < plans.total_dv[i] and within_limits(problem, over, 1000.0 * values[4]):
                 xs[i] = x
     return xs, sum(n for group_runs in runs for *_, n in group_runs)
+
+
+def without_small_burns(problem, values_and_gradients, x, dv_norm, max_iterations: int = MAX_ITERATIONS):
+    """The candidate x (D,), whose burns have magnitudes dv_norm (N,), with its free burns below
+    SMALL_BURN_KM_S removed (set to zero and pinned there) and the rest optimised again by SLSQP; returns
+    (x, values, evaluations), or None where no free burn is that small.
+
+    |dv| has a kink at zero, where SLSQP, a method for smooth problems, stops next to it: a plan that needs
+    fewer burns keeps tiny ones, and pinning them at zero often costs less delta-v, not more. Whether
+    the plan without them is kept is the caller's choice (`rendezvous` keeps it where it costs no more)."""
+    small = [k for k in range(problem.impulses - 2) if dv_norm[k] < SMALL_BURN_KM_S]
+    if not small:
+        return None
+    x0 = np.array(x, float)
+    for k in small:
+        x0[problem.free_burn_columns(k)] = 0.0
+    lo, hi = problem.bounds_keeping_removed(x0)
+    one = lambda z: tuple(a[0] for a in values_and_gradients(z[None]))
+    return slsqp(one, x0, lo, hi, problem.dv_max_km_s, max_iterations)

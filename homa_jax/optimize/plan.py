@@ -65,6 +65,12 @@ class RendezvousResult:
     stage: dict = field(default_factory=dict)  # the perturbed stage: two-body start, its miss in the model, time
     settings: dict = field(default_factory=dict)  # the optimiser settings of the run, seed included
 
+    @property
+    def flown(self) -> np.ndarray:
+        """(N,) bool: the burns with a non-zero delta-v. The others were removed (`local.without_small_burns`):
+        the plan needs only the burns flown."""
+        return np.any(np.asarray(self.dv) != 0.0, axis=1)
+
 
 @partial(jax.jit, static_argnames="problem")
 def total_dv_of_times(problem: RendezvousProblem, times, dv_free_rtn):

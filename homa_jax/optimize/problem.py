@@ -157,6 +157,22 @@ class RendezvousProblem:
         v_target = np.sqrt(max(0.0, 2 * et + 2 * mu / r_low))
         return float(self._separation_km() / (v_chaser + v_target))
 
+    def free_burn_columns(self, k: int) -> slice:
+        """The columns of x holding free burn k (0-based: burns 0..N-3 are free)."""
+        return slice(self.impulses + 1 + 3 * k, self.impulses + 4 + 3 * k)
+
+    def bounds_keeping_removed(self, x) -> tuple[np.ndarray, np.ndarray]:
+        """`bounds()` for candidates x (..., D), with each free burn that is exactly zero in x (a removed burn,
+        see `local.without_small_burns`) pinned at zero, so that no later stage brings it back."""
+        x = np.asarray(x, float)
+        lo, hi = (np.broadcast_to(b, x.shape).copy() for b in self.bounds())
+        for k in range(self.impulses - 2):
+            cols = self.free_burn_columns(k)
+            removed = np.all(x[..., cols] == 0.0, axis=-1, keepdims=True)
+            lo[..., cols] = np.where(removed, 0.0, lo[..., cols])
+            hi[..., cols] = np.where(removed, 0.0, hi[..., cols])
+        return lo, hi
+
     # ---- encoding and decoding -------------------------------------------------------------
     def encode(self, times, dv_free_rtn):
         """The decision vector (D,) of impulse times (N,) s and free burns 1..N-2 (N-2, 3) RTN km/s, which
@@ -177,7 +193,7 @@ class RendezvousProblem:
     def free_impulses_rtn(self, x):
         """Burns 1..N-2 in RTN components (..., N-2, 3), km/s, projected into the impulse-limit ball."""
         n = self.impulses
-        u = x[..., n + 1 :].reshape(x.shape[:-1] + (n - 2, 3))
+        u = x[..., n + 1 :].reshape(x.shape[:-1] + (n - 2, 3))  # free burn k in `free_burn_columns(k)`
         scale = jnp.maximum(1.0, norm(u, keepdims=True))
         return self.dv_max_km_s * u / scale
 

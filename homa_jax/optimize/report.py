@@ -30,7 +30,7 @@ def impulse_table(result: RendezvousResult) -> list[dict]:
     for k, t in enumerate(result.times):
         rows.append({"impulse": k + 1, "t_s": float(t), "lat_deg": float(lat[k]), "lon_deg": float(lon[k]),
                      "alt_km": float(alt[k]), "dv_km_s": float(np.linalg.norm(result.dv[k])),
-                     "dv_vector_km_s": [float(a) for a in result.dv[k]]})
+                     "dv_vector_km_s": [float(a) for a in result.dv[k]], "removed": not result.flown[k]})
     return rows
 
 
@@ -38,10 +38,18 @@ def format_table(result: RendezvousResult) -> str:
     lines = [f"{'impulse':>7s} {'time (s)':>11s} {'lat (deg)':>10s} {'lon (deg)':>10s} {'alt (km)':>10s} "
              f"{'|dv| (km/s)':>12s}"]
     for r in impulse_table(result):
+        dv = f"{'removed':>12s}" if r["removed"] else f"{r['dv_km_s']:12.5f}"
         lines.append(f"{r['impulse']:7d} {r['t_s']:11.1f} {r['lat_deg']:10.3f} {r['lon_deg']:10.3f} "
-                     f"{r['alt_km']:10.1f} {r['dv_km_s']:12.5f}")
+                     f"{r['alt_km']:10.1f} {dv}")
     lines.append(f"{'total':>7s} {'':11s} {'':10s} {'':10s} {'':10s} {result.total_dv:12.5f}")
+    if not result.flown.all():
+        lines.append(_burns_flown(result))
     return "\n".join(lines)
+
+
+def _burns_flown(result) -> str:
+    removed = ", ".join(str(k + 1) for k in np.flatnonzero(~result.flown))
+    return f"{int(result.flown.sum())} of {len(result.times)} burns flown (removed, not needed: {removed})"
 
 
 def plan_dict(result: RendezvousResult) -> dict:
@@ -58,8 +66,10 @@ def plan_dict(result: RendezvousResult) -> dict:
         "scenario": p.name,
         "seed": result.settings.get("seed"),
         "optimizer": result.settings,
-        "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv], "dv_rtn_km_s": [float(a) for a in rtn]}
-                     for t, dv, rtn in zip(result.times, result.dv, rtn_components(_states_at_impulses(result), result.dv))],
+        "impulses": [{"t_s": float(t), "dv_km_s": [float(a) for a in dv], "dv_rtn_km_s": [float(a) for a in rtn],
+                      "removed": not flown}
+                     for t, dv, rtn, flown in zip(result.times, result.dv,
+                                                  rtn_components(_states_at_impulses(result), result.dv), result.flown)],
         "rtn_frame": "radial, along-track (h x r), cross-track (h = r x v) of the chaser just before each burn",
         "total_dv_km_s": float(result.total_dv),
         "feasible": bool(result.feasible),
@@ -123,8 +133,10 @@ def write_ephemerides(result: RendezvousResult, out: str | Path, oem_format: str
     target = _tracks(result)[1]
     paths.append(ccsds.write_oem(out / f"target.{suffix}", p.epoch, target.t, target.states, object_name="target",
                                  center=center, format=oem_format, comments=note))
-    paths.append(ccsds.write_opm_maneuvers(out / "maneuvers.opm", p.epoch, p.chaser_state0, result.times, result.dv,
-                                           object_name="chaser", center=center, comments=note))
+    flown = result.flown  # a removed burn is no maneuver
+    paths.append(ccsds.write_opm_maneuvers(out / "maneuvers.opm", p.epoch, p.chaser_state0, result.times[flown],
+                                           result.dv[flown], object_name="chaser", center=center, comments=note,
+                                           numbers=np.flatnonzero(flown) + 1))
     return paths
 
 
@@ -208,19 +220,24 @@ def write_report(result: RendezvousResult, out: str | Path) -> Path:
     rtn = rtn_components(_states_at_impulses(result), result.dv)
     burns, table = [], []
     for r, d, x in zip(rows, rtn, _states_at_impulses(result)):
-        burns.append(Burn(r["t_s"], x[:3], np.asarray(r["dv_vector_km_s"]),
-                          f"impulse {r['impulse']}<br>t = {r['t_s']:.1f} s<br>|dv| = {r['dv_km_s']:.4f} km/s<br>"
-                          f"RTN = ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f}) km/s<br>altitude {r['alt_km']:.1f} km<br>"
-                          f"lat {r['lat_deg']:.3f} deg, lon {r['lon_deg']:.3f} deg"))
         table.append({"t_s": r["t_s"], "impulse": r["impulse"], "t (s)": f"{r['t_s']:.1f}",
                       "|dv| (km/s)": f"{r['dv_km_s']:.5f}", "R (km/s)": f"{d[0]:.5f}", "T (km/s)": f"{d[1]:.5f}",
                       "N (km/s)": f"{d[2]:.5f}", "alt (km)": f"{r['alt_km']:.1f}", "lat (deg)": f"{r['lat_deg']:.3f}",
                       "lon (deg)": f"{r['lon_deg']:.3f}"})
+        if r["removed"]:  # no marker, and said so in the table
+            table[-1].update({"|dv| (km/s)": "removed", "R (km/s)": "", "T (km/s)": "", "N (km/s)": ""})
+            continue
+        burns.append(Burn(r["t_s"], x[:3], np.asarray(r["dv_vector_km_s"]),
+                          f"impulse {r['impulse']}<br>t = {r['t_s']:.1f} s<br>|dv| = {r['dv_km_s']:.4f} km/s<br>"
+                          f"RTN = ({d[0]:.4f}, {d[1]:.4f}, {d[2]:.4f}) km/s<br>altitude {r['alt_km']:.1f} km<br>"
+                          f"lat {r['lat_deg']:.3f} deg, lon {r['lon_deg']:.3f} deg"))
     verdict = "feasible" if result.feasible else "NOT feasible"
     v = result.verification
     return write_report_html(
         Path(out) / "report.html", title=f"{p.name}: {len(result.times)}-impulse rendezvous",
-        summary=f"total dv {result.total_dv:.4f} km/s, {verdict}; dynamics {dynamics_name(p.dynamics)}; "
+        summary=f"total dv {result.total_dv:.4f} km/s, {verdict}; "
+                + ("" if result.flown.all() else f"{_burns_flown(result)}; ")
+                + f"dynamics {dynamics_name(p.dynamics)}; "
                 f"epoch {p.epoch}; miss {v['position_error_km'] * 1e3:.3g} m at t = {result.times[-1]:.0f} s",
         epoch=p.epoch, central=p.central,
         tracks=_tracks(result),
@@ -265,9 +282,10 @@ def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
     out = Path(out)
     p, mu = result.problem, result.problem.central.mu
     ts, chaser, target = chaser_history(result)
-    burns = _states_at_impulses(result)
+    flown = result.flown  # removed burns get no marker
+    burns = _states_at_impulses(result)[flown]
     paths = []
-    labels = [f"{k + 1}" for k in range(len(result.times))]
+    labels = [f"{k + 1}" for k in np.flatnonzero(flown)]
     # the transfer first, the two orbits dashed over it: the chaser's first coast follows its initial orbit
     fig = plot.plot_orbit_3d([chaser, _one_orbit(p.chaser_state0, mu), _one_orbit(p.target_state0, mu)],
                              p.central, labels=["transfer", "initial (chaser) orbit", "final (target) orbit"],
@@ -287,7 +305,7 @@ def figures(result: RendezvousResult, out: str | Path) -> list[Path]:
     plt.close(fig)
     if p.central.name == "earth":
         tracks = [[np.asarray(a) for a in geodetic(s, p.epoch, ts)] for s in (chaser, target)]
-        rows = impulse_table(result)
+        rows = [r for r in impulse_table(result) if not r["removed"]]
         fig = plot.plot_ground_track([t[0] for t in tracks], [t[1] for t in tracks], labels=["chaser", "target"],
                                      markers=[[r["lat_deg"], r["lon_deg"]] for r in rows],
                                      marker_sizes=[r["dv_km_s"] for r in rows], marker_labels=labels,

@@ -19,7 +19,7 @@ from ..compiled import on_threads, pad_lanes, quick_compile_options, stored_prog
 from ..dynamics.forces import ForceModel
 from ..time import DEFAULT_EPOCH
 from .de import DEState, de_propose, de_sample, de_select
-from .local import GRADIENT_ROWS, MAX_ITERATIONS, SEARCH_ITERATIONS, polish_with_slsqp
+from .local import GRADIENT_ROWS, MAX_ITERATIONS, SEARCH_ITERATIONS, polish_with_slsqp, without_small_burns
 from .perturbed import ephemerides, evaluate_plan_in_model, gradient_model, steps_for_candidates
 from .plan import RendezvousResult, cheapest_first, dynamics_name, fly_plan, verify_plan, within_limits
 from .problem import RendezvousProblem, evaluate_plan_weights, fitness
@@ -152,8 +152,10 @@ def _compiled(problem, population, refine_top, devices, memetic_steps) -> _Searc
                                       spec((population // pop_parts, len(lo))))
 
         def population_fitness(pop):
-            return jnp.concatenate(on_threads(lambda p: fitness_part(p).block_until_ready(),
-                                              jnp.split(pop, pop_parts)))
+            # joined on the host and placed as the population's fitness: a jitted join would compile
+            # behind the large programs, and a fitness placed otherwise compiles the DE steps twice
+            parts = on_threads(lambda p: np.asarray(fitness_part(p)), jnp.split(pop, pop_parts))
+            return jax.device_put(np.concatenate(parts), sh_vec)
     else:
         population_fitness = jax.jit(partial(fitness, problem), in_shardings=sh_mat, out_shardings=sh_vec)
         polish_part = jax.jit(polish_program, compiler_options=quick_compile_options())
@@ -258,7 +260,8 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     (`local.slsqp`: the penalty's kinks stop Adam short of the constrained optimum) and go back too, so
     that evolution works from local optima. At the end the `refine_top` best distinct candidates are
     refined for `refine_steps`, the `slsqp_starts` cheapest of them are polished by SLSQP, and the cheapest
-    plan that passes independent verification is returned.
+    plan that passes independent verification is returned, without its free burns below 1 m/s where the
+    plan costs no more without them (`local.without_small_burns`; `result.flown` says which burns remain).
     For a problem whose dynamics is a `ForceModel`, these two-body plans start the perturbed stage:
     `model_steps` Adam steps on the same decision vector with every arc flown in the model and the final
     arc shot to the target there (`perturbed.evaluate_plan_in_model`); for a model with tabulated terms
@@ -284,7 +287,7 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     refine_top = max(1, min(refine_top, population))
     search = replace(problem, dynamics="two-body", epoch=DEFAULT_EPOCH)  # one compiled search for any model and epoch
     if progress and not resume:
-        print("compiling the search (about half a minute the first time; compiled programs are cached for later "
+        print("compiling the search (about 20 s the first time; compiled programs are cached for later "
               "runs)...", file=sys.stderr, flush=True)
     t_start = time.perf_counter()  # tracing and compilation count in the run's times
     programs = _compiled(search, population, refine_top, tuple(devices), memetic_steps)
@@ -351,6 +354,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
         xr, plans, n_evaluations = programs.slsqp_polish(xr, plans, slsqp_starts, MAX_ITERATIONS)
         evaluations += n_evaluations
     best = _pick(problem, np.asarray(xr), plans)
+    if slsqp_starts > 0:
+        xr, plans, n_evaluations, changed = _remove_small_burns(search, programs, best, np.asarray(xr), plans)
+        evaluations += n_evaluations
+        best = _pick(problem, xr, plans) if changed else best
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
         xr, model_plans, compile_s, run_s, builds_s, steps = _model_stage(problem, xr, plans, model_steps)
@@ -403,14 +410,13 @@ def _model_evaluator(stage: _Stage, steps, shape):
 def _model_refiner(stage: _Stage, steps, shape):
     """The perturbed stage's refinement compiled for candidates of `shape`."""
     problem = stage.problem
-    lo, hi = (jnp.asarray(b) for b in problem.bounds())
 
-    def run(x, eph, model, n):
+    def run(x, lo, hi, eph, model, n):  # bounds by candidate: removed burns stay removed
         one = lambda xi: evaluate_plan_in_model(problem, xi, steps, eph, REFINE_PENALTY_WEIGHT, model).fitness
         return refine(one, x, lo, hi, n, learning_rate=MODEL_LEARNING_RATE)
 
     x = jax.ShapeDtypeStruct(shape, jnp.float64)
-    return jax.jit(run).lower(x, ephemerides(problem), problem.dynamics, 0).compile()
+    return jax.jit(run).lower(x, x, x, ephemerides(problem), problem.dynamics, 0).compile()
 
 
 def _timed(build, *args):
@@ -431,7 +437,8 @@ def _model_stage(problem, x, two_body_plans, n_steps):
         evaluating = pool.submit(_timed, _model_evaluator, _Stage(problem), steps, shape)
         refiner, refine_s = _timed(_model_refiner, _Stage(gradient_problem), steps, shape)
         t0 = time.perf_counter()
-        xr, _ = refiner(jnp.asarray(x), ephemerides(gradient_problem), gradient_problem.dynamics, n_steps)
+        lo, hi = problem.bounds_keeping_removed(x)
+        xr, _ = refiner(jnp.asarray(x), lo, hi, ephemerides(gradient_problem), gradient_problem.dynamics, n_steps)
         xr = jax.block_until_ready(xr)
         t_refined = time.perf_counter()
         evaluator, evaluate_s = evaluating.result()
@@ -439,6 +446,23 @@ def _model_stage(problem, x, two_body_plans, n_steps):
         plans = jax.tree_util.tree_map(np.asarray, evaluator(xr, ephemerides(problem), problem.dynamics))
     return (np.asarray(xr), plans, refine_s + wait_s, time.perf_counter() - t0 - wait_s, refine_s + evaluate_s,
             steps)
+
+
+def _remove_small_burns(problem, programs, best, xs, plans):
+    """xs (K, D) and their plans with best's row replaced by best without its free burns below
+    `local.SMALL_BURN_KM_S` (`without_small_burns`), where that two-body plan is within every limit and
+    costs no more delta-v; returns (xs, plans, evaluations, whether the row was replaced)."""
+    found = without_small_burns(problem, programs.values_and_gradients, best.x, np.linalg.norm(best.dv, axis=1))
+    if found is None:
+        return xs, plans, 0, False
+    row = int(np.flatnonzero(np.all(xs == best.x, axis=1))[0])
+    tried = xs.copy()
+    tried[row] = found[0]
+    _, tried_plans = programs.polish_on_one_device(jnp.asarray(tried), 0)
+    new, old = (jax.tree_util.tree_map(lambda a: np.asarray(a)[row], p) for p in (tried_plans, plans))
+    keep = within_limits(problem, new.limit_violation, new.radius_violation) and new.total_dv <= old.total_dv
+    evaluations = found[2] + len(xs)
+    return (tried, tried_plans, evaluations, True) if keep else (xs, plans, evaluations, False)
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
