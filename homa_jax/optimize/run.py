@@ -353,11 +353,10 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     if slsqp_starts > 0:
         xr, plans, n_evaluations = programs.slsqp_polish(xr, plans, slsqp_starts, MAX_ITERATIONS)
         evaluations += n_evaluations
-    best = _pick(problem, np.asarray(xr), plans)
     if slsqp_starts > 0:
-        xr, plans, n_evaluations, changed = _remove_small_burns(search, programs, best, np.asarray(xr), plans)
+        xr, plans, n_evaluations = _remove_small_burns(search, programs, np.asarray(xr), plans)
         evaluations += n_evaluations
-        best = _pick(problem, xr, plans) if changed else best
+    best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
         xr, model_plans, compile_s, run_s, builds_s, steps = _model_stage(problem, xr, plans, model_steps)
@@ -448,21 +447,21 @@ def _model_stage(problem, x, two_body_plans, n_steps):
             steps)
 
 
-def _remove_small_burns(problem, programs, best, xs, plans):
-    """xs (K, D) and their plans with best's row replaced by best without its free burns below
-    `local.SMALL_BURN_KM_S` (`without_small_burns`), where that two-body plan is within every limit and
-    costs no more delta-v; returns (xs, plans, evaluations, whether the row was replaced)."""
-    found = without_small_burns(problem, programs.values_and_gradients, best.x, np.linalg.norm(best.dv, axis=1))
+def _remove_small_burns(problem, programs, xs, plans):
+    """xs (K, D) and their plans with the cheapest (`cheapest_first`) replaced by itself without its free burns
+    below `local.SMALL_BURN_KM_S` (`without_small_burns`), where that plan is within every limit and costs no
+    more delta-v; returns (xs, plans, evaluations)."""
+    row = cheapest_first(problem, jax.tree_util.tree_map(np.asarray, plans))[0]
+    found = without_small_burns(problem, programs.values_and_gradients, xs[row], np.asarray(plans.dv_norm[row]))
     if found is None:
-        return xs, plans, 0, False
-    row = int(np.flatnonzero(np.all(xs == best.x, axis=1))[0])
+        return xs, plans, 0
     tried = xs.copy()
     tried[row] = found[0]
     _, tried_plans = programs.polish_on_one_device(jnp.asarray(tried), 0)
     new, old = (jax.tree_util.tree_map(lambda a: np.asarray(a)[row], p) for p in (tried_plans, plans))
     keep = within_limits(problem, new.limit_violation, new.radius_violation) and new.total_dv <= old.total_dv
     evaluations = found[2] + len(xs)
-    return (tried, tried_plans, evaluations, True) if keep else (xs, plans, evaluations, False)
+    return (tried, tried_plans, evaluations) if keep else (xs, plans, evaluations)
 
 
 def _pick(problem, xs, plans, verify_at_most: int = 4) -> RendezvousResult:
