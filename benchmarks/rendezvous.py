@@ -6,7 +6,7 @@ the first seed compiles, with no persistent cache), then pygmo's SADE (pop 60) o
 and penalised fitness written with pykep's `propagate_lagrangian` and `lambert_problem` (radius >= r_min
 along every arc, as homa_jax's), in a subprocess (pykep can abort at exit): once for the wall time of
 homa_jax's first run, compilation included, and homa_jax once more at pygmo's evaluation count; then pygmo
-at the evaluation count of homa_jax's default run (the seeds side by side, each timed by its CPU time: about 13
+at the evaluation count of homa_jax's default run (the seeds side by side, each timed by its CPU time: 13-15
 min of one core each, 29 min in all on 2 cores). Prints best / median / worst total delta-v and feasibility,
 and how much sooner homa_jax reached pygmo's best, also per core (homa_jax's wall times its cores).
 --seeds N [SETTING=VALUE ...]: only homa_jax's default run for seeds 0..N-1, as a table (issue 19's seed
