@@ -147,12 +147,13 @@ def test_a_removed_burn_is_said_so_and_is_no_maneuver(tmp_path):
     (tmp_path / "plan.json").write_text(json.dumps(plan))
     result = read_plan(tmp_path / "plan.json")
     assert result.feasible and list(result.flown) == [True, False, True]
-    assert "      2      3000.0" in format_table(result) and "2 of 3 burns flown (removed, not needed: 2)" in \
-        format_table(result)
+    table = format_table(result).splitlines()
+    assert table[2].startswith("      2      3000.0") and table[2].endswith(" removed")
+    assert table[-1] == "2 of 3 burns flown (removed, not needed: 2)"
     write_plan(result, tmp_path / "out")
     assert [i["removed"] for i in json.loads((tmp_path / "out" / "plan.json").read_text())["impulses"]] == \
         [False, True, False]
     opm = write_ephemerides(result, tmp_path / "out")[-1].read_text()
     assert opm.count("MAN_EPOCH_IGNITION") == 2 and "COMMENT impulse 1," in opm and "COMMENT impulse 3," in opm
     report = write_report(result, tmp_path / "out").read_text()
-    assert "2 of 3 burns flown" in report and re.search(r'<tr data-t="3000.0">.*?removed', report, re.S)
+    assert "2 of 3 burns flown" in report and '<tr data-t="3000.0"><td>2</td><td>3000.0</td><td>removed</td>' in report
