@@ -40,6 +40,14 @@ def small_problem():
 SMALL_RUN = dict(population=64, refine_top=4, memetic_steps=20, chunk=5, slsqp_every=2, progress=False)
 
 
+def small_run_values_and_gradients(problem):
+    """The values and gradients SLSQP asks for (`local.GRADIENT_ROWS`), from SMALL_RUN's compiled programs."""
+    from homa_jax.optimize.run import _compiled
+
+    return _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"], tuple(jax.devices()),
+                     SMALL_RUN["memetic_steps"]).values_and_gradients
+
+
 def test_small_problem_is_solved_and_verified():
     problem = small_problem()
     result = rendezvous(problem, generations=40, seed=1, refine_steps=300, **SMALL_RUN)
@@ -68,11 +76,9 @@ def test_slsqp_takes_the_refined_plan_to_a_stationary_point_of_the_total_dv():
 def test_slsqp_starts_in_lock_step_end_where_each_alone_does():
     # one batched evaluation serves every start still going; a run's results must not depend on the others
     from homa_jax.optimize.local import slsqp, slsqp_lockstep
-    from homa_jax.optimize.run import _compiled
 
     problem = small_problem()
-    values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"], tuple(jax.devices()),
-                                     SMALL_RUN["memetic_steps"]).values_and_gradients
+    values_and_gradients = small_run_values_and_gradients(problem)
     lo, hi = problem.bounds()
     x0s = np.random.default_rng(3).uniform(lo, hi, (3, problem.dimension))
     together = slsqp_lockstep(values_and_gradients, x0s, lo, hi, problem.dv_max_km_s, max_iterations=30)
@@ -89,11 +95,9 @@ def test_a_small_free_burn_is_removed_and_what_is_left_is_a_stationary_plan_of_o
     # the small problem's only free burn cut to 0.5 m/s, then removed: the burns left must make the optimum
     # (a stationary point: no limit binds) of the same transfer posed with two impulses
     from homa_jax.optimize.local import without_small_burns
-    from homa_jax.optimize.run import _compiled
 
     problem = small_problem()
-    values_and_gradients = _compiled(problem, SMALL_RUN["population"], SMALL_RUN["refine_top"], tuple(jax.devices()),
-                                     SMALL_RUN["memetic_steps"]).values_and_gradients
+    values_and_gradients = small_run_values_and_gradients(problem)
     x = np.array(rendezvous(problem, generations=40, seed=1, refine_steps=300, **SMALL_RUN).x)
     burn = problem.free_burn_columns(0)
     x[burn] *= 5e-4 / np.linalg.norm(x[burn])

@@ -351,11 +351,9 @@ def rendezvous(problem: RendezvousProblem, *, population: int = SEARCH_DEFAULTS.
     xr, plans = programs.polish_on_one_device(state.population[jnp.asarray(picks)], refine_steps)
     evaluations += (refine_steps + 2) * len(picks)
     if slsqp_starts > 0:
-        xr, plans, n_evaluations = programs.slsqp_polish(xr, plans, slsqp_starts, MAX_ITERATIONS)
-        evaluations += n_evaluations
-    if slsqp_starts > 0:
-        xr, plans, n_evaluations = _remove_small_burns(search, programs, np.asarray(xr), plans)
-        evaluations += n_evaluations
+        xr, plans, n_polish = programs.slsqp_polish(xr, plans, slsqp_starts, MAX_ITERATIONS)
+        xr, plans, n_removal = _remove_small_burns(search, programs, np.asarray(xr), plans)
+        evaluations += n_polish + n_removal
     best = _pick(problem, np.asarray(xr), plans)
     if isinstance(problem.dynamics, ForceModel):
         two_body = best
@@ -451,15 +449,16 @@ def _remove_small_burns(problem, programs, xs, plans):
     """xs (K, D) and their plans with the cheapest (`cheapest_first`) replaced by itself without its free burns
     below `local.SMALL_BURN_KM_S` (`without_small_burns`), where that plan is within every limit and costs no
     more delta-v; returns (xs, plans, evaluations)."""
-    row = cheapest_first(problem, jax.tree_util.tree_map(np.asarray, plans))[0]
-    found = without_small_burns(problem, programs.values_and_gradients, xs[row], np.asarray(plans.dv_norm[row]))
+    host = jax.tree_util.tree_map(np.asarray, plans)
+    row = cheapest_first(problem, host)[0]
+    found = without_small_burns(problem, programs.values_and_gradients, xs[row], host.dv_norm[row])
     if found is None:
         return xs, plans, 0
     tried = xs.copy()
     tried[row] = found[0]
     _, tried_plans = programs.polish_on_one_device(jnp.asarray(tried), 0)
-    new, old = (jax.tree_util.tree_map(lambda a: np.asarray(a)[row], p) for p in (tried_plans, plans))
-    keep = within_limits(problem, new.limit_violation, new.radius_violation) and new.total_dv <= old.total_dv
+    new = jax.tree_util.tree_map(lambda a: np.asarray(a)[row], tried_plans)
+    keep = within_limits(problem, new.limit_violation, new.radius_violation) and new.total_dv <= host.total_dv[row]
     evaluations = found[2] + len(xs)
     return (tried, tried_plans, evaluations) if keep else (xs, plans, evaluations)
 
